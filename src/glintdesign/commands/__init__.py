@@ -1,0 +1,1 @@
+"""Subcommands of ``glint-design``, one module each (``register(subparsers)``)."""

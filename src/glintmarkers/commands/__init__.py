@@ -1,0 +1,1 @@
+"""Subcommands of ``glint-markers``, one module each (``register(subparsers)``)."""

@@ -1,0 +1,83 @@
+"""Lengths with units.
+
+Layouts and fabrication work in millimetres; reported distances are metres. On the command
+line every length carries its unit (``15cm``, ``150mm``, ``0.15m``, ``6in``, ``6"``), because a
+bare ``15`` could mean 15 mm or 15 cm and a wrong guess cuts a marker ten times too small.
+
+Examples
+--------
+>>> parse_length("15cm")
+150.0
+>>> parse_length('6"')
+152.4
+>>> format_length(150.0)
+'150 mm'
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from glintmarkers.errors import UsageError
+
+#: Millimetres per unit, by every spelling accepted.
+MM_PER_UNIT: dict[str, float] = {
+    "um": 1e-3,
+    "µm": 1e-3,
+    "mm": 1.0,
+    "cm": 10.0,
+    "m": 1000.0,
+    "in": 25.4,
+    "inch": 25.4,
+    "inches": 25.4,
+    '"': 25.4,
+}
+
+_LENGTH_RE = re.compile(r"^\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*([^\d\s.+-][^\s]*)?\s*$")
+
+
+def parse_length(text: str, *, what: str = "length") -> float:
+    """Parse a length with a unit and return it in millimetres.
+
+    Parameters
+    ----------
+    text : str
+        A number followed by a unit: ``mm``, ``cm``, ``m``, ``in`` / ``inch`` / ``"`` or ``um``.
+    what : str
+        The name of the quantity, used in error messages (e.g. ``"--span"``).
+
+    Returns
+    -------
+    float
+        The length in millimetres; always finite and positive.
+
+    Raises
+    ------
+    UsageError
+        For a bare number (with a hint), an unknown unit, or a zero, negative or non-finite
+        length.
+    """
+    match = _LENGTH_RE.match(text)
+    if match is None:
+        raise UsageError(f"{what}: cannot read {text!r} as a length; write it with a unit, e.g. 15cm or 150mm")
+    number, unit = match.group(1), match.group(2)
+    value = float(number)
+    if unit is None:
+        raise UsageError(
+            f"{what}: a bare number {text.strip()!r} is ambiguous; give a unit "
+            f"(did you mean {number}mm or {number}cm?)"
+        )
+    factor = MM_PER_UNIT.get(unit.lower() if unit != "µm" else unit)
+    if factor is None:
+        known = ", ".join(u for u in MM_PER_UNIT if u not in ("µm", "inches"))
+        raise UsageError(f"{what}: unknown unit {unit!r} in {text!r} (known units: {known})")
+    millimetres = value * factor
+    if not math.isfinite(millimetres) or millimetres <= 0:
+        raise UsageError(f"{what}: a length must be positive, got {text.strip()!r}")
+    return millimetres
+
+
+def format_length(millimetres: float) -> str:
+    """Format a length in millimetres for people: ``'150 mm'``, ``'12.5 mm'``."""
+    return f"{millimetres:.6g} mm"
