@@ -23,12 +23,12 @@ from glintmarkers.errors import GlintError
 from glintmarkers.formats import parse_document
 from glintmarkers.library import LayoutLibrary, load_library, read_layouts
 
-_TEMPLATES = resources.files("glintmarkers") / "templates"
+_LIBRARIES = resources.files("glintmarkers") / "templates" / "libraries"
 
 
 def bundled_names() -> tuple[str, ...]:
     """Names of the bundled libraries."""
-    return tuple(sorted(entry.name.removesuffix(".json") for entry in _TEMPLATES.iterdir() if entry.name.endswith(".json")))
+    return tuple(sorted(entry.name.removesuffix(".json") for entry in _LIBRARIES.iterdir() if entry.name.endswith(".json")))
 
 
 def is_bundled(name: str | os.PathLike[str]) -> bool:
@@ -40,7 +40,7 @@ def bundled_library(name: str) -> LayoutLibrary:
     """Load a bundled library by name."""
     if name not in bundled_names():
         raise GlintError(f"no bundled library {name!r} (bundled: {', '.join(bundled_names())})")
-    resource = _TEMPLATES / f"{name}.json"
+    resource = _LIBRARIES / f"{name}.json"
     return LayoutLibrary.from_document(parse_document(resource.read_text(encoding="utf-8"), path=name), path=name)
 
 
