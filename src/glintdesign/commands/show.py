@@ -19,15 +19,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from glintmarkers.bundled import is_bundled, open_library
+    from glintmarkers.bundled import is_bundled, open_layouts
     from glintmarkers.formats import LAYOUT_FORMAT, read_document, read_layout
     from glintdesign.summary import describe_layout, describe_library, layout_summary
 
+    library = open_layouts(args.file)
     if not is_bundled(args.file) and read_document(args.file)["format"] == LAYOUT_FORMAT:
-        layout = read_layout(args.file)
+        layout = read_layout(args.file)  # as written: without the ID a one-entry library would give it
         print_json(layout_summary(layout)) if args.json else print(describe_layout(layout))
         return 0
-    library = open_library(args.file)
     if args.json:
         print_json(library.to_document())
     else:
