@@ -14,7 +14,7 @@ Examples
 >>> layout.bits_string
 '01010'
 >>> [p.role.value for p in layout.patches()]
-['corner', 'bit', 'anchor', 'bit', 'corner', 'corner']
+['corner', 'anchor', 'bit', 'bit', 'corner', 'corner']
 """
 
 from __future__ import annotations

@@ -8,8 +8,8 @@ Examples
 --------
 >>> parse_length("15cm")
 150.0
->>> parse_length('6"')
-152.4
+>>> parse_length('2"')
+50.8
 >>> format_length(150.0)
 '150 mm'
 """
@@ -81,3 +81,18 @@ def parse_length(text: str, *, what: str = "length") -> float:
 def format_length(millimetres: float) -> str:
     """Format a length in millimetres for people: ``'150 mm'``, ``'12.5 mm'``."""
     return f"{millimetres:.6g} mm"
+
+
+def parse_length_range(text: str, *, what: str = "range") -> tuple[float, float]:
+    """Parse ``NEAR..FAR`` (each a length with a unit) into millimetres, near ≤ far.
+
+    >>> parse_length_range("2m..4m")
+    (2000.0, 4000.0)
+    """
+    near, sep, far = text.partition("..")
+    if not sep:
+        raise UsageError(f"{what}: write a range as NEAR..FAR with units, e.g. 2m..4m, got {text!r}")
+    low, high = parse_length(near, what=what), parse_length(far, what=what)
+    if low > high:
+        raise UsageError(f"{what}: the near end {near.strip()} is beyond the far end {far.strip()}")
+    return low, high

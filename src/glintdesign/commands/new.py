@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from glintmarkers.cli_support import json_output_path, length_arg, print_json
-from glintmarkers.layout import Corner
+from glintdesign.commands.options import add_geometry_options, geometry_arguments
+from glintmarkers.cli_support import json_output_path, print_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,14 +19,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         ),
     )
     parser.add_argument("--grid", type=int, required=True, metavar="N", help="cells per side, 2–8")
-    parser.add_argument("--span", type=length_arg("--span"), help="centre-to-centre distance of adjacent corners, e.g. 15cm")
-    parser.add_argument("--pitch", type=length_arg("--pitch"), help="centre-to-centre distance of adjacent cells, e.g. 75mm")
-    parser.add_argument("--patch", type=length_arg("--patch"), help="corner and bit patch diameter (default by pitch)")
-    parser.add_argument("--anchor", type=length_arg("--anchor"), help="orientation anchor diameter (default by pitch)")
-    parser.add_argument(
-        "--anchor-corner", choices=[c.value for c in Corner], default=Corner.TOP_RIGHT.value, help="default: top-right"
-    )
-    parser.add_argument("--min-gap", type=length_arg("--min-gap"), help="smallest edge gap between patches (default max(2mm, 25%% of the patch))")
+    add_geometry_options(parser, span_example="15cm")
     code = parser.add_mutually_exclusive_group()
     code.add_argument("--code", type=int, help="the ID bits as an integer (bit i ↔ 2^i)")
     code.add_argument("--bits", help="the ID bits in cell order, bit 0 first, e.g. 01010")
@@ -45,17 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from glintdesign.summary import describe_layout, layout_summary
 
     layout, _ = design_layout(
-        grid=args.grid,
-        span=args.span,
-        pitch=args.pitch,
-        patch_diameter=args.patch,
-        anchor_diameter=args.anchor,
-        code=args.code,
-        bits=args.bits,
-        anchor_corner=Corner(args.anchor_corner),
-        name=args.name,
-        layout_id=args.layout_id,
-        min_gap=args.min_gap,
+        grid=args.grid, code=args.code, bits=args.bits, name=args.name, layout_id=args.layout_id, **geometry_arguments(args)
     )
     stem = args.name or f"marker-{layout.grid}x{layout.grid}-code{layout.code}"
     path = json_output_path(args.output, stem)

@@ -1,0 +1,59 @@
+"""DXF writer (ezdxf): one R2000 drawing per page, millimetres, cut circles on a ``CUT`` layer.
+
+R2000 stores the drawing units (``$INSUNITS = 4``, mm; R12 cannot), which Silhouette Studio and
+CAD programs read. Layers: ``CUT`` (ACI 1, red) holds exactly one ``CIRCLE`` per cut patch;
+``GUIDE`` (ACI 5, blue) and ``INK`` (ACI 7) hold lines, outlines, polylines and ``TEXT``
+entities in the bundled font's size. Coordinates are page mm with the origin at the page's
+lower-left corner. Fills have no DXF equivalent and are left out.
+"""
+
+from __future__ import annotations
+
+import io
+
+from glintdesign.export.glyphs import text_left
+from glintdesign.export.pages import Circle, Document, Element, Line, Op, Page, Polygon, Text
+from glintdesign.export.writers import RenderOptions
+
+SUFFIX = ".dxf"
+LAYERS = {Op.CUT: ("CUT", 1), Op.GUIDE: ("GUIDE", 5), Op.INK: ("INK", 7)}
+
+
+def render(document: Document, options: RenderOptions) -> tuple[bytes, ...]:
+    """One DXF file per page of ``document``."""
+    del options  # no DXF-specific options: units are always mm, cut paths always circles
+    return tuple(page_dxf(page, document.title).encode("utf-8") for page in document.pages)
+
+
+def page_dxf(page: Page, title: str) -> str:
+    """The DXF text of one page."""
+    import ezdxf
+    from ezdxf import units
+
+    doc = ezdxf.new("R2000", setup=False)
+    doc.units = units.MM
+    doc.header["$MEASUREMENT"] = 1
+    doc.header["$EXTMIN"] = (0.0, 0.0, 0.0)
+    doc.header["$EXTMAX"] = (page.width, page.height, 0.0)
+    doc.ezdxf_metadata()["TITLE"] = title
+    for name, colour in LAYERS.values():
+        doc.layers.add(name, color=colour)
+    space = doc.modelspace()
+    for element in page.elements:
+        _add(space, element)
+    stream = io.StringIO()
+    doc.write(stream)
+    return stream.getvalue()
+
+
+def _add(space, element: Element) -> None:
+    layer = {"layer": LAYERS[element.op][0]}
+    if isinstance(element, Circle):
+        if element.stroke:
+            space.add_circle((element.x, element.y), element.r, dxfattribs=layer)
+    elif isinstance(element, Line):
+        space.add_line((element.x0, element.y0), (element.x1, element.y1), dxfattribs=layer)
+    elif isinstance(element, Polygon):
+        space.add_lwpolyline(element.points, close=True, dxfattribs=layer)
+    elif isinstance(element, Text):
+        space.add_text(element.text, height=element.size * 0.73, dxfattribs={**layer, "insert": (text_left(element), element.y)})

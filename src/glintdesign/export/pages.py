@@ -1,0 +1,255 @@
+"""The format-neutral page model every fabrication writer renders.
+
+A template or sheet is built once as a :class:`Document`: pages of plain geometric elements
+(circles, lines, polygons, text) in millimetres, in the *page frame*: origin at the bottom-left
+corner of the page, +x right, +y up (the PDF and DXF convention; the SVG writer flips y). Each
+element carries an :class:`Op`, the operation a machine performs on it, so a writer can map
+operations to colours, layers or groups. Nothing here knows about PDF, SVG or DXF: adding an
+output format is adding a writer module over this model.
+
+Examples
+--------
+>>> page = Page(210.0, 297.0, (Circle(105.0, 148.5, 6.0, Op.CUT),))
+>>> page.circles(Op.CUT)[0].r
+6.0
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+
+from glintmarkers.errors import UsageError
+
+
+class Op(enum.Enum):
+    """What a machine does with an element.
+
+    ``CUT``: a closed cut path (laser, vinyl cutter): red hairline, the ``CUT`` layer.
+    ``GUIDE``: printed or scored guides (patch outlines, crosshairs, overlap marks).
+    ``INK``: printed or engraved artwork and text (labels, arrows, the scale ruler).
+    """
+
+    CUT = "cut"
+    GUIDE = "guide"
+    INK = "ink"
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circle of radius ``r`` at (``x``, ``y``), mm; ``fill`` is a ``#RRGGBB`` colour or ``None``."""
+
+    x: float
+    y: float
+    r: float
+    op: Op
+    width: float = 0.2
+    fill: str | None = None
+    stroke: bool = True
+
+
+@dataclass(frozen=True)
+class Line:
+    """A straight stroke from (``x0``, ``y0``) to (``x1``, ``y1``), mm."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    op: Op
+    width: float = 0.2
+    dashed: bool = False
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """A closed polygon (arrow heads, the 1-inch square), stroked, optionally filled black."""
+
+    points: tuple[tuple[float, float], ...]
+    op: Op
+    width: float = 0.2
+    filled: bool = False
+
+
+@dataclass(frozen=True)
+class Text:
+    """One line of text; (``x``, ``y``) is the baseline point given by ``align`` (left, centre, right).
+
+    ``size`` is the font size (em height) in mm. Writers draw it with the bundled Vera font, as
+    glyph outlines where the format has no reliable text (SVG).
+    """
+
+    x: float
+    y: float
+    text: str
+    size: float
+    op: Op = Op.INK
+    align: str = "left"
+
+
+Element = Circle | Line | Polygon | Text
+
+
+@dataclass(frozen=True)
+class Page:
+    """One page (or one cutter mat) of ``width`` × ``height`` mm holding ``elements``."""
+
+    width: float
+    height: float
+    elements: tuple[Element, ...]
+
+    def circles(self, op: Op | None = None) -> tuple[Circle, ...]:
+        """The page's circles, optionally only those of one operation."""
+        return tuple(e for e in self.elements if isinstance(e, Circle) and (op is None or e.op is op))
+
+
+@dataclass(frozen=True)
+class Document:
+    """A titled sequence of pages; ``title``/``subject`` become the PDF metadata."""
+
+    title: str
+    subject: str
+    pages: tuple[Page, ...]
+    keywords: tuple[str, ...] = field(default=())
+
+
+@dataclass(frozen=True)
+class PageFormat:
+    """A page size and the blank margin kept on every side, mm."""
+
+    name: str
+    width: float
+    height: float
+    margin: float = 10.0
+
+    def landscape(self) -> PageFormat:
+        """The same page turned by 90° (width and height swapped)."""
+        return replace(self, width=self.height, height=self.width)
+
+    @property
+    def label(self) -> str:
+        """A short human name: ``A4``, ``letter`` or ``304.8×304.8 mm``."""
+        return _LABELS.get(self.name, f"{self.width:g}×{self.height:g} mm")
+
+
+#: Named page sizes (width, height) in mm, portrait. Any ``WxH<unit>`` (``12x12in``,
+#: ``300x200mm``) is accepted besides these names.
+PAGE_SIZES: dict[str, tuple[float, float]] = {
+    "a4": (210.0, 297.0),
+    "a3": (297.0, 420.0),
+    "letter": (215.9, 279.4),
+    "legal": (215.9, 355.6),
+    "12x12in": (304.8, 304.8),
+    "12x24in": (304.8, 609.6),
+}
+_LABELS = {"a4": "A4", "a3": "A3", "letter": "letter", "legal": "legal", "12x12in": "12×12 in", "12x24in": "12×24 in"}
+
+
+def page_format(text: str, *, margin: float = 10.0) -> PageFormat:
+    """Read a page name (``a4``, ``letter``, ``12x12in``) or a size ``WxH<unit>`` (``300x200mm``).
+
+    Raises
+    ------
+    UsageError
+        For an unknown name, an unreadable size, or a negative margin.
+    """
+    from glintmarkers.units import MM_PER_UNIT
+
+    key = text.strip().lower()
+    if margin < 0 or not math.isfinite(margin):
+        raise UsageError(f"--margin must be zero or positive, got {margin!r}")
+    if key in PAGE_SIZES:
+        width, height = PAGE_SIZES[key]
+        return PageFormat(key, width, height, margin)
+    known = ", ".join(PAGE_SIZES)
+    sizes, _, rest = key.partition("x")
+    unit = rest.lstrip("0123456789.")
+    try:
+        width, height = float(sizes), float(rest[: len(rest) - len(unit)])
+    except ValueError:
+        raise UsageError(f"unknown page {text!r} (known: {known}, or a size such as 300x200mm)") from None
+    if unit not in MM_PER_UNIT or width <= 0 or height <= 0:
+        raise UsageError(f"unknown page {text!r} (known: {known}, or a size such as 300x200mm)")
+    factor = MM_PER_UNIT[unit]
+    return PageFormat(key, width * factor, height * factor, margin)
+
+
+@dataclass(frozen=True)
+class Rect:
+    """An axis-aligned rectangle, mm (``x0 <= x1``, ``y0 <= y1``)."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+
+    @property
+    def width(self) -> float:
+        return self.x1 - self.x0
+
+    @property
+    def height(self) -> float:
+        return self.y1 - self.y0
+
+    def contains(self, other: Rect, tol: float = 1e-9) -> bool:
+        """Whether ``other`` lies wholly inside this rectangle."""
+        return other.x0 >= self.x0 - tol and other.y0 >= self.y0 - tol and other.x1 <= self.x1 + tol and other.y1 <= self.y1 + tol
+
+
+def bounds(elements: Iterable[Element]) -> Rect:
+    """The bounding box of ``elements`` (text by its font metrics), mm."""
+    boxes = [element_bounds(e) for e in elements]
+    if not boxes:
+        return Rect(0.0, 0.0, 0.0, 0.0)
+    return Rect(min(b.x0 for b in boxes), min(b.y0 for b in boxes), max(b.x1 for b in boxes), max(b.y1 for b in boxes))
+
+
+def element_bounds(element: Element) -> Rect:
+    """The bounding box of one element, mm (strokes by their centre line)."""
+    if isinstance(element, Circle):
+        return Rect(element.x - element.r, element.y - element.r, element.x + element.r, element.y + element.r)
+    if isinstance(element, Line):
+        return Rect(
+            min(element.x0, element.x1), min(element.y0, element.y1), max(element.x0, element.x1), max(element.y0, element.y1)
+        )
+    if isinstance(element, Polygon):
+        xs, ys = zip(*element.points)
+        return Rect(min(xs), min(ys), max(xs), max(ys))
+    from glintdesign.export.glyphs import text_box
+
+    return text_box(element)
+
+
+def translate(element: Element, dx: float, dy: float) -> Element:
+    """A copy of ``element`` moved by (``dx``, ``dy``) mm."""
+    if isinstance(element, (Circle, Text)):
+        return replace(element, x=element.x + dx, y=element.y + dy)
+    if isinstance(element, Line):
+        return replace(element, x0=element.x0 + dx, y0=element.y0 + dy, x1=element.x1 + dx, y1=element.y1 + dy)
+    return replace(element, points=tuple((x + dx, y + dy) for x, y in element.points))
+
+
+def clip_line(line: Line, window: Rect) -> Line | None:
+    """The part of ``line`` inside ``window`` (Liang–Barsky), or ``None`` when none is."""
+    dx, dy = line.x1 - line.x0, line.y1 - line.y0
+    t0, t1 = 0.0, 1.0
+    for p, q in (
+        (-dx, line.x0 - window.x0),
+        (dx, window.x1 - line.x0),
+        (-dy, line.y0 - window.y0),
+        (dy, window.y1 - line.y0),
+    ):
+        if p == 0:
+            if q < 0:
+                return None
+            continue
+        t = q / p
+        if p < 0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+        if t0 > t1:
+            return None
+    return replace(line, x0=line.x0 + t0 * dx, y0=line.y0 + t0 * dy, x1=line.x0 + t1 * dx, y1=line.y0 + t1 * dy)

@@ -1,0 +1,185 @@
+"""The detector: wires the stages and keeps one stream's state.
+
+``Detector(library, camera, calibration).process(frame, t)`` runs pupil → glints → clusters →
+identify → pose → gaze on one eye-camera frame and returns a :class:`FrameResult`. The state
+it keeps between frames is what the stages need from the past: the pupil region that seeds
+the next search, each marker's last pose (to choose between IPPE's two solutions) and the
+gaze vote window. Use one detector per stream; :meth:`Detector.reset` starts over.
+
+Examples
+--------
+>>> import numpy as np
+>>> from glintmarkers.bundled import open_library
+>>> detector = Detector(open_library("paper-3x3"))
+>>> result = detector.process(np.full((480, 640), 120, np.uint8), t=0.0)
+>>> result.blink, result.markers
+(True, ())
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from glintmarkers.layout import MarkerLayout
+from glintmarkers.library import LayoutLibrary
+from glintmarkers.optics import Camera
+from glintmarkers.pipeline.calibration import UserCalibration
+from glintmarkers.pipeline.camera import camera_for_frames
+from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints
+from glintmarkers.pipeline.gaze import GazeVote, gaze_point, nearest
+from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_glints
+from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, identify
+from glintmarkers.pipeline.pose import solve_raw_pose
+from glintmarkers.pipeline.pupil import PupilDetector, PupilParams, to_grey
+from glintmarkers.pipeline.results import FrameResult, Glint, Identification, MarkerResult, Pupil, RawPose
+
+
+@dataclass(frozen=True)
+class DetectorParams:
+    """Every stage's settings plus the detector's own."""
+
+    pupil: PupilParams = field(default_factory=PupilParams)
+    glints: GlintParams = field(default_factory=GlintParams)
+    clusters: ClusterParams = field(default_factory=ClusterParams)
+    identify: IdentifyParams = field(default_factory=IdentifyParams)
+    #: A marker whose IPPE reprojection error (RMS px) exceeds both this and
+    #: ``max_pose_error_fraction`` × its cell spacing is not reported.
+    max_pose_error_px: float = 1.5
+    max_pose_error_fraction: float = 0.12
+    #: Keep IPPE's solution nearest the previous frame unless its error is this much worse.
+    switch_ratio: float = 2.0
+    #: Forget a marker's previous pose after this many frames without it.
+    pose_memory_frames: int = 15
+
+
+class Detector:
+    """Detects, identifies and poses GlintMarkers in one stream of eye-camera frames.
+
+    Parameters
+    ----------
+    library : LayoutLibrary
+        The registered markers (``glintmarkers.bundled.open_library``).
+    camera : Camera or None
+        Eye-camera intrinsics; ``None`` uses the paper prototype's camera scaled to the frames.
+    calibration : UserCalibration or None
+        Per-user corrections; without one the gaze offset is zero and orientation and
+        distance are not reported (only the raw pose).
+    vote : int
+        Frames in the gazed-ID majority vote (the paper uses 5).
+    """
+
+    def __init__(
+        self,
+        library: LayoutLibrary,
+        camera: Camera | None = None,
+        calibration: UserCalibration | None = None,
+        *,
+        vote: int = 5,
+        params: DetectorParams | None = None,
+    ):
+        self.params = params or DetectorParams()
+        self.library = library
+        self.index = LayoutIndex(library)
+        self.calibration = calibration
+        self._camera_given = camera
+        self._camera: Camera | None = None
+        self._pupil = PupilDetector(self.params.pupil)
+        self._vote = GazeVote(vote)
+        self._poses: dict[int, tuple[int, RawPose]] = {}
+        self._frame = 0
+
+    def reset(self) -> None:
+        """Forget the stream's state (pupil seed, poses, votes)."""
+        self._pupil.reset()
+        self._vote.reset()
+        self._poses.clear()
+        self._frame = 0
+
+    def camera_for(self, width: int, height: int) -> Camera:
+        """The camera model used for frames of this size."""
+        if self._camera is None or (self._camera.width, self._camera.height) != (width, height):
+            self._camera = camera_for_frames(self._camera_given, width, height)
+        return self._camera
+
+    def process(self, frame: np.ndarray, t: float) -> FrameResult:
+        """Run every stage on one frame (grey or BGR, 8-bit) taken at time ``t`` (seconds)."""
+        timings: dict[str, float] = {}
+        clock = time.perf_counter()
+
+        def lap(stage: str) -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            timings[stage] = (now - clock) * 1000.0
+            clock = now
+
+        grey = to_grey(frame)
+        camera = self.camera_for(grey.shape[1], grey.shape[0])
+        index = self._frame
+        self._frame += 1
+        pupil = self._pupil.detect(grey)
+        lap("pupil")
+        if pupil.blink:
+            return self._finish(t, index, pupil, (), 0, timings)
+        glints = detect_glints(grey, pupil.ellipse, self.params.glints)
+        lap("glints")
+        clusters = cluster_glints(glints, self.params.clusters)
+        lap("clusters")
+        readable = ReadableRegion.of_pupil(grey, pupil)
+        identified = [identify(glints, c, self.index, readable, self.params.identify) for c in clusters]
+        lap("identify")
+        posed = [self._marker(glints, ident, camera, index) for ident in identified if ident is not None]
+        markers = self._best_per_id([m for m in posed if m is not None])
+        lap("pose")
+        return self._finish(t, index, pupil, markers, len(glints), timings)
+
+    def _marker(self, glints: tuple[Glint, ...], ident: Identification, camera: Camera, frame: int) -> MarkerResult | None:
+        layout: MarkerLayout = self.index.layout(ident.layout_id)
+        patches = layout.patches()
+        obj = np.array([[patches[i].x / 1000.0, patches[i].y / 1000.0, 0.0] for i in ident.patch_indices])
+        pixels = np.array([glints[i].xy for i in ident.glint_indices])
+        previous = self._poses.get(ident.layout_id)
+        if previous is not None and frame - previous[0] > self.params.pose_memory_frames:
+            previous = None
+        pose = solve_raw_pose(obj, pixels, camera, None if previous is None else previous[1], self.params.switch_ratio)
+        limit = max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
+        if pose is None or pose.error_px > limit:
+            return None
+        self._poses[ident.layout_id] = (frame, pose)
+        calibration = self.calibration
+        return MarkerResult(
+            id=ident.layout_id,
+            name=ident.layout_name,
+            glints=tuple(glints[i].xy for i in ident.glint_indices),
+            centroid=tuple(pixels.mean(axis=0)),
+            pose=pose,
+            error_px=pose.error_px,
+            gazed=False,
+            yaw_pitch_roll_deg=None if calibration is None else calibration.orientation(pose),
+            distance_m=None if calibration is None else calibration.distance(pose),
+            erasures=ident.erasures,
+            dropped=len(ident.dropped),
+        )
+
+    @staticmethod
+    def _best_per_id(markers: list[MarkerResult]) -> tuple[MarkerResult, ...]:
+        """One result per ID (two clusters read as one ID: the lower error stays)."""
+        best: dict[int, MarkerResult] = {}
+        for marker in markers:
+            if marker.id not in best or marker.error_px < best[marker.id].error_px:
+                best[marker.id] = marker
+        return tuple(sorted(best.values(), key=lambda m: m.centroid[0]))
+
+    def _finish(
+        self, t: float, index: int, pupil: Pupil, markers: tuple[MarkerResult, ...], glint_count: int, timings: dict[str, float]
+    ) -> FrameResult:
+        offset = (0.0, 0.0) if self.calibration is None else self.calibration.gaze_offset_px
+        point = gaze_point(pupil, offset)
+        gazed = nearest([m.centroid for m in markers], point)
+        if gazed is not None:
+            markers = tuple(replace(m, gazed=True) if i == gazed else m for i, m in enumerate(markers))
+        gazed_id = None if gazed is None else markers[gazed].id
+        voted = self._vote.push(gazed_id, 0.0 if gazed is None else markers[gazed].error_px)
+        return FrameResult(t, index, pupil, point, markers, gazed_id, voted, glint_count, timings)

@@ -1,0 +1,149 @@
+"""Sticker sheets measured from their output files: gaps between cut circles, margins, labels."""
+
+from __future__ import annotations
+
+import itertools
+import re
+from pathlib import Path
+
+import numpy as np
+import pdfplumber
+import pytest
+
+from glintmarkers.bundled import open_layouts
+from glintmarkers.errors import GlintError, UsageError
+from glintmarkers.layout import MarkerLayout
+from glintdesign.cli import main
+from glintdesign.export import page_format
+from glintdesign.export.glyphs import text_box
+from glintdesign.export.pages import Op, Text
+from glintdesign.export.sheets import SheetOptions, make_block, pack_sheets, sheet_document
+
+
+MM_PER_PT = 25.4 / 72.0
+LIBRARY = open_layouts("paper-3x3")
+
+
+def dxf_circles(path: Path) -> np.ndarray:
+    """(x, y, r) of every CIRCLE on the CUT layer of a DXF file."""
+    import ezdxf
+
+    doc = ezdxf.readfile(str(path))
+    assert doc.units == ezdxf.units.MM
+    return np.array([(c.dxf.center.x, c.dxf.center.y, c.dxf.radius) for c in doc.modelspace().query("CIRCLE[layer=='CUT']")])
+
+
+def pdf_circles(path: Path) -> list[np.ndarray]:
+    """(x, y, r) in mm of the red curves on each PDF page, from the vector content."""
+    pages = []
+    with pdfplumber.open(str(path)) as pdf:
+        for page in pdf.pages:
+            rows = [
+                ((c["x0"] + c["x1"]) / 2 * MM_PER_PT, (c["y0"] + c["y1"]) / 2 * MM_PER_PT, (c["x1"] - c["x0"]) / 2 * MM_PER_PT)
+                for c in page.curves
+                if tuple(round(float(v), 3) for v in c["stroking_color"]) == (1.0, 0.0, 0.0)
+            ]
+            pages.append(np.array(rows))
+    return pages
+
+
+def min_gap(circles: np.ndarray) -> float:
+    """The smallest edge-to-edge distance between any two circles."""
+    centres, radii = circles[:, :2], circles[:, 2]
+    distance = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
+    gaps = distance - radii[:, None] - radii[None, :]
+    np.fill_diagonal(gaps, np.inf)
+    return float(gaps.min())
+
+
+def test_cli_packs_the_32_code_library_on_a4_and_reports_the_sheet_count(tmp_path, capsys):
+    target = tmp_path / "sheet.pdf"
+    assert main(["sheet", "paper-3x3", "--page", "a4", "-o", str(target)]) == 0
+    out = capsys.readouterr().out
+    reported = int(re.search(r"on (\d+) A4 sheets?", out).group(1))
+    pages = pdf_circles(target)
+    assert reported == len(pages) == pack_sheets(LIBRARY.layouts, SheetOptions(page_format("a4"))).sheet_count
+    circles = np.vstack(pages)
+    assert len(circles) == sum(layout.dot_count for layout in LIBRARY) == 208
+    expected = sorted([10.0] * 32 + [6.0] * 176)
+    assert sorted(np.round(circles[:, 2], 4)) == pytest.approx(expected, abs=1e-4)
+    for page in pages:
+        assert min_gap(page) >= 2.0 - 1e-4
+        assert (page[:, 0] - page[:, 2]).min() >= 10.0 - 1e-4 and (page[:, 0] + page[:, 2]).max() <= 200.0 + 1e-4
+        assert (page[:, 1] - page[:, 2]).min() >= 10.0 - 1e-4 and (page[:, 1] + page[:, 2]).max() <= 287.0 + 1e-4
+
+
+def test_dxf_sheet_gaps_hold_exactly_with_kerf_and_a_custom_gap(tmp_path, capsys):
+    target = tmp_path / "sheet.dxf"
+    assert main(["sheet", "paper-3x3", "--page", "12x12in", "--gap", "3mm", "--kerf", "0.2mm", "-o", str(target)]) == 0
+    files = sorted(tmp_path.glob("sheet*.dxf"))
+    assert len(files) == int(re.search(r"on (\d+) ", capsys.readouterr().out).group(1))
+    circles = [dxf_circles(path) for path in files]
+    assert sum(len(c) for c in circles) == 208
+    assert set(np.round(np.concatenate([c[:, 2] for c in circles]), 9)) == {6.1, 10.1}
+    assert min(min_gap(c) for c in circles) >= 3.0 - 1e-9
+
+
+def test_labels_stay_outside_every_cut_circle_and_name_each_group():
+    plan = pack_sheets(LIBRARY.layouts, SheetOptions(page_format("letter")))
+    document = sheet_document(plan, "paper-3x3")
+    for page, blocks in zip(document.pages, plan.sheets):
+        circles = page.circles(Op.CUT)
+        labels = [e for e in page.elements if isinstance(e, Text) and e.text.startswith("ID ")]
+        assert len(labels) == len(blocks)
+        for label in labels:
+            box = text_box(label)
+            for c in circles:
+                nearest_x, nearest_y = np.clip(c.x, box.x0, box.x1), np.clip(c.y, box.y0, box.y1)
+                assert np.hypot(c.x - nearest_x, c.y - nearest_y) > c.r
+    for blocks in plan.sheets:
+        for placed in blocks:
+            anchors = [r for *_, r, is_anchor in placed.block.circles if is_anchor]
+            assert len(placed.block.circles) == placed.block.layout.dot_count
+            assert anchors == [placed.block.layout.anchor_diameter / 2]
+
+
+def test_blocks_never_overlap_each_other():
+    plan = pack_sheets(LIBRARY.layouts, SheetOptions(page_format("a4"), copies=2))
+    assert plan.marker_count == 64
+    for blocks in plan.sheets:
+        for a, b in itertools.combinations(blocks, 2):
+            apart_x = a.x + a.block.width + 2.0 <= b.x + 1e-9 or b.x + b.block.width + 2.0 <= a.x + 1e-9
+            apart_y = a.y + a.block.height + 2.0 <= b.y + 1e-9 or b.y + b.block.height + 2.0 <= a.y + 1e-9
+            assert apart_x or apart_y
+
+
+def test_copies_and_ids_select_what_is_packed(tmp_path, capsys):
+    target = tmp_path / "s.svg"
+    assert main(["sheet", "paper-3x3", "--ids", "0-5", "--copies", "3", "-o", str(target), "--json"]) == 0
+    import json
+
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["markers"] == 18
+    assert summary["patches"] == 3 * sum(LIBRARY.get(i).dot_count for i in range(6))
+    assert [Path(f).name for f in summary["files"]] == ["s.svg"]
+    assert "<text" not in target.read_text() and 'width="210mm"' in target.read_text()
+
+
+def test_a_marker_larger_than_the_sheet_is_a_clear_error():
+    huge = MarkerLayout(grid=8, pitch=80.0, patch_diameter=40.0, anchor_diameter=50.0, code=2**60 - 1, id=0)
+    with pytest.raises(GlintError, match="do not fit"):
+        pack_sheets([huge], SheetOptions(page_format("a4")))
+
+
+def test_sheet_errors(tmp_path, capsys):
+    assert main(["sheet", "paper-3x3", "-o", str(tmp_path / "s.png")]) == 2
+    assert "unknown format '.png'" in capsys.readouterr().err
+    assert main(["sheet", "paper-3x3", "--copies", "0", "-o", str(tmp_path / "s.pdf")]) == 2
+    assert main(["sheet", "paper-3x3", "--kerf", "7mm", "-o", str(tmp_path / "s.pdf")]) == 2
+    assert "smallest patch radius" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+    with pytest.raises(UsageError, match="--gap"):
+        SheetOptions(page_format("a4"), gap=-1.0)
+
+
+def test_block_picks_the_most_compact_arrangement():
+    layout = LIBRARY.get(31)
+    block = make_block(layout, gap=2.0, kerf=0.0, label="ID 31")
+    rows = {round(y, 6) for x, y, r, anchor in block.circles if not anchor}
+    assert len(rows) == 2 and block.width < 100.0

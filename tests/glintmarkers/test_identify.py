@@ -1,0 +1,232 @@
+"""Identification and raw pose on glint patterns built from known layouts."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from glintmarkers.bundled import open_library
+from glintmarkers.layout import MarkerLayout
+from glintmarkers.library import LayoutLibrary
+from glintmarkers.optics import Camera
+from glintmarkers.pipeline.clusters import cluster_glints
+from glintmarkers.pipeline.glints import ReadableRegion, detect_glints
+from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, identify
+from glintmarkers.pipeline.pose import rotation_angle_deg, solve_raw_pose
+from glintmarkers.pipeline.results import Cluster, Ellipse, Glint
+
+PAPER = open_library("paper-3x3")
+BOARD = open_library("paper-board-4x4")
+
+
+def pattern(layout, *, centre=(200.0, 200.0), px_per_mm=0.1, angle=20.0, mirrored=True, keystone=0.0004, drop=(), extra=()):
+    """Glints of ``layout`` as the eye camera would see them.
+
+    Marker mm → pixels by a rotation, a scale and a slight perspective; ``mirrored`` flips the
+    handedness like the cornea does (marker +x → image left, +y → image up). Brightness ∝ patch
+    area, so the anchor is the brightest. ``drop`` removes patches (by index), ``extra`` adds
+    spurious glints (pixel positions).
+    """
+    pts, bright = [], []
+    c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+    for i, p in enumerate(layout.patches()):
+        if i in drop:
+            continue
+        u, v = (-p.x if mirrored else p.x), -p.y
+        w = 1.0 + keystone * p.y
+        u, v = u / w, v / w
+        pts.append((centre[0] + px_per_mm * (c * u - s * v), centre[1] + px_per_mm * (s * u + c * v)))
+        bright.append(10.0 * p.diameter**2)
+    pts += list(extra)
+    bright += [10.0 * 12.0**2] * len(extra)
+    glints = [Glint(x, y, b, 4.0, 200.0, 1.0) for (x, y), b in zip(pts, bright)]
+    return glints, Cluster(tuple(range(len(glints))), tuple(np.mean(pts, axis=0)), 30.0)
+
+
+@pytest.mark.parametrize("layout", list(PAPER), ids=lambda l: f"code{l.code}")
+def test_every_paper_code_is_identified_in_the_mirrored_view(layout):
+    glints, cluster = pattern(layout, angle=17.0 * layout.code)
+    found = identify(glints, cluster, LayoutIndex(PAPER))
+    assert found is not None and found.layout_id == layout.id
+    assert found.dropped == () and found.error_px < 0.5
+
+
+def test_handedness_the_printed_view_reads_as_printed_only_when_not_mirrored():
+    layout = next(l for l in PAPER if l.bits_string == "11000")  # not symmetric about the anchor diagonal
+    glints, cluster = pattern(layout, mirrored=False)
+    index = LayoutIndex(PAPER)
+    assert identify(glints, cluster, index, params=IdentifyParams(mirrored=False)).layout_id == layout.id
+    # read as a corneal reflection, the printed view is the pattern reflected about the anchor diagonal
+    reflected = identify(glints, cluster, index)
+    assert reflected is not None and reflected.layout_id != layout.id
+    assert PAPER.get(reflected.layout_id).bits_string == "00011"  # top-mid → right-mid, left-mid → bottom-mid
+
+
+def test_spurious_glints_are_dropped_by_subset_matching():
+    layout = next(l for l in PAPER if l.dot_count == 6)
+    spurious = [(197.8, 195.2), (183.3, 210.9)]  # one between cells inside the marker, one just outside it
+    glints, cluster = pattern(layout, extra=spurious)
+    found = identify(glints, cluster, LayoutIndex(PAPER))
+    assert found is not None and found.layout_id == layout.id
+    assert sorted(found.dropped) == [len(glints) - 2, len(glints) - 1]
+
+
+def test_three_spurious_glints_are_too_many():
+    layout = next(l for l in PAPER if l.dot_count == 6)
+    glints, cluster = pattern(layout, extra=[(197.8, 195.2), (183.3, 210.9), (198.0, 205.0)])
+    assert identify(glints, cluster, LayoutIndex(PAPER)) is None
+
+
+def test_missing_bit_in_the_paper_family_is_a_silent_other_code():
+    """d = 1: a missed glint is another valid code; the toolkit cannot do better with this family."""
+    layout = PAPER.lookup(0b11111)[0]
+    bit_patch = next(i for i, p in enumerate(layout.patches()) if p.bit == 2)
+    glints, cluster = pattern(layout, drop=(bit_patch,))
+    found = identify(glints, cluster, LayoutIndex(PAPER))
+    assert PAPER.get(found.layout_id).code == 0b11011
+
+
+def test_missing_bit_outside_the_pupil_is_an_erasure_and_never_a_guess():
+    layout = PAPER.lookup(0b11111)[0]
+    bit_patch = next(i for i, p in enumerate(layout.patches()) if p.bit == 2)
+    glints, cluster = pattern(layout, drop=(bit_patch,))
+    missing = pattern(layout)[0][bit_patch].xy
+    # a pupil whose edge passes just inside the missing cell: that cell is unreadable
+    pupil = Ellipse(missing[0] - 40.0, missing[1], 78.0, 200.0, 0.0)
+    assert identify(glints, cluster, LayoutIndex(PAPER), readable=ReadableRegion(pupil)) is None  # d = 1 cannot absorb it
+
+
+def test_a_cell_hidden_by_a_lid_inside_the_pupil_is_an_erasure():
+    layout = PAPER.lookup(0b11111)[0]
+    hidden = next(i for i, p in enumerate(layout.patches()) if p.bit == 4)
+    glints, cluster = pattern(layout, drop=(hidden,))
+    where = pattern(layout)[0][hidden].xy
+    frame = np.full((400, 400), 22, np.uint8)  # all pupil ...
+    cv2.circle(frame, (round(where[0]), round(where[1])), 6, 140, -1)  # ... but a lid edge over that cell
+    pupil = Ellipse(200.0, 200.0, 300.0, 300.0, 0.0)
+    # read on the ellipse alone, the hidden bit is a 0: another valid code of this d = 1 family
+    assert PAPER.get(identify(glints, cluster, LayoutIndex(PAPER), readable=ReadableRegion(pupil)).layout_id).code == 0b01111
+    # with the frame, the cell is unreadable; d = 1 cannot absorb an erasure, so no ID
+    assert identify(glints, cluster, LayoutIndex(PAPER), readable=ReadableRegion(pupil, frame, 56.0)) is None
+
+
+def _distance3_library():
+    """A 3×3 family with minimum distance 3 (codes 00000, 11100, 00111, 11011)."""
+    codes = [0b00000, 0b00111, 0b11100, 0b11011]
+    layouts = [MarkerLayout(3, 75.0, 12.0, 20.0, code=c, id=i, name=f"d3-{i}") for i, c in enumerate(codes)]
+    return LayoutLibrary(tuple(layouts), name="d3")
+
+
+def test_missing_bit_is_corrected_by_a_distance_3_family():
+    library = _distance3_library()
+    layout = library.get(3)  # 11011
+    bit_patch = next(i for i, p in enumerate(layout.patches()) if p.bit == 0)
+    glints, cluster = pattern(layout, drop=(bit_patch,))
+    found = identify(glints, cluster, LayoutIndex(library))
+    assert found is not None and found.layout_id == 3
+
+
+def test_erasure_is_absorbed_by_a_distance_3_family():
+    library = _distance3_library()
+    layout = library.get(2)  # 00111: bits 0, 1 empty
+    full = pattern(layout)[0]
+    glints, cluster = pattern(layout)
+    empty_cell_px = np.array(full[0].xy) + (np.array(full[1].xy) - np.array(full[0].xy)) / 2  # cell of bit 0
+    pupil = Ellipse(empty_cell_px[0] + 60.0, empty_cell_px[1], 121.0, 300.0, 0.0)
+    found = identify(glints, cluster, LayoutIndex(library), readable=ReadableRegion(pupil))
+    assert found is not None and found.layout_id == 2 and found.erasures == (0,)
+
+
+def test_a_missed_corner_does_not_read_as_the_corners_only_code():
+    """Three corners and an edge glint fit a homography exactly; the parallelogram check stops them."""
+    layout = PAPER.lookup(0b00001)[0]  # corners + the top-middle bit
+    corner = next(i for i, p in enumerate(layout.patches()) if (p.row, p.col) == (0, 0))
+    glints, cluster = pattern(layout, drop=(corner,))
+    assert PAPER.lookup(0)  # the corners-only code is in the library
+    assert identify(glints, cluster, LayoutIndex(PAPER)) is None
+
+
+def test_same_code_at_two_pitches_is_ambiguous():
+    """The glints fix the pattern, not its physical size: one code at two pitches cannot be told apart."""
+    small = MarkerLayout(3, 50.0, 12.0, 20.0, code=5, id=0)
+    large = MarkerLayout(3, 75.0, 12.0, 20.0, code=5, id=1)
+    glints, cluster = pattern(large)
+    assert identify(glints, cluster, LayoutIndex(LayoutLibrary((small, large)))) is None
+    assert identify(glints, cluster, LayoutIndex(LayoutLibrary((large,)))).layout_id == 1
+
+
+def test_unclear_anchor_gives_no_id():
+    layout = PAPER.lookup(0b01010)[0]
+    glints, cluster = pattern(layout)
+    same = [Glint(g.x, g.y, 10.0 * 12.0**2, g.area, g.peak, g.scale) for g in glints]
+    assert identify(same, cluster, LayoutIndex(PAPER)) is None
+
+
+def test_board_in_a_mixed_library_and_not_mistaken_for_a_3x3():
+    board = BOARD.layouts[0]
+    mixed = PAPER.with_layout(board.with_id(None))
+    glints, cluster = pattern(board, px_per_mm=0.15, angle=-35.0)
+    found = identify(glints, cluster, LayoutIndex(mixed))
+    assert found is not None and mixed.get(found.layout_id).grid == 4
+    assert len(found.glint_indices) == 16
+
+
+def test_glints_from_an_image_are_clustered_and_identified():
+    """Gaussian spots on a dark disc → glints → clusters → two IDs, a spurious glint ignored."""
+    a, b = PAPER.lookup(0b10110)[0], PAPER.lookup(0b01101)[0]
+    ga, _ = pattern(a, centre=(150.0, 190.0), px_per_mm=0.12, angle=10.0)
+    gb, _ = pattern(b, centre=(260.0, 210.0), px_per_mm=0.12, angle=-5.0)
+    spots = [g.xy for g in ga + gb] + [(205.0, 120.0)]
+    amplitudes = [g.brightness / 10.0 for g in ga + gb] + [150.0]
+    yy, xx = np.mgrid[0:400, 0:400].astype(float)
+    pupil = Ellipse(200.0, 200.0, 300.0, 280.0, 0.0)
+    frame = np.where(pupil.normalised_radius(np.column_stack([xx.ravel(), yy.ravel()])).reshape(400, 400) < 1, 22.0, 90.0)
+    for (x, y), amp in zip(spots, amplitudes):
+        frame = frame + amp * 0.2 * np.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * 1.2**2))
+    frame = np.clip(frame + np.random.default_rng(0).normal(0, 1.0, frame.shape), 0, 255).astype(np.uint8)
+    glints = detect_glints(frame, pupil)
+    clusters = cluster_glints(glints)
+    index = LayoutIndex(PAPER)
+    ids = sorted(identify(glints, c, index, readable=ReadableRegion(pupil, frame, 56.0)).layout_id for c in clusters)
+    assert ids == sorted([a.id, b.id])
+
+
+def test_ippe_recovers_a_direct_pose_and_keeps_the_solution_consistent_over_time():
+    camera = Camera.paper_default(640, 480, 400.0)  # a small image of a far board: IPPE's two poses compete
+    layout = BOARD.layouts[0]
+    obj = np.array([[p.x / 1000.0, p.y / 1000.0, 0.0] for p in layout.patches()])
+    R_true = cv2.Rodrigues(np.array([0.1, 0.05, 0.1]))[0]
+    t_true = np.array([0.05, -0.03, 3.0])
+    pixels = camera.project(obj @ R_true.T + t_true)
+    pose = solve_raw_pose(obj, pixels, camera)
+    assert rotation_angle_deg(np.array(pose.rotation), R_true) < 0.01
+    assert pose.norm_t == pytest.approx(np.linalg.norm(t_true), rel=1e-6)
+    # with noise the two solutions have similar errors; the previous frame's choice decides
+    noisy = pixels + np.random.default_rng(0).normal(0, 0.3, pixels.shape)
+    first = solve_raw_pose(obj, noisy, camera)
+    assert first.alternative_error_px < 2.0 * first.error_px  # a genuinely ambiguous frame
+    flipped = solve_raw_pose(obj, noisy, camera, previous=first)
+    assert flipped.solution == first.solution
+    other_rotation = cv2.solvePnPGeneric(obj, noisy, camera.matrix, None, flags=cv2.SOLVEPNP_IPPE)[1][1 - first.solution]
+    previous_other = first.__class__(
+        tuple(map(tuple, cv2.Rodrigues(other_rotation)[0])), first.translation_m, first.alternative_error_px, first.error_px, 1 - first.solution
+    )
+    assert solve_raw_pose(obj, noisy, camera, previous=previous_other).solution == 1 - first.solution
+
+
+def test_pose_on_the_mirrored_reflection_has_tiny_residuals():
+    layout = PAPER.lookup(0b10110)[0]
+    glints, cluster = pattern(layout, px_per_mm=0.12, keystone=0.0)
+    found = identify(glints, cluster, LayoutIndex(PAPER))
+    obj = np.array([[layout.patches()[i].x / 1000.0, layout.patches()[i].y / 1000.0, 0.0] for i in found.patch_indices])
+    pixels = np.array([glints[i].xy for i in found.glint_indices])
+    pose = solve_raw_pose(obj, pixels, Camera.paper_default(400, 400, 350.0))
+    rotation = np.array(pose.rotation)
+    # a proper rotation that fits the mirrored pattern exactly: the marker turned over, its front
+    # facing away from the camera (+z of the marker along +z of the camera)
+    assert pose.error_px < 1e-6
+    assert np.linalg.det(rotation) == pytest.approx(1.0)
+    assert rotation[2, 2] == pytest.approx(1.0, abs=1e-6)

@@ -1,0 +1,99 @@
+"""The pupil detector on a real NIR eye image and on drawn eyes with known ellipses."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from glintmarkers.pipeline.pupil import PupilDetector
+
+FIXTURE = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures" / "nir-eyes" / "pure-open-eye.png"
+#: Published PuRe output for the fixture (fixtures/nir-eyes/README.md): centre and full axes.
+PURE_CENTRE = (347.73, 259.92)
+PURE_AXES = (78.58, 92.72)
+
+
+def test_real_eye_matches_published_pure_result():
+    if not FIXTURE.exists():
+        pytest.skip(f"fixture {FIXTURE} not available")
+    frame = cv2.imread(str(FIXTURE))
+    pupil = PupilDetector().detect(frame)
+    assert not pupil.blink
+    error = math.dist(pupil.centre, PURE_CENTRE)
+    print(f"centre error {error:.2f} px, axes {pupil.ellipse.minor:.2f}×{pupil.ellipse.major:.2f}")
+    assert error <= 2.0
+    assert pupil.ellipse.minor == pytest.approx(PURE_AXES[0], rel=0.05)
+    assert pupil.ellipse.major == pytest.approx(PURE_AXES[1], rel=0.05)
+    assert pupil.confidence > 0.8
+
+
+def _eye(centre, axes, angle, *, glints=(), lid_y=None, seed=0, size=(480, 640)):
+    """A drawn NIR eye: skin, iris, pupil ellipse, saturated glints, noise; optionally a lid."""
+    rng = np.random.default_rng(seed)
+    frame = np.full(size, 135.0)
+    cv2.circle(frame, (int(centre[0]), int(centre[1])), int(max(axes) * 1.6), 90.0, -1, cv2.LINE_AA)
+    big = np.zeros((size[0] * 4, size[1] * 4), np.uint8)
+    cv2.ellipse(big, ((centre[0] * 4 + 1.5, centre[1] * 4 + 1.5), (axes[0] * 4, axes[1] * 4), angle), 255, -1)
+    coverage = cv2.resize(big.astype(np.float32) / 255.0, (size[1], size[0]), interpolation=cv2.INTER_AREA)
+    frame = frame * (1 - coverage) + 22.0 * coverage
+    for gx, gy in glints:
+        cv2.circle(frame, (gx, gy), 4, 255.0, -1)
+    if lid_y is not None:
+        frame[: int(lid_y)] = 140.0
+    frame += rng.normal(0.0, 2.0, size)
+    return np.clip(frame, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize(
+    "centre, axes, angle",
+    [((320.3, 241.7), (80.0, 70.0), 30.0), ((250.6, 200.2), (56.0, 48.0), 100.0), ((400.1, 280.9), (110.0, 96.0), 0.0)],
+)
+def test_drawn_pupil_centre_sub_pixel_despite_glints_on_the_border(centre, axes, angle):
+    glints = [(int(centre[0] + axes[0] / 2), int(centre[1])), (int(centre[0]), int(centre[1] + 5))]
+    pupil = PupilDetector().detect(_eye(centre, axes, angle, glints=glints))
+    assert not pupil.blink
+    assert math.dist(pupil.centre, centre) < 0.5
+    assert sorted((pupil.ellipse.width, pupil.ellipse.height)) == pytest.approx(sorted(axes), rel=0.03)
+
+
+def test_upper_lid_over_the_pupil_is_not_fitted():
+    centre, axes = (320.0, 240.0), (90.0, 90.0)
+    pupil = PupilDetector().detect(_eye(centre, axes, 0.0, lid_y=centre[1] - 30))
+    assert not pupil.blink
+    assert math.dist(pupil.centre, centre) < 1.5
+    assert pupil.ellipse.major == pytest.approx(90.0, rel=0.05)
+
+
+def test_closed_eye_is_a_blink_and_the_next_open_frame_recovers():
+    rng = np.random.default_rng(3)
+    closed = np.clip(rng.normal(135.0, 2.0, (480, 640)), 0, 255).astype(np.uint8)
+    cv2.line(closed, (100, 250), (540, 260), 60, 3)  # the lash line of a closed lid
+    detector = PupilDetector()
+    assert detector.detect(_eye((320.0, 240.0), (80.0, 80.0), 0.0)).blink is False
+    assert detector.detect(closed).blink is True
+    reopened = detector.detect(_eye((330.0, 236.0), (80.0, 80.0), 0.0, seed=4))
+    assert not reopened.blink and math.dist(reopened.centre, (330.0, 236.0)) < 0.5
+
+
+def test_previous_region_seeds_the_next_frame():
+    detector = PupilDetector()
+    first = detector.detect(_eye((320.0, 240.0), (80.0, 80.0), 0.0))
+    second = detector.detect(_eye((326.0, 243.0), (80.0, 80.0), 0.0, seed=1))
+    assert math.dist(second.centre, (326.0, 243.0)) < 0.5
+    # the second search ran in a region centred on the first pupil, not on a fresh coarse search
+    x0, y0, x1, y1 = second.roi
+    assert ((x0 + x1) / 2, (y0 + y1) / 2) == pytest.approx(first.centre, abs=1.0)
+
+
+def test_outline_sampling_handles_more_points_than_remap_rows():
+    from glintmarkers.pipeline.pupil import _sample
+
+    image = np.arange(200 * 300, dtype=np.float32).reshape(200, 300)
+    pts = np.random.default_rng(0).uniform(0, 199, (40000, 2))
+    values = _sample(image, pts)
+    # bilinear sampling of a plane is exact: value = 300·y + x
+    assert values == pytest.approx(300 * pts[:, 1] + pts[:, 0], rel=1e-4)
