@@ -25,9 +25,9 @@ Optionally (``--video SECONDS``) writes a rendered 4K video and measures decode 
 
 Run::
 
-    /work/venv/bin/python benchmarks/bench_pipeline.py speed --frames 120 [--video 60]
-    /work/venv/bin/python benchmarks/bench_pipeline.py study2 --participants 10
-    /work/venv/bin/python benchmarks/bench_pipeline.py study1 --participants 10 --seconds 8
+    python benchmarks/bench_pipeline.py speed --frames 120 [--video 60]
+    python benchmarks/bench_pipeline.py study2 --participants 10
+    python benchmarks/bench_pipeline.py study1 --participants 10 --seconds 8
 """
 
 from __future__ import annotations
