@@ -9,6 +9,7 @@ import numpy as np
 
 from glintmarkers.errors import UsageError
 from glintmarkers.optics import Rig
+from glintmarkers.sim.render import RenderSettings
 
 
 @dataclass(frozen=True)
@@ -24,8 +25,9 @@ class CheckSettings:
     yaw_limit_deg, pitch_limit_deg, sweep_step_deg : float
         The orientation sweep (the paper's robot arm: yaw ±45°, pitch ±30°).
     psf_sigma_px : float
-        Standard deviation of the camera's blur on a glint, pixels: 1.115 = √(1.0² + 0.8²/4 + 1/12),
-        the renderer's default lens PSF (1.0 px), defocus disc (radius 0.8 px) and pixel integration.
+        Standard deviation of the camera's blur on a glint, pixels; by default the renderer's
+        (``RenderSettings.blur_sigma_px``: lens PSF 1.0 px, defocus disc of radius 0.8 px and pixel
+        integration in quadrature, ≈ 1.115 px), so that checks and renders agree.
     sheeting : str
         Retroreflective material of every patch (``glintmarkers.sim.photometry.SHEETINGS``).
     noise_dn : float
@@ -63,7 +65,7 @@ class CheckSettings:
     yaw_limit_deg: float = 45.0
     pitch_limit_deg: float = 30.0
     sweep_step_deg: float = 15.0
-    psf_sigma_px: float = 1.115
+    psf_sigma_px: float = RenderSettings().blur_sigma_px
     sheeting: str = "diamond-grade"
     noise_dn: float = 5.0
     headroom_dn: float = 233.0

@@ -116,6 +116,11 @@ class RenderSettings:
         if min(self.psf_sigma_px, self.read_noise_dn, self.defocus_radius_px, self.exposure_s) < 0 or self.electrons_per_dn <= 0:
             raise GlintError("render settings: noise, blur and exposure parameters must be non-negative")
 
+    @property
+    def blur_sigma_px(self) -> float:
+        """Total blur of a point glint, px: PSF, defocus disc (radius²/4) and pixel box (1/12) in quadrature."""
+        return math.sqrt(self.psf_sigma_px**2 + self.defocus_radius_px**2 / 4.0 + 1.0 / 12.0)
+
 
 # --------------------------------------------------------------------------------------------
 # Ellipses
@@ -637,7 +642,7 @@ def render_frame(
     if settings.noise:
         sigma_low = np.sqrt(np.float32(settings.read_noise_dn**2) + np.maximum(low, 0.0) * np.float32(1.0 / settings.electrons_per_dn))
         canvas.sigma = _upsample(sigma_low, cam.width, cam.height)
-    edge = math.sqrt(settings.psf_sigma_px**2 + settings.defocus_radius_px**2 / 4.0 + 1.0 / 12.0)
+    edge = settings.blur_sigma_px
     pupil_visible = _paint_pupil(canvas, geo.pupil, appearance.pupil_level, opening, scale, edge)
 
     psf = np.eye(2) * edge**2
