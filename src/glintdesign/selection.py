@@ -1,24 +1,68 @@
-"""Choosing which layouts of a library a command works on: ``--ids 0-5,9``.
+"""What a fabrication or check command works on: its input's layouts, and ``--ids 0-5,9``.
 
-Shared by every fabrication command (export, sheet, housing).
+Shared by export, sheet, housing and check. A single layout file is taken as read, with its
+own ID or none (a library would give it one; :meth:`LayoutLibrary.of_layout` gives it 0, which
+would then be printed and debossed as if it were a library ID).
 
 Examples
 --------
 >>> parse_ids("0-3,9,2")
 [0, 1, 2, 3, 9]
->>> from glintmarkers.bundled import open_layouts
->>> [layout.id for layout in select_layouts(open_layouts("paper-3x3"), "0-2,9", "paper-3x3")]
+>>> markers = layouts_of("paper-3x3")
+>>> markers.name, len(markers)
+('paper-3x3', 32)
+>>> [layout.id for layout in select_layouts(markers, "0-2,9", "paper-3x3")]
 [0, 1, 2, 9]
 """
 
 from __future__ import annotations
 
 import itertools
+import os
 import re
+from collections.abc import Iterator
+from dataclasses import dataclass
 
 from glintmarkers.errors import GlintError, UsageError
 from glintmarkers.layout import MarkerLayout
 from glintmarkers.library import LayoutLibrary
+
+
+@dataclass(frozen=True)
+class Markers:
+    """The layouts of a command's input, in file order, and the input's name.
+
+    Iterates and measures like a :class:`~glintmarkers.library.LayoutLibrary` (``name``,
+    ``layouts``, ``len``, iteration), but its one layout may have no ID.
+    """
+
+    name: str
+    layouts: tuple[MarkerLayout, ...]
+
+    def __len__(self) -> int:
+        return len(self.layouts)
+
+    def __iter__(self) -> Iterator[MarkerLayout]:
+        return iter(self.layouts)
+
+
+def layouts_of(source: str | os.PathLike[str]) -> Markers:
+    """Read a layout file (its layout as read), a library file or a bundled library (its layouts).
+
+    Raises
+    ------
+    GlintError
+        When ``source`` is neither a file nor a bundled name (:class:`~glintmarkers.errors.FormatError`
+        naming the file and field when the file is malformed).
+    """
+    from glintmarkers.bundled import is_bundled, open_layouts
+    from glintmarkers.formats import LAYOUT_FORMAT, read_document, read_layout
+
+    if not is_bundled(source) and os.path.isfile(source) and read_document(source)["format"] == LAYOUT_FORMAT:
+        layout = read_layout(source)
+        return Markers(layout.name, (layout,))
+    library = open_layouts(source)
+    return Markers(library.name, library.layouts)
 
 
 def parse_ids(text: str) -> list[int]:
@@ -41,25 +85,27 @@ def parse_ids(text: str) -> list[int]:
     return list(dict.fromkeys(ids))
 
 
-def select_layouts(library: LayoutLibrary, ids: str | None, source: str) -> tuple[MarkerLayout, ...]:
-    """The layouts of ``library`` named by ``--ids`` (``0-5,9``), or all of them.
+def select_layouts(markers: Markers | LayoutLibrary, ids: str | None, source: str) -> tuple[MarkerLayout, ...]:
+    """The layouts of ``markers`` (or of a library) named by ``--ids`` (``0-5,9``), or all of them.
 
     Raises
     ------
     GlintError
-        When the library has no layouts, or lacks a requested ID.
+        When there are no layouts, or a requested ID is missing.
     UsageError
         For an unreadable ``--ids``.
     """
-    if not len(library):
+    if not len(markers):
         raise GlintError(f"{source}: the library has no layouts")
     if ids is None:
-        return tuple(library)
+        return tuple(markers)
+    by_id = {layout.id: layout for layout in markers if layout.id is not None}
     wanted = parse_ids(ids)
-    missing = [i for i in wanted if i not in library.ids]
+    missing = [i for i in wanted if i not in by_id]
     if missing:
-        raise GlintError(f"{source}: no layout with ID {', '.join(map(str, missing))} (IDs: {id_ranges(library.ids)})")
-    return tuple(library.get(i) for i in wanted)
+        known = f"IDs: {id_ranges(tuple(by_id))}" if by_id else "its layout has no ID"
+        raise GlintError(f"{source}: no layout with ID {', '.join(map(str, missing))} ({known})")
+    return tuple(by_id[i] for i in wanted)
 
 
 def id_ranges(ids: tuple[int, ...]) -> str:

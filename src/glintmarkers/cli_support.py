@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from glintmarkers.errors import CheckFailed, GlintError, UsageError
-from glintmarkers.units import parse_length
+from glintmarkers.units import parse_length, parse_size
 
 EXIT_OK = 0
 EXIT_ERROR = 1
@@ -23,16 +23,32 @@ EXIT_USAGE = 2
 EXIT_CHECK_FAILED = 3
 
 
-def length_arg(what: str) -> Callable[[str], float]:
-    """An argparse ``type`` that reads a length with a unit and returns millimetres."""
+def length_arg(what: str, *, allow_zero: bool = False) -> Callable[[str], float]:
+    """An argparse ``type`` that reads a length with a unit and returns millimetres.
+
+    ``allow_zero`` accepts a zero length (kerfs, gaps, margins, clearances).
+    """
 
     def parse(text: str) -> float:
         try:
-            return parse_length(text, what=what)
+            return parse_length(text, what=what, allow_zero=allow_zero)
         except UsageError as error:
             raise argparse.ArgumentTypeError(str(error).removeprefix(f"{what}: ")) from None
 
     parse.__name__ = "length"
+    return parse
+
+
+def size_arg(what: str, *, bare_unit: str | None = None) -> Callable[[str], tuple[float, float]]:
+    """An argparse ``type`` that reads ``WxH`` with units (see :func:`glintmarkers.units.parse_size`)."""
+
+    def parse(text: str) -> tuple[float, float]:
+        try:
+            return parse_size(text, what=what, bare_unit=bare_unit)
+        except UsageError as error:
+            raise argparse.ArgumentTypeError(str(error).removeprefix(f"{what}: ")) from None
+
+    parse.__name__ = "size"
     return parse
 
 
@@ -70,3 +86,7 @@ def run_cli(prog: str, parser: argparse.ArgumentParser, argv: Sequence[str] | No
         return 130
     except BrokenPipeError:
         return EXIT_OK
+    except OSError as error:  # disk full, permission denied, a folder where a file should be...
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"{prog}: error: {where}{error.strerror or error}", file=sys.stderr)
+        return EXIT_ERROR

@@ -70,7 +70,7 @@ def layout_from_dict(obj: Any, *, path: PathLike | None = None, where: str = "la
     grid = _integer(obj, "grid", path, where)
     code = _code(obj, grid, path, where)
     corner = obj.get("anchor_corner", Corner.TOP_RIGHT.value)
-    if corner not in {c.value for c in Corner}:
+    if not isinstance(corner, str) or corner not in {c.value for c in Corner}:
         raise FormatError(path, f"{where}.anchor_corner", f"must be one of {', '.join(c.value for c in Corner)}, got {corner!r}")
     name = obj.get("name", "")
     if not isinstance(name, str):
@@ -111,6 +111,8 @@ def read_document(path: PathLike) -> dict[str, Any]:
         raise FormatError(path, None, "is a folder, not a JSON file") from None
     except UnicodeDecodeError:
         raise FormatError(path, None, "is not UTF-8 text (is it a JSON file?)") from None
+    except OSError as error:
+        raise FormatError(path, None, f"cannot be read: {error.strerror or error}") from None
     return parse_document(text, path=path)
 
 

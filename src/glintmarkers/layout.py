@@ -67,8 +67,8 @@ class Corner(enum.Enum):
 class Patch:
     """One retroreflective patch in the marker frame (millimetres).
 
-    ``index`` is the patch's position in :meth:`MarkerLayout.patches` order (row-major over the
-    filled cells); ``bit`` is the ID bit it carries, or ``None`` for the four corners.
+    ``row`` and ``col`` name its grid cell (row 0 at the top, seen from the front); ``bit`` is
+    the ID bit it carries, or ``None`` for the four corners.
     """
 
     x: float
@@ -101,9 +101,29 @@ def bit_count(grid: int) -> int:
 
 
 def cell_centre(grid: int, pitch: float, row: int, col: int) -> tuple[float, float]:
-    """The centre of cell (row, col) in the marker frame: x = (col − (N−1)/2)·p, y = ((N−1)/2 − row)·p."""
+    """The centre of cell (row, col) in the marker frame: x = (col − (N−1)/2)·p, y = ((N−1)/2 − row)·p.
+
+    ``row`` and ``col`` may be numpy arrays (the result is then a pair of arrays).
+    """
     half = (grid - 1) / 2.0
     return ((col - half) * pitch, (half - row) * pitch)
+
+
+def cell_of(grid: int, pitch: float, x: float, y: float) -> tuple[float, float]:
+    """The inverse of :func:`cell_centre`: the fractional (row, col) of the marker-frame point (x, y).
+
+    Whole numbers at the cell centres, halves midway between them; ``x`` and ``y`` may be numpy
+    arrays.
+
+    Examples
+    --------
+    >>> cell_of(3, 75.0, *cell_centre(3, 75.0, 0, 2))
+    (0.0, 2.0)
+    >>> cell_of(4, 1.0, 0.0, 0.0)   # the centre of a 4×4 marker lies between four cells
+    (1.5, 1.5)
+    """
+    half = (grid - 1) / 2.0
+    return (half - y / pitch, x / pitch + half)
 
 
 def bits_to_code(bits: str) -> int:

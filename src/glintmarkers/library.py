@@ -214,7 +214,7 @@ def update_library(
         elif create:
             current = LayoutLibrary(name=name)
         else:
-            raise FormatError(path, None, "no such file (add --create to start a new library)")
+            raise FormatError(path, None, "no such file")
         try:
             updated = change(current)
         except LayoutError as error:

@@ -404,9 +404,6 @@ class Rig:
     def with_camera(self, camera: Camera) -> "Rig":
         return Rig(camera, self.eye, self.R_head_from_cam, self.camera_position_head_mm, self.led_position_head_mm)
 
-    def with_eye(self, eye: EyeModel) -> "Rig":
-        return Rig(self.camera, eye, self.R_head_from_cam, self.camera_position_head_mm, self.led_position_head_mm)
-
     # ---- arrays --------------------------------------------------------------------------
 
     @property

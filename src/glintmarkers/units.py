@@ -37,7 +37,7 @@ MM_PER_UNIT: dict[str, float] = {
 _LENGTH_RE = re.compile(r"^\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*([^\d\s.+-][^\s]*)?\s*$")
 
 
-def parse_length(text: str, *, what: str = "length") -> float:
+def parse_length(text: str, *, what: str = "length", allow_zero: bool = False) -> float:
     """Parse a length with a unit and return it in millimetres.
 
     Parameters
@@ -46,23 +46,27 @@ def parse_length(text: str, *, what: str = "length") -> float:
         A number followed by a unit: ``mm``, ``cm``, ``m``, ``in`` / ``inch`` / ``"`` or ``um``.
     what : str
         The name of the quantity, used in error messages (e.g. ``"--span"``).
+    allow_zero : bool
+        Accept a zero length (a kerf, a gap or a margin may be zero; a size may not).
 
     Returns
     -------
     float
-        The length in millimetres; always finite and positive.
+        The length in millimetres; always finite, and positive unless ``allow_zero``.
 
     Raises
     ------
     UsageError
-        For a bare number (with a hint), an unknown unit, or a zero, negative or non-finite
-        length.
+        For a bare number (with a hint; a bare ``0`` is fine when zero is allowed), an unknown
+        unit, or a negative, non-finite or (unless allowed) zero length.
     """
     match = _LENGTH_RE.match(text)
     if match is None:
         raise UsageError(f"{what}: cannot read {text!r} as a length; write it with a unit, e.g. 15cm or 150mm")
     number, unit = match.group(1), match.group(2)
     value = float(number)
+    if unit is None and allow_zero and value == 0:
+        return 0.0
     if unit is None:
         raise UsageError(
             f"{what}: a bare number {text.strip()!r} is ambiguous; give a unit "
@@ -73,9 +77,38 @@ def parse_length(text: str, *, what: str = "length") -> float:
         known = ", ".join(u for u in MM_PER_UNIT if u not in ("µm", "inches"))
         raise UsageError(f"{what}: unknown unit {unit!r} in {text!r} (known units: {known})")
     millimetres = value * factor
-    if not math.isfinite(millimetres) or millimetres <= 0:
-        raise UsageError(f"{what}: a length must be positive, got {text.strip()!r}")
-    return millimetres
+    if not math.isfinite(millimetres) or millimetres < 0 or (millimetres == 0 and not allow_zero):
+        rule = "zero or positive" if allow_zero else "positive"
+        raise UsageError(f"{what}: a length must be {rule}, got {text.strip()!r}")
+    return millimetres + 0.0  # -0.0 → 0.0
+
+
+_SIZE_RE = re.compile(r"^\s*([0-9.eE+-]+)\s*([^\d\s.x×]*)\s*[x×]\s*([0-9.eE+-]+)\s*([^\d\s.]*)\s*$", re.IGNORECASE)
+
+
+def parse_size(text: str, *, what: str = "size", bare_unit: str | None = None) -> tuple[float, float]:
+    """Parse ``WxH`` with units (``300x200mm``, ``12x12in``, ``22cmx20cm``) into millimetres.
+
+    A unit after the second number alone applies to both. ``bare_unit`` is the unit of a size
+    written with no unit at all, for quantities quoted that way by convention (printer beds:
+    ``220x220`` is millimetres); without it a bare size is refused, like a bare length.
+
+    Examples
+    --------
+    >>> parse_size("30x20cm")
+    (300.0, 200.0)
+    >>> parse_size("220x220", bare_unit="mm")
+    (220.0, 220.0)
+    """
+    match = _SIZE_RE.match(text)
+    if match is None:
+        raise UsageError(f"{what}: cannot read {text!r} as a size; write WxH with a unit, e.g. 300x200mm")
+    first, first_unit, second, second_unit = match.groups()
+    second_unit = second_unit or (first_unit if first_unit else bare_unit)
+    first_unit = first_unit or second_unit
+    if second_unit is None:
+        raise UsageError(f"{what}: a bare size {text.strip()!r} is ambiguous; give a unit (did you mean {text.strip()}mm?)")
+    return (parse_length(first + first_unit, what=what), parse_length(second + second_unit, what=what))
 
 
 def format_length(millimetres: float) -> str:

@@ -259,3 +259,11 @@ def test_glints_off_the_corneal_cap_count_as_undetectable():
     result = resolvability.evaluate([marker(4, 360.0)], 2.0, settings, GlintModel(settings))
     assert result.visible_fraction == 0.0 and result.detectable_fraction == 0.0
     assert result.status(settings) is Status.FAIL
+
+
+def test_an_empty_library_is_refused_not_passed():
+    from glintmarkers.errors import GlintError
+    from glintmarkers.library import LayoutLibrary
+
+    with pytest.raises(GlintError, match="empty: the library has no layouts"):
+        run_checks(LayoutLibrary(name="empty"), CheckSettings(ippe_trials=5))

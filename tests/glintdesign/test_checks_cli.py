@@ -54,3 +54,23 @@ def test_check_with_a_rig_file_and_report_output(tmp_path, capsys):
 def test_check_rejects_a_reversed_range(capsys):
     assert main(["check", "paper-3x3", "--range", "4m..2m"]) == 2
     assert "near end" in capsys.readouterr().err
+
+
+def test_check_names_a_layout_file_without_an_id_by_its_code(tmp_path, capsys):
+    small = tmp_path / "small.json"
+    assert main(["new", "--grid", "3", "--span", "10cm", "--bits", "11111", "-o", str(small)]) == 0
+    capsys.readouterr()
+    assert main(["check", str(small), "--range", "2m..3m"]) == 0
+    out = capsys.readouterr().out
+    assert "code 31 (90/180/270°)" in out  # the symmetric code, named by its code
+    assert "id 0" not in out and "id None" not in out
+
+
+def test_check_rejects_a_library_with_no_layouts(tmp_path, capsys):
+    from glintmarkers.library import LayoutLibrary, save_library
+
+    empty = tmp_path / "empty.json"
+    save_library(LayoutLibrary(name="empty"), empty)
+    assert main(["check", str(empty)]) == 1
+    captured = capsys.readouterr()
+    assert "empty.json: the library has no layouts" in captured.err and "Farthest" not in captured.out

@@ -142,3 +142,22 @@ def test_console_scripts_exit_codes(tmp_path):
     assert usage.returncode == 2 and "did you mean" in usage.stderr
     listing = subprocess.run([bindir / "glint-markers", *scripts["glint-markers"]], capture_output=True, text=True)
     assert listing.returncode == 0 and "paper-3x3" in listing.stdout and "paper-board-4x4" in listing.stdout
+
+
+def test_library_in_a_missing_folder_is_a_one_line_error(tmp_path, capsys):
+    run(capsys, "new", "--grid", "3", "--span", "15cm", "-o", str(tmp_path / "m"))
+    code, _, err = run(capsys, "library", "add", str(tmp_path / "m.json"), "--library", str(tmp_path / "nodir" / "home.json"))
+    assert code == 1 and "cannot lock the file for writing" in err and len(err.strip().splitlines()) == 1
+
+
+def test_os_errors_become_one_line_errors(tmp_path, capsys):
+    folder = tmp_path / "taken.json"
+    folder.mkdir()  # a folder where the output file should go
+    code, _, err = run(capsys, "new", "--grid", "3", "--span", "15cm", "-o", str(folder), "--force")
+    assert code == 1 and err.strip() == f"glint-design: error: {folder}: cannot write it (Is a directory)"
+
+
+def test_zero_min_gap_is_accepted(tmp_path, capsys):
+    target = tmp_path / "m.json"
+    assert run(capsys, "new", "--grid", "3", "--span", "15cm", "--min-gap", "0mm", "-o", str(target))[0] == 0
+    assert read_layout(target).min_gap == 0.0

@@ -269,3 +269,24 @@ def test_codes_command_reports_an_empty_family(tmp_path, capsys):
     argv = ["codes", "--grid", "2", "--min-distance", "1", "--rotation-aware", "--span", "10cm", "-o", str(tmp_path / "x")]
     assert main(argv) == 1
     assert "no code satisfies" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("extra", "exit_code", "message"),
+    [
+        ([], 2, "give --span"),
+        (["--span", "3cm"], 1, "overlap"),
+        (["--span", "15cm", "--pitch", "80mm"], 2, "disagree"),
+        (["--span", "15cm", "-o", "taken.json"], 1, "already exists; use --force"),
+    ],
+)
+def test_codes_command_refuses_bad_geometry_and_outputs_before_searching(tmp_path, capsys, monkeypatch, extra, exit_code, message):
+    def no_search(*args, **kwargs):
+        raise AssertionError("the search ran before the arguments were checked")
+
+    monkeypatch.setattr(codes, "search_family", no_search)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "taken.json").write_text("{}")
+    assert main(["codes", "--grid", "3", "--min-distance", "2", *extra]) == exit_code
+    assert message in capsys.readouterr().err
+    assert (tmp_path / "taken.json").read_text() == "{}"

@@ -244,6 +244,27 @@ def test_large_marker_is_tiled_with_every_cut_circle_on_exactly_one_tile(tmp_pat
         assert all("tile" in page.extract_text() for page in pdf.pages)
 
 
+@pytest.mark.parametrize("template", [placement_template, cutting_template])
+def test_tiled_template_draws_each_text_once_whole_inside_the_printable_area(template):
+    from collections import Counter
+
+    from glintdesign.export.frame import content_area, frame_elements
+    from glintdesign.export.pages import Text, element_bounds
+
+    frame = len(frame_elements(A4.page, "", "", ""))  # every page starts with its header and footer
+    board = open_layouts("paper-board-4x4").layouts[0]
+    tiled = template(board, A4)
+    whole = template(board, TemplateOptions(page_format("1000x1000mm")))
+    assert len(tiled.pages) > 1 and len(whole.pages) == 1
+    drawn = []
+    for page in tiled.pages:
+        area = content_area(A4.page.landscape() if page.width > page.height else A4.page)
+        texts = [e for e in page.elements[frame:] if isinstance(e, Text)]
+        assert all(area.contains(element_bounds(e)) for e in texts), [e.text for e in texts if not area.contains(element_bounds(e))]
+        drawn += [e.text for e in texts]
+    assert Counter(drawn) == Counter(e.text for e in whole.pages[0].elements[frame:] if isinstance(e, Text))
+
+
 # ---- SVG ----------------------------------------------------------------------------------------
 needs_rsvg = pytest.mark.skipif(shutil.which("rsvg-convert") is None, reason="rsvg-convert (librsvg2-bin) not installed")
 
@@ -311,6 +332,24 @@ def test_dxf_is_r2000_in_millimetres_with_exact_cut_circles(kerfed):
     offset = measured.mean(axis=0) - design.mean(axis=0)
     assert sorted(map(tuple, np.round(measured - offset, 9))) == sorted(map(tuple, np.round(design, 9)))
     assert {e.dxftype() for e in doc.modelspace().query("*[layer=='CUT']")} == {"CIRCLE"}
+
+
+def test_dxf_text_with_non_ascii_characters_reads_back_unchanged(tmp_path):
+    import ezdxf
+
+    from glintdesign.export.pages import Text
+
+    layout = MarkerLayout(grid=3, pitch=75.0, patch_diameter=12.0, anchor_diameter=20.0, code=10, name="lamp×2−b", id=3)
+    document = cutting_template(layout, A4)
+    expected = sorted(e.text for e in document.pages[0].elements if isinstance(e, Text))
+    assert any("×" in text and "−" in text for text in expected)
+    write_files(export_files([layout], tmp_path, ("dxf",), A4))
+    doc = ezdxf.readfile(str(tmp_path / "marker-03-lamp-2-b-cut.dxf"))
+    assert doc.header["$DWGCODEPAGE"] == "ANSI_1252"
+    # × is a cp1252 byte; − is not, so it is stored as the DXF escape \\U+2212, which CAD programs
+    # (and ezdxf.decode_dxf_unicode) read as the character.
+    texts = [ezdxf.decode_dxf_unicode(t.dxf.text) for t in doc.modelspace().query("TEXT")]
+    assert sorted(texts) == expected
 
 
 # ---- placement template round trip ------------------------------------------------------------
@@ -427,3 +466,17 @@ def test_cutting_template_rejects_a_kerf_as_large_as_a_patch_radius():
 
     with pytest.raises(UsageError, match="smallest patch radius"):
         cutting_template(LAYOUT, TemplateOptions(page_format("a4"), kerf=6.0))
+
+
+def test_cli_names_a_layout_file_without_an_id_by_its_code(tmp_path, capsys):
+    lamp = tmp_path / "lamp.json"
+    assert main(["new", "--grid", "3", "--span", "15cm", "--code", "10", "--name", "lamp", "-o", str(lamp)]) == 0
+    out = tmp_path / "out"
+    assert main(["export", str(lamp), "-o", str(out), "--kerf", "0mm", "--margin", "0mm"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["marker-code10-lamp-cut.pdf", "marker-code10-lamp-placement.pdf"]
+    with pdfplumber.open(str(out / "marker-code10-lamp-placement.pdf")) as pdf:
+        text = pdf.pages[0].extract_text()
+    assert "code 10 lamp" in text and "ID 0" not in text
+    capsys.readouterr()
+    assert main(["export", str(lamp), "--ids", "0", "-o", str(tmp_path / "none")]) == 1
+    assert "no layout with ID 0 (its layout has no ID)" in capsys.readouterr().err

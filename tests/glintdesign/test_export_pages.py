@@ -24,6 +24,8 @@ from glintdesign.export.tiles import tile_drawing
         ("12x12in", (304.8, 304.8)),
         ("300x200mm", (300.0, 200.0)),
         ("30x20cm", (300.0, 200.0)),
+        ("22cmx20cm", (220.0, 200.0)),
+        ("8.5x11in", (215.9, 279.4)),
     ],
 )
 def test_page_format_reads_names_and_sizes(text, size):
@@ -35,6 +37,11 @@ def test_page_format_reads_names_and_sizes(text, size):
 def test_page_format_rejects_unknown_pages(text):
     with pytest.raises(UsageError, match="unknown page"):
         page_format(text)
+
+
+def test_page_format_asks_for_the_unit_of_a_bare_size():
+    with pytest.raises(UsageError, match=r"did you mean 300x200mm\?"):
+        page_format("300x200")
 
 
 def test_content_area_leaves_margins_header_and_footer():

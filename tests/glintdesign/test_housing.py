@@ -14,12 +14,12 @@ from glintmarkers.layout import MarkerLayout, PatchRole
 from glintdesign.housing.geometry import (
     SCREW_EDGE_MM,
     SCREW_HEAD_MM,
-    label_text,
     plate_geometry,
     window_frame,
 )
 from glintdesign.housing.options import HousingOptions, MagnetSize, Mounting, Style
 from glintdesign.housing.plan import plan_housing
+from glintdesign.naming import marker_label
 from glintdesign.housing.tiling import PIN_LENGTH_MM, Bed, fits_bed, plan_pucks, plan_tiles
 
 BED = Bed(220.0, 220.0)
@@ -71,10 +71,13 @@ def test_label_sits_in_a_clear_band_between_rows(marker):
     assert plate_geometry(marker, HousingOptions(label=False)).label is None
 
 
-def test_label_text_falls_back_to_the_code():
+def test_label_is_the_templates_label_and_falls_back_to_the_code():
     layout = MarkerLayout(grid=3, pitch=75.0, patch_diameter=12.0, anchor_diameter=20.0, code=5)
-    assert label_text(layout) == "code 5"
-    assert label_text(layout.with_id(3)) == "ID 3"
+    assert marker_label(layout) == "code 5"
+    assert marker_label(layout.with_id(3)) == "ID 3"
+    named = MarkerLayout(grid=3, pitch=75.0, patch_diameter=12.0, anchor_diameter=20.0, code=10, name="lamp")
+    assert plate_geometry(named, HousingOptions()).label.text == "code 10 lamp"
+    assert plate_geometry(named.with_id(3), HousingOptions()).label.text == "ID 3 lamp"
 
 
 def test_tight_layout_has_no_label_band():
@@ -248,3 +251,12 @@ def test_design_cli_help_does_not_load_build123d():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_cell_boundaries_lie_halfway_between_pocket_columns_and_rows(board):
+    plate = plate_geometry(board, HousingOptions(as_printed_pitch=board.pitch * 1.002))
+    columns = sorted({round(p.x, 9) for p in plate.pockets})
+    rows = sorted({round(p.y, 9) for p in plate.pockets})
+    halfway = [(a + b) / 2 for a, b in zip(columns, columns[1:])]
+    assert plate.cell_boundaries() == pytest.approx(halfway, abs=1e-9)
+    assert plate.cell_boundaries() == pytest.approx([(a + b) / 2 for a, b in zip(rows, rows[1:])], abs=1e-9)

@@ -10,9 +10,9 @@ import subprocess
 
 import pytest
 
+from glintmarkers.cli_support import size_arg
 from glintmarkers.errors import UsageError
 from glintdesign.cli import main
-from glintdesign.commands.housing import size_arg
 from glintdesign.selection import parse_ids
 
 pytest.importorskip("build123d")
@@ -33,7 +33,7 @@ def test_parse_ids():
 
 
 def test_size_arg_reads_mm_pairs_and_units():
-    parse = size_arg("--bed")
+    parse = size_arg("--bed", bare_unit="mm")  # as the command reads --bed and --magnet
     assert parse("220x220") == (220.0, 220.0)
     assert parse("25cmx21cm") == (250.0, 210.0)
     assert parse("10x2mm") == (10.0, 2.0)
@@ -58,8 +58,8 @@ def board_outputs(tmp_path_factory):
 
 def test_writes_every_format_for_the_selected_id(marker_outputs):
     names = sorted(p.name for p in marker_outputs.iterdir())
-    assert names == ["paper-3x3-10-id10-plate.3mf", "paper-3x3-10-id10-plate.step", "paper-3x3-10-id10-plate.stl"]
-    mesh = trimesh.load(marker_outputs / "paper-3x3-10-id10-plate.stl")
+    assert names == ["marker-10-paper-3x3-10-plate.3mf", "marker-10-paper-3x3-10-plate.step", "marker-10-paper-3x3-10-plate.stl"]
+    mesh = trimesh.load(marker_outputs / "marker-10-paper-3x3-10-plate.stl")
     assert mesh.is_watertight
     assert mesh.extents == pytest.approx([182.4, 182.4, 4.0], abs=0.01)
 
@@ -97,13 +97,13 @@ def test_pucks_with_json_summary(tmp_path, capsys):
         assert mesh.is_watertight and len(mesh.split(only_watertight=True)) == part["pockets"]
     # The paper placement template from the templates' exporter comes with the pucks.
     (pdf,) = placement["files"]
-    assert pdf.endswith("paper-3x3-31-id31-placement.pdf") and open(pdf, "rb").read(5) == b"%PDF-"
+    assert pdf.endswith("marker-31-paper-3x3-31-placement.pdf") and open(pdf, "rb").read(5) == b"%PDF-"
 
 
 def test_preview_png(tmp_path):
     cv2 = pytest.importorskip("cv2")
     assert main(["housing", "paper-3x3", "--ids", "3", "--preview", "-o", str(tmp_path)]) == 0
-    image = cv2.imread(str(tmp_path / "paper-3x3-03-id3-plate.png"))
+    image = cv2.imread(str(tmp_path / "marker-03-paper-3x3-03-plate.png"))
     assert image.shape == (800, 1200, 3)
     # Mostly white background, with the plate's blue and the pocket floors' grey both present.
     assert 0.2 < (image.min(axis=2) < 200).mean() < 0.8
@@ -145,7 +145,7 @@ def slice_ok(path, tmp_path, bed=(220, 220)):
 @pytest.mark.slow
 def test_prusaslicer_slices_the_default_marker_housing(marker_outputs, tmp_path):
     for suffix in ("stl", "3mf"):
-        report = slice_ok(marker_outputs / f"paper-3x3-10-id10-plate.{suffix}", tmp_path)
+        report = slice_ok(marker_outputs / f"marker-10-paper-3x3-10-plate.{suffix}", tmp_path)
         assert "manifold = yes" in report
 
 
@@ -171,3 +171,51 @@ def test_prusaslicer_rejects_a_plate_too_big_for_its_bed(tmp_path):
     )
     assert result.returncode != 0
     assert "could not fit" in (result.stdout + result.stderr)
+
+
+@pytest.fixture()
+def lamp(tmp_path):
+    path = tmp_path / "lamp.json"
+    assert main(["new", "--grid", "3", "--span", "15cm", "--code", "10", "--name", "lamp", "-o", str(path)]) == 0
+    return path
+
+
+@pytest.mark.parametrize(("page", "message"), [("a5", "unknown page 'a5'"), ("120x120mm", "too small")])
+def test_a_bad_page_is_refused_before_any_part_is_built(lamp, tmp_path, capsys, monkeypatch, page, message):
+    import glintdesign.housing.build as build
+
+    def no_build(plan):
+        raise AssertionError("a part was built before the arguments were checked")
+
+    monkeypatch.setattr(build, "build_plan", no_build)
+    out = tmp_path / "out"
+    capsys.readouterr()
+    assert main(["housing", str(lamp), "--style", "pucks", "--page", page, "-o", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_an_existing_placement_template_stops_the_pucks_before_anything_is_written(lamp, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "marker-code10-lamp-placement.pdf").write_bytes(b"keep")
+    assert main(["housing", str(lamp), "--style", "pucks", "-o", str(out)]) == 1
+    assert "marker-code10-lamp-placement.pdf: already exists" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == ["marker-code10-lamp-placement.pdf"]
+
+
+def test_a_layout_file_without_an_id_is_named_and_labelled_by_its_code(lamp, tmp_path, capsys):
+    out = tmp_path / "out"
+    capsys.readouterr()
+    assert main(["housing", str(lamp), "--clearance", "0mm", "-o", str(out), "--json"]) == 0
+    (housing,) = json.loads(capsys.readouterr().out)["housings"]
+    assert housing["id"] is None
+    assert [p.name for p in out.iterdir()] == ["marker-code10-lamp-plate.stl"]
+    # Zero clearance: the plate is span + anchor + 2 × margin = 150 + 20 + 12 mm (182.4 with the default 0.4 mm).
+    assert trimesh.load(out / "marker-code10-lamp-plate.stl").extents == pytest.approx([182.0, 182.0, 4.0], abs=0.01)
+    from glintdesign.housing.geometry import plate_geometry
+    from glintdesign.housing.options import HousingOptions
+    from glintdesign.selection import layouts_of
+
+    (layout,) = layouts_of(str(lamp))
+    assert layout.id is None and plate_geometry(layout, HousingOptions()).label.text == "code 10 lamp"

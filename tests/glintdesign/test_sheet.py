@@ -147,3 +147,21 @@ def test_block_picks_the_most_compact_arrangement():
     block = make_block(layout, gap=2.0, kerf=0.0, label="ID 31")
     rows = {round(y, 6) for x, y, r, anchor in block.circles if not anchor}
     assert len(rows) == 2 and block.width < 100.0
+
+
+def test_cli_accepts_zero_kerf_gap_and_margin(tmp_path):
+    target = tmp_path / "sheet.dxf"
+    argv = ["sheet", "paper-3x3", "--ids", "0-3", "-o", str(target), "--kerf", "0mm", "--gap", "0mm", "--margin", "0mm"]
+    assert main(argv) == 0
+    circles = dxf_circles(target)
+    assert sorted(np.round(2 * circles[:, 2], 9)) == sorted(p.diameter for i in range(4) for p in LIBRARY.get(i).patches())
+    assert min_gap(circles) >= -1e-9  # zero gap: the cut circles may touch, never overlap
+
+
+def test_cli_labels_a_layout_file_without_an_id_by_its_code(tmp_path):
+    lamp = tmp_path / "lamp.json"
+    assert main(["new", "--grid", "3", "--span", "15cm", "--code", "10", "--name", "lamp", "-o", str(lamp)]) == 0
+    assert main(["sheet", str(lamp), "-o", str(tmp_path / "sheet.pdf")]) == 0
+    with pdfplumber.open(str(tmp_path / "sheet.pdf")) as pdf:
+        text = pdf.pages[0].extract_text()
+    assert "code 10 lamp" in text and "ID 0" not in text

@@ -64,6 +64,7 @@ def doc_with(**changes):
         (doc_with(bits="01012"), "field 'layout.bits': bits must be a string of 0s and 1s"),
         (doc_with(code=11), "field 'layout.bits': '01010' is code 10, but code is 11"),
         (doc_with(anchor_corner="up"), "field 'layout.anchor_corner': must be one of"),
+        (doc_with(anchor_corner=["top-right"]), "field 'layout.anchor_corner': must be one of"),
         (doc_with(pitch=75), "field 'layout.pitch': unknown field"),
         (doc_with(patch_diameter_mm=20), "field 'layout': orientation anchor"),
         ({"format": "glintmarkers.layout", "version": 1, "layout": [1]}, "field 'layout': must be an object, got an array"),
@@ -96,3 +97,14 @@ def test_library_document_is_not_a_layout(tmp_path):
 def test_parse_document_without_a_file():
     with pytest.raises(FormatError, match="<document>: field 'format'"):
         parse_document("{}")
+
+
+def test_unreadable_file(tmp_path, monkeypatch):
+    path = write(tmp_path, dumps(layout_document(lamp())))
+
+    def denied(self, *args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(type(path), "read_text", denied)
+    with pytest.raises(FormatError, match=r"m.json: cannot be read: Permission denied"):
+        read_layout(path)

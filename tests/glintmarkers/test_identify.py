@@ -230,3 +230,47 @@ def test_pose_on_the_mirrored_reflection_has_tiny_residuals():
     assert pose.error_px < 1e-6
     assert np.linalg.det(rotation) == pytest.approx(1.0)
     assert rotation[2, 2] == pytest.approx(1.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("grid", [2, 3, 4, 8])
+def test_cell_of_inverts_cell_centre_and_the_family_lattice_uses_it(grid):
+    from glintmarkers.layout import cell_centre, cell_of
+    from glintmarkers.pipeline.identify import _family, _on_lattice
+
+    rows, cols = np.meshgrid(np.arange(grid), np.arange(grid), indexing="ij")
+    x, y = cell_centre(grid, 75.0, rows.ravel(), cols.ravel())
+    back_rows, back_cols = cell_of(grid, 75.0, x, y)
+    np.testing.assert_allclose(back_rows, rows.ravel(), atol=1e-12)
+    np.testing.assert_allclose(back_cols, cols.ravel(), atol=1e-12)
+    layouts = [l for l in BOARD.layouts + PAPER.layouts if l.grid == grid]
+    if layouts:
+        family = _family(grid, layouts[0].anchor_corner, layouts[:1])
+        # the family's unit-pitch lattice holds each patch's cell centre at its (row, col)
+        for p in layouts[0].patches():
+            assert tuple(family.cells[p.row * grid + p.col] * layouts[0].pitch) == pytest.approx((p.x, p.y))
+    # through an identity homography, lattice points are on the lattice and half-cells are not
+    on = np.column_stack([x, y]) / 75.0
+    assert _on_lattice(on, np.eye(3), grid, 0.1).all()
+    assert not _on_lattice(on + 0.5, np.eye(3), grid, 0.1).any()
+
+
+def test_raw_pose_keeps_both_ippe_solutions():
+    camera = Camera.paper_default()
+    layout = PAPER.get(11)
+    obj = np.array([[p.x / 1000.0, p.y / 1000.0, 0.0] for p in layout.patches()])
+    R_true = cv2.Rodrigues(np.array([0.3, -0.2, 0.1]))[0]
+    pixels = camera.project(obj @ R_true.T + [0.05, -0.02, 2.0])
+    pixels = pixels + np.random.default_rng(2).normal(0.0, 0.05, pixels.shape)
+    pose = solve_raw_pose(obj, pixels, camera)
+    assert pose.alternative_rotation is not None and rotation_angle_deg(pose.rotation, pose.alternative_rotation) > 1.0
+    # the two kept poses are IPPE's two solutions, whichever was chosen
+    normalised = camera.undistort_points(pixels).reshape(-1, 1, 2)
+    count, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj.reshape(-1, 1, 3), normalised, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
+    assert count == 2
+    order = (pose.solution, 1 - pose.solution)
+    for R, t, k in ((pose.rotation, pose.translation_m, order[0]), (pose.alternative_rotation, pose.alternative_translation_m, order[1])):
+        np.testing.assert_allclose(R, cv2.Rodrigues(rvecs[k])[0], atol=1e-9)
+        np.testing.assert_allclose(t, np.ravel(tvecs[k]), atol=1e-9)
+    assert rotation_angle_deg(pose.rotation, R_true) < 1.0 or rotation_angle_deg(pose.alternative_rotation, R_true) < 1.0
+    alternative = pose.to_dict()["alternative"]
+    assert alternative["translation_m"] == pytest.approx(pose.alternative_translation_m, abs=1e-6)

@@ -107,10 +107,10 @@ def test_failed_save_leaves_no_temp_file(tmp_path, monkeypatch):
     import glintmarkers.fileio as fileio
 
     def broken_replace(src, dst):
-        raise OSError("disk full")
+        raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(fileio.os, "replace", broken_replace)
-    with pytest.raises(OSError):
+    with pytest.raises(GlintError, match=r"lib.json: cannot write it \(No space left on device\)"):
         save_library(LayoutLibrary((marker(2, id=0),)), path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lib.json"]

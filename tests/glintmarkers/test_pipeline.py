@@ -170,3 +170,111 @@ def test_unreadable_input_is_a_one_line_error(tmp_path, capsys):
     bad.write_bytes(b"\x00" * 100)
     assert main(["run", str(bad), "--library", "paper-3x3"]) == 1
     assert "cannot open" in capsys.readouterr().err
+
+
+def write_grey_alpha_png(path, pixels):
+    """A grey + alpha PNG (colour type 4, 16-bit), which OpenCV can read but not write."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    h, w, _ = pixels.shape
+    rows = b"".join(b"\x00" + pixels[y].astype(">u2").tobytes() for y in range(h))
+    header = struct.pack(">IIBBBBB", w, h, 16, 4, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b""))
+
+
+def test_sixteen_bit_and_alpha_frames_are_read_as_their_8_bit_grey(tmp_path):
+    from glintmarkers.pipeline.io import ImageFolder
+    from glintmarkers.pipeline.pupil import PupilDetector, to_grey
+    from glintmarkers.sim import RenderSettings, participant, render_frame, study2
+
+    scene, person = study2(participant=0, sweeps=1, fixation_s=1.0)
+    rig = person.rig().with_camera(person.rig().camera.scaled(960, 540))
+    settings = RenderSettings(noise=False, motion_blur=False, bit_depth=16)
+    image16, truth = render_frame(scene, rig, 0.5, np.random.default_rng(0), appearance=person.appearance, settings=settings)
+    assert image16.dtype == np.uint16 and image16.max() > 255
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "a-grey16.png"), image16)
+    write_grey_alpha_png(folder / "b-grey-alpha.png", np.dstack([image16, np.full_like(image16, 65535)]))
+    cv2.imwrite(str(folder / "c-bgra.png"), cv2.cvtColor(image16, cv2.COLOR_GRAY2BGRA))
+    expected = (image16 >> 8).astype(np.uint8)
+    frames = list(ImageFolder(folder))
+    assert [f.image.dtype for f in frames] == [np.uint8] * 3
+    for frame in frames:
+        assert np.abs(frame.image.astype(int) - expected).max() <= 1  # BGRA→grey may round by one
+        pupil = PupilDetector().detect(frame.image)
+        assert not pupil.blink and math.dist(pupil.centre, truth.pupil.centre_px) < 1.0
+    # to_grey on the arrays themselves: 16-bit is scaled, not clipped to white
+    np.testing.assert_array_equal(to_grey(image16), expected)
+    np.testing.assert_array_equal(to_grey(np.dstack([image16, image16])), expected)
+
+
+def test_run_refuses_an_overlay_it_cannot_write_before_processing(tmp_path, capsys):
+    frames, _ = clip(n=2, blink_at=())
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, frame in enumerate(frames):
+        cv2.imwrite(str(folder / f"f{i:03d}.png"), frame)
+    out = tmp_path / "out"
+    out.mkdir()
+    code = main(["run", str(folder), "--library", "paper-3x3", "--jsonl", str(out / "r.jsonl"), "--overlay", str(out / "o.xyz")])
+    assert code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "o.xyz" in err[0] and "suffix" in err[0]
+    assert list(out.iterdir()) == []
+
+
+def test_overlay_writer_failure_on_the_first_frame_leaves_nothing(tmp_path, monkeypatch):
+    from glintmarkers.errors import GlintError
+    from glintmarkers.pipeline import io
+
+    sink = io.OverlaySink(tmp_path / "o.avi", 15.0)
+
+    class Closed:
+        def __init__(self, *args):
+            pass
+
+        def isOpened(self):
+            return False
+
+    monkeypatch.setattr(io.cv2, "VideoWriter", Closed)
+    frames, _ = clip(n=1, blink_at=())
+    result = Detector(PAPER).process(frames[0], 0.0)
+    with pytest.raises(GlintError, match="cannot write"):
+        sink.write(result, frames[0])
+    sink.close()  # what run_stream's finally does: no FileNotFoundError, nothing left
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("fps", ["0", "-15"])
+def test_run_refuses_a_frame_rate_that_is_not_positive(tmp_path, capsys, fps):
+    frames, _ = clip(n=1, blink_at=())
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "f000.png"), frames[0])
+    out = tmp_path / "r.jsonl"
+    assert main(["run", str(folder), "--library", "paper-3x3", "--fps", fps, "--jsonl", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--fps must be a positive number" in err[0]
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["frames"]
+
+
+def test_a_discarded_duplicate_reading_does_not_become_the_previous_pose():
+    # Marker A twice in one frame: the near-perfect copy is kept, the jittered one is dropped.
+    # Only the kept one's pose may be remembered for the next frame's IPPE choice.
+    pupil = (320.0, 240.0)
+    rng = np.random.default_rng(5)
+    good = marker_spots(A, (pupil[0] - 30.0, pupil[1]), 0.13, 8.0)
+    bad = [((x + rng.normal(0, 0.35), y + rng.normal(0, 0.35)), a) for (x, y), a in marker_spots(A, (pupil[0] + 30.0, pupil[1]), 0.13, -20.0)]
+    frame = eye_frame(pupil, good + bad, seed=1)
+    detector = Detector(PAPER)
+    result = detector.process(frame, 0.0)
+    assert [m.id for m in result.markers] == [A.id]
+    kept = result.markers[0]
+    assert kept.centroid[0] < pupil[0]  # the clean, left copy won
+    frame_index, remembered = detector._poses[A.id]
+    assert frame_index == 0 and remembered == kept.pose

@@ -323,3 +323,63 @@ def test_rendered_eye_resembles_the_real_fixture_histogram():
     for img in (real, image):
         assert 18 <= np.percentile(img, 0.5) <= 30
         assert 0.75 < np.mean((img >= 80) & (img <= 170))
+
+
+SCENE = {"format": "glintmarkers.sim.scene", "seconds": 1, "markers": [
+    {"library": "paper-3x3", "id": 5, "position_m": [0.0, 0.0, 2.0]}]}
+
+
+@pytest.mark.parametrize("change, field, problem", [
+    ({"gaze": [0, 0, 1]}, "gaze", "must be"),
+    ({"gaze": {"direction": [0, "x", 1]}}, "gaze", "expected 3 numbers"),
+    ({"gaze": {"marker": 3}}, "gaze", "index"),
+    ({"blinks_s": ["a"]}, "blinks_s", "blink times"),
+    ({"blinks_s": 2}, "blinks_s", "blink times"),
+    ({"spurious": [{"strength": 1}]}, "spurious[0].kind", "missing"),
+    ({"spurious": [{"kind": "lens", "image_xy": "top"}]}, "spurious[0]", "expected 2 numbers"),
+    ({"markers": [{"layout": {"grid": 3}, "position_m": [0, 0, 2]}]}, "markers[0].layout.", "missing"),
+    ({"markers": [{"library": "paper-3x3", "position_m": [0, 0, 2]}]}, "markers[0].id", "missing"),
+    ({"markers": [7]}, "markers[0]", "must be an object"),
+    ({"name": 3}, "name", "string"),
+    ({"fps": True}, "fps", "positive number"),
+])
+def test_every_bad_scene_field_is_a_format_error_naming_the_file(tmp_path, change, field, problem):
+    from glintmarkers.sim import read_scene
+
+    path = tmp_path / "bad-scene.json"
+    path.write_text(__import__("json").dumps({**SCENE, **change}))
+    with pytest.raises(FormatError) as caught:
+        read_scene(path)
+    assert caught.value.path == str(path) and caught.value.field.startswith(field) and problem in caught.value.problem
+
+
+def test_a_scene_marker_file_is_read_beside_the_scene(tmp_path, monkeypatch):
+    import json
+
+    from glintmarkers.formats import dumps, layout_document
+    from glintmarkers.sim import read_scene
+
+    folder = tmp_path / "scenes"
+    folder.mkdir()
+    layout = open_library("paper-3x3").get(9)
+    (folder / "lamp.json").write_text(dumps(layout_document(layout)))
+    (folder / "scene.json").write_text(json.dumps({**SCENE, "markers": [{"file": "lamp.json", "position_m": [0, 0, 2]}]}))
+    monkeypatch.chdir(tmp_path)  # not the scene's folder
+    scene, _ = read_scene(folder / "scene.json")
+    assert scene.markers[0].layout.code == layout.code
+
+
+def test_negative_head_turns_are_left_turns_and_positive_ones_are_unchanged():
+    left, _ = study1(head_turn_deg=-15.0, seconds=2.0)
+    right, _ = study1(head_turn_deg=15.0, seconds=2.0)
+    assert left.markers[0].positions_m[0][0] == pytest.approx(-right.markers[0].positions_m[0][0])
+    # the right turn's random draws are those of the seed entry it always had (bit-identical scenes)
+    rng = np.random.default_rng([20264, 0, 0, 3000, 150])
+    from glintmarkers.sim.scenarios import _sweep
+
+    times, _ = _sweep(rng, 2.0)
+    np.testing.assert_array_equal(right.markers[0].times_s, times)
+    with pytest.raises(GlintError, match="seed must be ≥ 0"):
+        study1(seed=-1)
+    with pytest.raises(GlintError, match="session must be ≥ 0"):
+        participant(1).rig(-1)

@@ -95,3 +95,125 @@ def test_existing_outputs_are_not_overwritten_without_force(tmp_path, capsys):
     assert main(args) == 1
     assert "already exists; use --force" in capsys.readouterr().err
     assert main([*args, "--force"]) == 0
+
+
+def _scene_file(tmp_path, **extra):
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"format": "glintmarkers.sim.scene", "seconds": 0.4, "markers": [
+        {"library": "paper-3x3", "id": 7, "position_m": [0.0, 0.0, 2.5]}], **extra}))
+    return scene
+
+
+@pytest.mark.parametrize("fps_args, expected_fps, expected_frames", [([], 5.0, 2), (["--fps", "10"], 10.0, 4)])
+def test_custom_scene_keeps_its_own_fps_unless_fps_is_given(tmp_path, fps_args, expected_fps, expected_frames):
+    scene = _scene_file(tmp_path, fps=5)
+    out = tmp_path / "c"
+    assert main(["simulate", "--scenario", "custom", "--scene", str(scene), "--resolution", "320x180", "--frames",
+                 *fps_args, "-o", str(out)]) == 0
+    header, truths = read_truth(out / "truth.jsonl")
+    assert header["fps"] == expected_fps and len(truths) == expected_frames
+
+
+def test_studies_default_to_15_fps(tmp_path):
+    out = tmp_path / "s"
+    assert main(["simulate", "--scenario", "study2", "--seconds", "0.2", "--resolution", "320x180", "--frames", "-o", str(out)]) == 0
+    header, truths = read_truth(out / "truth.jsonl")
+    assert header["fps"] == 15.0 and len(truths) == 3
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--scenario", "study1", "--seed", "-1"], "--seed must be ≥ 0"),
+    (["--scenario", "study1", "--session", "-2"], "--session must be ≥ 0"),
+    (["--scenario", "study2", "--head-turn", "10"], "--head-turn applies to study1 only"),
+    (["--scenario", "study1", "--gaze-offset", "10"], "--gaze-offset applies to study3 only"),
+    (["--scenario", "study1", "--session", "1", "--rig", "r.yaml"], "--session does not apply with --rig"),
+])
+def test_negative_and_inapplicable_options_are_usage_errors(tmp_path, capsys, argv, message):
+    assert main(["simulate", *argv, "--seconds", "0.2", "--resolution", "320x180", "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_demo_refuses_a_negative_seed(tmp_path, capsys):
+    assert main(["demo", "-o", str(tmp_path / "d"), "--seed", "-1"]) == 2
+    assert "--seed must be 0 or more" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
+def test_a_left_head_turn_renders(tmp_path):
+    out = tmp_path / "left"
+    assert main(["simulate", "--scenario", "study1", "--head-turn", "-20", "--seconds", "0.2", "--resolution", "320x180",
+                 "--frames", "--no-noise", "-o", str(out)]) == 0
+    _, truths = read_truth(out / "truth.jsonl")
+    assert truths[0].markers[0].distance_m == pytest.approx(3.0)
+
+
+def test_failed_render_leaves_no_files_and_a_rerun_works(tmp_path, monkeypatch):
+    from glintmarkers.sim import output
+
+    real = output.render_session
+
+    def failing(*args, **kwargs):
+        for k, item in enumerate(real(*args, **kwargs)):
+            if k == 2:
+                raise KeyboardInterrupt
+            yield item
+
+    monkeypatch.setattr(output, "render_session", failing)
+    out = tmp_path / "o"
+    args = ["simulate", "--scenario", "study1", "--seconds", "0.4", "--resolution", "320x180", "--frames", "-o", str(out)]
+    assert main(args) == 130  # Ctrl-C
+    assert not out.exists()  # no frames, no rig.yaml, no temp files, not even the folder it made
+    out.mkdir()
+    assert main(args) == 130
+    assert list(out.iterdir()) == []
+    monkeypatch.setattr(output, "render_session", real)
+    assert main(args) == 0  # no "already exists"
+    assert sorted(p.name for p in out.iterdir()) == [f"frame-00000{i}.png" for i in range(6)] + ["rig.yaml", "truth.jsonl"]
+
+
+def test_video_failure_leaves_no_video_or_temp(tmp_path, monkeypatch):
+    from glintmarkers.sim import output
+
+    real = output.render_session
+
+    def failing(*args, **kwargs):
+        for k, item in enumerate(real(*args, **kwargs)):
+            if k == 1:
+                raise RuntimeError("renderer broke")
+            yield item
+
+    monkeypatch.setattr(output, "render_session", failing)
+    out = tmp_path / "o"
+    out.mkdir()
+    with pytest.raises(RuntimeError):
+        main(["simulate", "--scenario", "study1", "--seconds", "0.4", "--resolution", "320x180", "-o", str(out)])
+    assert list(out.iterdir()) == []
+
+
+def test_preview_in_a_missing_folder_is_refused_before_rendering(tmp_path, capsys, monkeypatch):
+    from glintmarkers.sim import output
+
+    def never(*args, **kwargs):
+        raise AssertionError("rendered before checking the outputs")
+
+    monkeypatch.setattr(output, "render_session", never)
+    code = main(["simulate", "--scenario", "study1", "--seconds", "0.2", "--resolution", "320x180", "-o",
+                 str(tmp_path / "o"), "--preview", str(tmp_path / "missing" / "sheet.png")])
+    assert code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing" in err[0] and "does not exist" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_a_png_that_cannot_be_encoded_is_an_error_not_a_bad_file(tmp_path, monkeypatch):
+    from glintmarkers.errors import GlintError
+    from glintmarkers.sim import output
+
+    monkeypatch.setattr(output.cv2, "imencode", lambda *a: (False, None))
+    scene, person = __import__("glintmarkers.sim", fromlist=["study1"]).study1(seconds=0.2)
+    rig = person.rig().with_camera(person.rig().camera.scaled(320, 180))
+    with pytest.raises(GlintError, match="could not encode"):
+        output.write_session(scene, rig, person, tmp_path / "o", as_frames=True)
+    assert not (tmp_path / "o").exists()

@@ -5,7 +5,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from glintmarkers.errors import UsageError
-from glintmarkers.units import format_length, parse_length
+from glintmarkers.units import format_length, parse_length, parse_size
 
 
 @pytest.mark.parametrize(
@@ -42,3 +42,31 @@ def test_round_trip_through_text(value, unit):
 
 def test_format_length():
     assert format_length(150.0) == "150 mm"
+
+
+def test_zero_only_where_allowed():
+    assert parse_length("0mm", allow_zero=True) == 0.0
+    assert parse_length("0", allow_zero=True) == 0.0  # zero needs no unit
+    with pytest.raises(UsageError, match="zero or positive"):
+        parse_length("-1mm", allow_zero=True)
+    with pytest.raises(UsageError, match="bare number"):
+        parse_length("2", allow_zero=True)
+
+
+@pytest.mark.parametrize(
+    ("text", "bare", "mm"),
+    [("300x200mm", None, (300.0, 200.0)), ("22cmx20cm", None, (220.0, 200.0)), ("30x20cm", None, (300.0, 200.0)),
+     ("220x220", "mm", (220.0, 220.0)), ("10x2mm", "mm", (10.0, 2.0)), ("8 × 2 mm", None, (8.0, 2.0))],
+)
+def test_sizes(text, bare, mm):
+    assert parse_size(text, bare_unit=bare) == pytest.approx(mm)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [("220x220", "bare size '220x220' is ambiguous"), ("axb", "cannot read"), ("0x5mm", "must be positive"),
+     ("10x5furlong", "unknown unit")],
+)
+def test_bad_sizes(text, message):
+    with pytest.raises(UsageError, match=message):
+        parse_size(text, what="--page")

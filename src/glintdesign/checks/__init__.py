@@ -21,6 +21,7 @@ Examples
 
 from __future__ import annotations
 
+from glintmarkers.errors import GlintError
 from glintmarkers.library import LayoutLibrary
 
 from glintdesign.checks.anchor import check_anchor
@@ -32,12 +33,21 @@ from glintdesign.checks.pose import check_pose
 from glintdesign.checks.report import CheckReport, CheckResult, Status
 from glintdesign.checks.resolvability import check_resolvability
 from glintdesign.checks.settings import CheckSettings
+from glintdesign.selection import Markers
 
 __all__ = ["CheckReport", "CheckResult", "CheckSettings", "Status", "run_checks"]
 
 
-def run_checks(library: LayoutLibrary, settings: CheckSettings | None = None, *, subject: str = "") -> CheckReport:
-    """Run every check on ``library`` (a one-layout library for a single marker)."""
+def run_checks(library: LayoutLibrary | Markers, settings: CheckSettings | None = None, *, subject: str = "") -> CheckReport:
+    """Run every check on ``library``: a library, or the layouts of a command's input (:class:`Markers`).
+
+    Raises
+    ------
+    GlintError
+        When there is no layout to check (an empty library would pass every range check).
+    """
+    if not len(library):
+        raise GlintError(f"{subject or library.name or '(unnamed)'}: the library has no layouts")
     settings = settings or CheckSettings()
     model = GlintModel(settings)
     results = (

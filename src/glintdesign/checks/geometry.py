@@ -9,6 +9,7 @@ from glintmarkers.library import LayoutLibrary
 
 from glintdesign import codes
 from glintdesign.checks.report import CheckResult, Status
+from glintdesign.naming import marker_ref
 
 CHECK = "geometry"
 TITLE = "Geometry and symmetry"
@@ -53,17 +54,18 @@ def check_geometry(library: LayoutLibrary) -> CheckResult:
     recommended = default_min_gap(worst_layout.patch_diameter) if worst_layout is not None else 0.0
     if worst_layout is not None and worst_gap <= 0:
         status = Status.FAIL
-        details.append(f"id {worst_layout.id}: patches overlap by {-worst_gap:.3g} mm")
+        details.append(f"{marker_ref(worst_layout)}: patches overlap by {-worst_gap:.3g} mm")
     elif worst_layout is not None and worst_gap < recommended:
         status = Status.WARN
         details.append(
-            f"id {worst_layout.id}: patches only {worst_gap:.3g} mm apart edge to edge, below the recommended "
+            f"{marker_ref(worst_layout)}: patches only {worst_gap:.3g} mm apart edge to edge, below the recommended "
             f"{recommended:.3g} mm (cutting and weeding small gaps tears the sheeting)"
         )
     if symmetric:
         status = Status.worst([status, Status.WARN])
         shown = ", ".join(
-            f"id {layout.id} (code {layout.code}, {'/'.join(str(90 * k) for k in turns)}°)" for layout, turns in symmetric[:_SHOWN]
+            f"{marker_ref(layout)} ({'' if layout.id is None else f'code {layout.code}, '}{'/'.join(str(90 * k) for k in turns)}°)"
+            for layout, turns in symmetric[:_SHOWN]
         )
         details.append(
             f"{len(symmetric)} of {len(library)} codes look the same after a turn when the anchor's size is ignored, "

@@ -119,8 +119,8 @@ def check_resolvability(library: LayoutLibrary, settings: CheckSettings, model: 
         )
         if result.margin < 1.0:
             details.append(
-                f"{name}: neighbouring glints (cells {result.worst_pair_cells[0]} and {result.worst_pair_cells[1]}, "
-                f"id {result.worst_layout_id}) merge at {settings.far_m:g} m: {result.min_separation_px:.2f} px < "
+                f"{name}: neighbouring glints (cells {result.worst_pair_cells[0]} and {result.worst_pair_cells[1]}"
+                f"{'' if result.worst_layout_id is None else f', id {result.worst_layout_id}'}) merge at {settings.far_m:g} m: {result.min_separation_px:.2f} px < "
                 f"{result.threshold_px:.2f} px; increase the pitch or shorten the range"
             )
         if result.detectable_fraction < settings.detectable_pass:

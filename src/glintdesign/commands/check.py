@@ -29,20 +29,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from glintmarkers.bundled import open_layouts
     from glintmarkers.errors import CheckFailed
     from glintmarkers.fileio import atomic_write_text
     from glintmarkers.optics import Rig
     from glintmarkers.units import parse_length_range
     from glintdesign.checks import CheckSettings, run_checks
+    from glintdesign.selection import layouts_of
 
     near_mm, far_mm = parse_length_range(args.range, what="--range")
-    library = open_layouts(args.target)
+    markers = layouts_of(args.target)
     rig = Rig.from_yaml(args.rig) if args.rig else Rig.paper_prototype()
     settings = CheckSettings(
         rig=rig, near_m=near_mm / 1000.0, far_m=far_mm / 1000.0, glint_noise_px=args.glint_noise, sheeting=args.sheeting
     )
-    report = run_checks(library, settings, subject=str(args.target))
+    report = run_checks(markers, settings, subject=str(args.target))
     text = report.to_json() if args.json else report.to_markdown()
     if args.output:
         atomic_write_text(args.output, text if text.endswith("\n") else text + "\n", overwrite=args.force)

@@ -39,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from glintmarkers.errors import GlintError
     from glintmarkers.library import load_library, save_library
     from glintdesign import codes
+    from glintdesign.design import design_layout
 
     spec = codes.FamilySpec(
         grid=args.grid,
@@ -46,6 +47,13 @@ def run(args: argparse.Namespace) -> int:
         rotation_aware=args.rotation_aware,
         constant_weight=args.constant_weight,
     )
+    # Everything that can be refused is refused before the search (which may take its whole budget):
+    # the geometry (a layout is validated with every cell filled, so code 0 stands for every code)
+    # and an existing output file.
+    design_layout(grid=args.grid, code=0, **geometry_arguments(args))
+    path = json_output_path(args.output, _default_stem(spec))
+    if path.exists() and not args.force:
+        raise GlintError(f"{path}: already exists; use --force to overwrite it")
     family = codes.search_family(
         spec,
         iterations=codes.DEFAULT_ITERATIONS if args.iterations is None else args.iterations,
@@ -54,11 +62,9 @@ def run(args: argparse.Namespace) -> int:
     )
     if not family.codes:
         raise GlintError(f"no code satisfies {spec.describe()}; lower --min-distance or drop a constraint")
-    stem = f"codes-{spec.grid}x{spec.grid}-d{spec.min_distance}" + ("-rot" if spec.rotation_aware else "") + (
-        f"-w{spec.constant_weight}" if spec.constant_weight is not None else ""
+    library = codes.family_library(
+        family, name_prefix=args.name, library_name=args.name or _default_stem(spec), **geometry_arguments(args)
     )
-    library = codes.family_library(family, name_prefix=args.name, library_name=args.name or stem, **geometry_arguments(args))
-    path = json_output_path(args.output, stem)
     violations = codes.verify_family([layout.code for layout in library], spec)
     if violations:
         raise GlintError(f"the family found breaks its specification: {'; '.join(violations)}")
@@ -67,6 +73,13 @@ def run(args: argparse.Namespace) -> int:
     summary = _summary(family, written, str(path))
     print_json(summary) if args.json else print(_describe(summary))
     return 0
+
+
+def _default_stem(spec) -> str:
+    """``codes-4x4-d4``, ``codes-3x3-d2-rot-w3``: the default file stem and library name of a family."""
+    rotation = "-rot" if spec.rotation_aware else ""
+    weight = f"-w{spec.constant_weight}" if spec.constant_weight is not None else ""
+    return f"codes-{spec.grid}x{spec.grid}-d{spec.min_distance}{rotation}{weight}"
 
 
 def _summary(family, written: list[int], path: str) -> dict:

@@ -23,12 +23,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--format", default="pdf", help="comma-separated: pdf, svg, dxf (default pdf)")
     parser.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (created when missing)")
     parser.add_argument("--page", default="a4", help="a4, a3, letter, legal, 12x12in or WxH<unit> (default a4)")
-    parser.add_argument("--margin", type=length_arg("--margin"), default=10.0, help="blank margin on every side (default 10mm)")
+    parser.add_argument("--margin", type=length_arg("--margin", allow_zero=True), default=10.0, help="blank margin on every side (default 10mm)")
     parser.add_argument(
         "--svg-profile", choices=["standard", "cricut"], default="standard", help="SVG flavour (default standard)"
     )
     parser.add_argument(
-        "--kerf", type=length_arg("--kerf"), default=0.0, help="cut width to compensate, e.g. 0.1mm (default none)"
+        "--kerf", type=length_arg("--kerf", allow_zero=True), default=0.0, help="cut width to compensate, e.g. 0.1mm (default none)"
     )
     parser.add_argument(
         "--printer-scale", default="1.0,1.0", metavar="X,Y", help="PDF scale correction for a printer that measured off"
@@ -42,17 +42,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from glintmarkers.bundled import open_layouts
     from glintmarkers.errors import GlintError
     from glintdesign.export import RenderOptions, TemplateOptions, check_formats, export_files, page_format
     from glintdesign.export.output import write_files
-    from glintdesign.selection import select_layouts
+    from glintdesign.selection import layouts_of, select_layouts
     from glintdesign.export.writers import parse_printer_scale
 
     formats = check_formats(args.format.split(","))
     template = TemplateOptions(page_format(args.page, margin=args.margin), kerf=args.kerf)
     render = RenderOptions(svg_profile=args.svg_profile, printer_scale=parse_printer_scale(args.printer_scale))
-    layouts = select_layouts(open_layouts(args.input), args.ids, args.input)
+    layouts = select_layouts(layouts_of(args.input), args.ids, args.input)
     folder = Path(args.output)
     if folder.exists() and not folder.is_dir():
         raise GlintError(f"{folder}: exists and is not a folder")

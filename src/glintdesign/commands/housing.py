@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import re
 
-from glintmarkers.cli_support import length_arg, print_json
+from glintmarkers.cli_support import length_arg, print_json, size_arg
 from glintmarkers.errors import UsageError
-
-_PAIR = re.compile(r"^\s*([0-9.]+)\s*([a-z]*)\s*[x×]\s*([0-9.]+)\s*([a-z]*)\s*$", re.IGNORECASE)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,14 +24,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--ids", help="which library IDs, e.g. 0-5,9 (default: every layout)")
     parser.add_argument("--format", default="stl", help="comma-separated: stl, 3mf, step (default stl)")
     parser.add_argument("-o", "--output", default=".", metavar="DIR", help="output folder, created if missing (default .)")
-    parser.add_argument("--bed", type=size_arg("--bed"), default=(220.0, 220.0), metavar="WxD", help="printer bed (default 220x220)")
+    parser.add_argument("--bed", type=size_arg("--bed", bare_unit="mm"), default=(220.0, 220.0), metavar="WxD", help="printer bed (default 220x220)")
     parser.add_argument("--style", choices=["plate", "pucks"], default="plate", help="one plate (tiled when larger than the bed) or one puck per patch")
     parser.add_argument("--mount", choices=["adhesive", "screws", "magnets"], default="adhesive", help="flat back (default), countersunk M3 at the corners, or disc magnets")
-    parser.add_argument("--magnet", type=size_arg("--magnet"), default=(8.0, 2.0), metavar="DxT", help="disc magnet diameter × thickness (default 8x2)")
+    parser.add_argument("--magnet", type=size_arg("--magnet", bare_unit="mm"), default=(8.0, 2.0), metavar="DxT", help="disc magnet diameter × thickness (default 8x2)")
     parser.add_argument("--window", type=length_arg("--window"), metavar="T", help="also a frame for a clear IR-pass acrylic window of this thickness, e.g. 2mm")
     parser.add_argument("--thickness", type=length_arg("--thickness"), default=4.0, help="plate thickness (default 4mm)")
     parser.add_argument("--pocket-depth", type=length_arg("--pocket-depth"), default=0.6, help="patch pocket depth (default 0.6mm)")
-    parser.add_argument("--clearance", type=length_arg("--clearance"), default=0.4, help="added to each patch diameter (default 0.4mm)")
+    parser.add_argument("--clearance", type=length_arg("--clearance", allow_zero=True), default=0.4, help="added to each patch diameter (default 0.4mm)")
     parser.add_argument("--margin", type=length_arg("--margin"), default=6.0, help="rim beyond the largest pocket (default 6mm)")
     parser.add_argument("--as-printed-pitch", type=length_arg("--as-printed-pitch"), metavar="P", help="the pitch measured on a test print; pockets are pre-scaled to correct it")
     parser.add_argument("--page", default="a4", help="paper of the placement template written with --style pucks (default a4)")
@@ -45,36 +42,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=run)
 
 
-def size_arg(what: str):
-    """An argparse ``type`` for ``WxD`` sizes: mm when bare (printer beds are quoted so), or with units."""
-    from glintmarkers.units import parse_length
-
-    def parse(text: str) -> tuple[float, float]:
-        match = _PAIR.match(text)
-        if not match:
-            raise argparse.ArgumentTypeError(f"expected WxD such as 220x220 or 10x2mm, got {text!r}")
-        a, unit_a, b, unit_b = match.groups()
-        unit_a, unit_b = unit_a or unit_b or "mm", unit_b or "mm"
-        try:
-            return (parse_length(a + unit_a, what=what), parse_length(b + unit_b, what=what))
-        except UsageError as error:
-            raise argparse.ArgumentTypeError(str(error).removeprefix(f"{what}: ")) from None
-
-    parse.__name__ = "size"
-    return parse
-
-
 def run(args: argparse.Namespace) -> int:
+    """Check every input and output, build and encode every part in memory, then write all files."""
     from pathlib import Path
 
-    from glintmarkers.bundled import open_layouts
+    from glintmarkers.errors import GlintError
+    from glintdesign.export import page_format
+    from glintdesign.export.frame import content_area
+    from glintdesign.export.output import check_targets, write_files
     from glintdesign.housing.export import parse_formats
     from glintdesign.housing.options import HousingOptions, MagnetSize, Mounting, Style
+    from glintdesign.housing.plan import plan_housing
     from glintdesign.housing.tiling import Bed
-    from glintdesign.selection import select_layouts
+    from glintdesign.selection import layouts_of, select_layouts
 
     formats = parse_formats(args.format)
-    layouts = list(select_layouts(open_layouts(args.source), args.ids, args.source))
+    style = Style(args.style)
+    page = page_format(args.page)
+    content_area(page)  # a page too small for the placement template fails here, not after the build
+    layouts = list(select_layouts(layouts_of(args.source), args.ids, args.source))
     if args.as_printed_pitch is not None:
         _check_as_printed(layouts, args.as_printed_pitch)
     options = HousingOptions(
@@ -90,17 +76,17 @@ def run(args: argparse.Namespace) -> int:
     )
     bed = Bed(*args.bed)
     folder = Path(args.output)
-
-    from glintdesign.housing.plan import plan_housing
-
-    plans = [plan_housing(layout, options, bed, Style(args.style)) for layout in layouts]
-    if not args.force:
-        _refuse_existing(plans, folder, formats, args.preview)
-    folder.mkdir(parents=True, exist_ok=True)
+    if folder.exists() and not folder.is_dir():
+        raise GlintError(f"{folder}: exists and is not a folder")
+    plans = [plan_housing(layout, options, bed, style) for layout in layouts]
+    check_targets([path for plan in plans for path in _planned_paths(plan, folder, formats, args.preview)], overwrite=args.force)
 
     from glintdesign.housing.build import build_plan
 
-    summaries = [_write(build_plan(plan), folder, formats, args) for plan in plans]
+    encoded = [_encode(build_plan(plan), folder, formats, page, args.preview) for plan in plans]
+    folder.mkdir(parents=True, exist_ok=True)
+    write_files([planned for files, _ in encoded for planned in files], overwrite=args.force)
+    summaries = [summary for _, summary in encoded]
     if args.json:
         print_json({"housings": summaries})
     else:
@@ -116,53 +102,58 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _refuse_existing(plans, folder, formats, preview: bool) -> None:
-    """Fail before building anything when an output file exists (no --force)."""
-    from glintmarkers.errors import GlintError
-    from glintdesign.housing.export import file_stem, part_paths
+def _planned_paths(plan, folder, formats, preview: bool) -> list:
+    """Every file the housing of ``plan`` is written to, in the order :func:`_encode` renders them."""
     from glintdesign.housing.options import Style
+    from glintdesign.naming import marker_stem
 
-    for plan in plans:
-        stem, names = file_stem(plan.layout), [part.name for part in plan.parts]
-        planned = part_paths(folder, stem, names, formats) + ([folder / f"{stem}-{n}.png" for n in names] if preview else [])
-        if plan.style is Style.PUCKS:
-            planned.append(_placement_path(folder, stem))
-        existing = [p for p in planned if p.exists()]
-        if existing:
-            raise GlintError(f"{existing[0]}: already exists; use --force to overwrite it")
+    stem = marker_stem(plan.layout)
+    paths = []
+    for part in plan.parts:
+        paths += [_part_path(folder, stem, part.name, fmt.value) for fmt in formats]
+        paths += [_part_path(folder, stem, part.name, "png")] if preview else []
+    if plan.style is Style.PUCKS:
+        paths.append(_part_path(folder, stem, "placement", "pdf"))
+    return paths
 
 
-def _write(housing, folder, formats, args) -> dict:
-    """Write every part of ``housing``; its JSON summary."""
-    from glintmarkers.fileio import atomic_write_bytes
-    from glintdesign.housing.export import file_stem, write_part
+def _encode(housing, folder, formats, page, preview: bool) -> tuple[list, dict]:
+    """Every file of ``housing`` rendered in memory (``PlannedFile``), and its JSON summary."""
+    from glintdesign.export import RenderOptions, TemplateOptions, placement_template
+    from glintdesign.export.output import PlannedFile, render_document
+    from glintdesign.housing.export import encode_part
+    from glintdesign.housing.options import Style
+    from glintdesign.naming import marker_stem
 
-    stem = file_stem(housing.layout)
-    parts = []
+    stem = marker_stem(housing.layout)
+    files, parts = [], []
     for part in housing.parts:
-        files = [str(p) for p in write_part(part.solid, folder, stem, part.name, formats, overwrite=args.force)]
-        if args.preview:
+        data = encode_part(part.solid, formats, f"{stem}-{part.name}")
+        planned = [PlannedFile(_part_path(folder, stem, part.name, fmt.value), data[fmt]) for fmt in formats]
+        if preview:
             from glintdesign.housing.export import indexed_mesh, stl_bytes
             from glintdesign.housing.render import render_png
 
-            png = folder / f"{stem}-{part.name}.png"
             floor = housing.plate.thickness - housing.plate.options.pocket_depth
-            atomic_write_bytes(png, render_png(*indexed_mesh(stl_bytes(part.solid)), highlight_z=floor), overwrite=args.force)
-            files.append(str(png))
+            png = render_png(*indexed_mesh(stl_bytes(part.solid)), highlight_z=floor)
+            planned.append(PlannedFile(_part_path(folder, stem, part.name, "png"), png))
+        files += planned
         (x0, y0, z0), (x1, y1, z1) = part.bounds
-        parts.append({"name": f"{stem}-{part.name}", "size_mm": [x1 - x0, y1 - y0, z1 - z0], "pockets": len(part.pockets), "files": files})
+        size = [x1 - x0, y1 - y0, z1 - z0]
+        parts.append({"name": f"{stem}-{part.name}", "size_mm": size, "pockets": len(part.pockets), "files": [str(f.path) for f in planned]})
+    if housing.style is Style.PUCKS:
+        jig = placement_template(housing.layout, TemplateOptions(page))
+        template = render_document(jig, _part_path(folder, stem, "placement", "pdf").with_suffix(""), "pdf", RenderOptions())
+        files += template
+        parts.append({"name": f"{stem}-placement", "size_mm": None, "pockets": 0, "files": [str(f.path) for f in template]})
     layout = housing.layout
-    if housing.style.value == "pucks":
-        from glintdesign.export import write_placement_template
-
-        template = write_placement_template(layout, _placement_path(folder, stem), page=args.page, overwrite=args.force)
-        parts.append({"name": f"{stem}-placement", "size_mm": None, "pockets": 0, "files": [str(p) for p in template]})
-    return {"id": layout.id, "name": layout.name, "style": housing.style.value, "parts": parts, "notes": list(housing.notes)}
+    summary = {"id": layout.id, "name": layout.name, "style": housing.style.value, "parts": parts, "notes": list(housing.notes)}
+    return files, summary
 
 
-def _placement_path(folder, stem: str):
-    """Where the pucks' paper placement template goes."""
-    return folder / f"{stem}-placement.pdf"
+def _part_path(folder, stem: str, part: str, suffix: str):
+    """``<folder>/<stem>-<part>.<suffix>``: where one part (or the pucks' placement template) goes."""
+    return folder / f"{stem}-{part}.{suffix}"
 
 
 def _check_as_printed(layouts, measured: float) -> None:

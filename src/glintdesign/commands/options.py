@@ -19,7 +19,7 @@ def add_geometry_options(parser: argparse.ArgumentParser, *, span_example: str) 
         "--anchor-corner", choices=[c.value for c in Corner], default=Corner.TOP_RIGHT.value, help="default: top-right"
     )
     parser.add_argument(
-        "--min-gap", type=length_arg("--min-gap"), help="smallest edge gap between patches (default max(2mm, 25%% of the patch))"
+        "--min-gap", type=length_arg("--min-gap", allow_zero=True), help="smallest edge gap between patches (default max(2mm, 25%% of the patch))"
     )
 
 

@@ -21,12 +21,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("input", help="library.json, marker.json or a bundled library name")
     parser.add_argument("-o", "--output", required=True, help="sheet.pdf, sheet.svg or sheet.dxf")
     parser.add_argument("--page", default="a4", help="a4, a3, letter, legal, 12x12in or WxH<unit> (default a4)")
-    parser.add_argument("--margin", type=length_arg("--margin"), default=10.0, help="blank margin on every side (default 10mm)")
+    parser.add_argument("--margin", type=length_arg("--margin", allow_zero=True), default=10.0, help="blank margin on every side (default 10mm)")
     parser.add_argument("--copies", type=int, default=1, help="copies of each marker's patches (default 1)")
     parser.add_argument("--ids", help="only these layout IDs, e.g. 0-5,9")
-    parser.add_argument("--gap", type=length_arg("--gap"), default=2.0, help="minimum gap between cut circles (default 2mm)")
+    parser.add_argument("--gap", type=length_arg("--gap", allow_zero=True), default=2.0, help="minimum gap between cut circles (default 2mm)")
     parser.add_argument(
-        "--kerf", type=length_arg("--kerf"), default=0.0, help="cut width to compensate, e.g. 0.1mm (default none)"
+        "--kerf", type=length_arg("--kerf", allow_zero=True), default=0.0, help="cut width to compensate, e.g. 0.1mm (default none)"
     )
     parser.add_argument(
         "--svg-profile", choices=["standard", "cricut"], default="standard", help="SVG flavour (default standard)"
@@ -42,11 +42,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from glintmarkers.bundled import open_layouts
     from glintmarkers.errors import UsageError
     from glintdesign.export import RenderOptions, check_formats, page_format
     from glintdesign.export.output import render_document, write_files
-    from glintdesign.selection import select_layouts
+    from glintdesign.selection import layouts_of, select_layouts
     from glintdesign.export.sheets import SheetOptions, pack_sheets, sheet_document
     from glintdesign.export.writers import parse_printer_scale
 
@@ -56,10 +55,10 @@ def run(args: argparse.Namespace) -> int:
     fmt = check_formats([target.suffix])[0]
     render = RenderOptions(svg_profile=args.svg_profile, printer_scale=parse_printer_scale(args.printer_scale))
     options = SheetOptions(page_format(args.page, margin=args.margin), gap=args.gap, kerf=args.kerf, copies=args.copies)
-    library = open_layouts(args.input)
-    layouts = select_layouts(library, args.ids, args.input)
+    markers = layouts_of(args.input)
+    layouts = select_layouts(markers, args.ids, args.input)
     plan = pack_sheets(layouts, options)
-    name = library.name or Path(args.input).stem
+    name = markers.name or Path(args.input).stem
     files = render_document(sheet_document(plan, name), target.with_suffix(""), fmt, render)
     written = write_files(files, overwrite=args.force)
     summary = {

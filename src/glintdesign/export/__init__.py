@@ -20,10 +20,11 @@ import os
 from pathlib import Path
 
 from glintmarkers.layout import MarkerLayout
-from glintdesign.export.output import PlannedFile, marker_stem, render_document, write_files
+from glintdesign.export.output import PlannedFile, render_document, write_files
 from glintdesign.export.pages import Document, Op, Page, PageFormat, page_format
 from glintdesign.export.templates import TemplateOptions, cutting_template, placement_template
 from glintdesign.export.writers import FORMATS, RenderOptions, check_formats
+from glintdesign.naming import marker_stem
 
 __all__ = [
     "FORMATS",

@@ -22,11 +22,16 @@ LAYERS = {Op.CUT: ("CUT", 1), Op.GUIDE: ("GUIDE", 5), Op.INK: ("INK", 7)}
 def render(document: Document, options: RenderOptions) -> tuple[bytes, ...]:
     """One DXF file per page of ``document``."""
     del options  # no DXF-specific options: units are always mm, cut paths always circles
-    return tuple(page_dxf(page, document.title).encode("utf-8") for page in document.pages)
+    return tuple(page_dxf(page, document.title) for page in document.pages)
 
 
-def page_dxf(page: Page, title: str) -> str:
-    """The DXF text of one page."""
+def page_dxf(page: Page, title: str) -> bytes:
+    """The DXF file of one page, encoded as the drawing declares.
+
+    R2000 declares ``$DWGCODEPAGE = ANSI_1252``; readers decode the file in that code page, so
+    it is encoded with ezdxf's :meth:`~ezdxf.document.Drawing.encode`, which writes characters
+    outside cp1252 (``−``) as ``\\U+2212`` escapes instead of UTF-8 bytes that read back garbled.
+    """
     import ezdxf
     from ezdxf import units
 
@@ -43,7 +48,7 @@ def page_dxf(page: Page, title: str) -> str:
         _add(space, element)
     stream = io.StringIO()
     doc.write(stream)
-    return stream.getvalue()
+    return doc.encode(stream.getvalue())
 
 
 def _add(space, element: Element) -> None:

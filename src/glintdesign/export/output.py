@@ -8,14 +8,12 @@ at worst (a full disk mid-way) some complete files and no torn one.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from glintmarkers.errors import GlintError
 from glintmarkers.fileio import atomic_write_bytes
-from glintmarkers.layout import MarkerLayout
 from glintdesign.export.pages import Document
 from glintdesign.export.writers import RenderOptions, file_names, writer
 
@@ -35,23 +33,26 @@ def render_document(document: Document, stem: Path, fmt: str, options: RenderOpt
     return tuple(PlannedFile(path, data) for path, data in zip(file_names(stem, module.SUFFIX, len(blobs)), blobs))
 
 
+def check_targets(paths: Sequence[Path], *, overwrite: bool = False) -> None:
+    """Refuse a set of output paths in which two coincide, or one exists (without ``overwrite``).
+
+    Commands that build expensive outputs (housings) call this before building anything.
+    """
+    seen: set[Path] = set()
+    for path in paths:
+        if path in seen:
+            raise GlintError(f"{path}: two outputs would have this name (do two markers share an ID and name?)")
+        seen.add(path)
+        if not overwrite and path.exists():
+            raise GlintError(f"{path}: already exists; use --force to overwrite it")
+
+
 def write_files(files: Sequence[PlannedFile], *, overwrite: bool = False) -> tuple[Path, ...]:
     """Write every planned file atomically, after checking that none would be refused."""
-    seen: set[Path] = set()
+    check_targets([planned.path for planned in files], overwrite=overwrite)
     for planned in files:
-        if planned.path in seen:
-            raise GlintError(f"{planned.path}: two outputs would have this name (do two markers share an ID and name?)")
-        seen.add(planned.path)
-        if not overwrite and planned.path.exists():
-            raise GlintError(f"{planned.path}: already exists; use --force to overwrite it")
         folder = planned.path.parent
         if not folder.is_dir():
             raise GlintError(f"{planned.path}: folder {folder} does not exist")
     return tuple(atomic_write_bytes(p.path, p.data, overwrite=overwrite) for p in files)
 
-
-def marker_stem(layout: MarkerLayout) -> str:
-    """The file stem of a marker's outputs: ``marker-03-lamp`` (ID, then the name made file-safe)."""
-    ident = f"marker-{layout.id:02d}" if layout.id is not None else f"marker-code{layout.code}"
-    slug = re.sub(r"[^A-Za-z0-9._-]+", "-", layout.name).strip("-.")
-    return f"{ident}-{slug}" if slug else ident

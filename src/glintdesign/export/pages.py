@@ -153,9 +153,9 @@ def page_format(text: str, *, margin: float = 10.0) -> PageFormat:
     Raises
     ------
     UsageError
-        For an unknown name, an unreadable size, or a negative margin.
+        For an unknown name, an unreadable size (units are required), or a negative margin.
     """
-    from glintmarkers.units import MM_PER_UNIT
+    from glintmarkers.units import parse_size
 
     key = text.strip().lower()
     if margin < 0 or not math.isfinite(margin):
@@ -163,17 +163,12 @@ def page_format(text: str, *, margin: float = 10.0) -> PageFormat:
     if key in PAGE_SIZES:
         width, height = PAGE_SIZES[key]
         return PageFormat(key, width, height, margin)
-    known = ", ".join(PAGE_SIZES)
-    sizes, _, rest = key.partition("x")
-    unit = rest.lstrip("0123456789.")
     try:
-        width, height = float(sizes), float(rest[: len(rest) - len(unit)])
-    except ValueError:
-        raise UsageError(f"unknown page {text!r} (known: {known}, or a size such as 300x200mm)") from None
-    if unit not in MM_PER_UNIT or width <= 0 or height <= 0:
-        raise UsageError(f"unknown page {text!r} (known: {known}, or a size such as 300x200mm)")
-    factor = MM_PER_UNIT[unit]
-    return PageFormat(key, width * factor, height * factor, margin)
+        width, height = parse_size(key, what="--page")
+    except UsageError as error:
+        reason = str(error).removeprefix("--page: ")
+        raise UsageError(f"unknown page {text!r}: {reason} (named pages: {', '.join(PAGE_SIZES)})") from None
+    return PageFormat(key, width, height, margin)
 
 
 @dataclass(frozen=True)

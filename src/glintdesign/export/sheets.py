@@ -27,7 +27,8 @@ from glintmarkers.layout import MarkerLayout, PatchRole
 from glintdesign.export.frame import content_area, frame_elements
 from glintdesign.export.glyphs import ASCENT, DESCENT, text_width
 from glintdesign.export.pages import Circle, Document, Element, Op, Page, PageFormat, Rect, Text
-from glintdesign.export.templates import check_kerf, marker_label
+from glintdesign.export.templates import check_kerf
+from glintdesign.naming import marker_label
 
 LABEL_SIZE_MM = 2.5
 MAX_BLOCK_ROWS = 4

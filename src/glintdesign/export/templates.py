@@ -24,6 +24,7 @@ from glintdesign.export.frame import content_area, frame_elements
 from glintdesign.export.glyphs import printable
 from glintdesign.export.pages import Circle, Document, Element, Line, Op, Page, PageFormat, Polygon, Text
 from glintdesign.export.tiles import tile_drawing
+from glintdesign.naming import marker_label
 
 #: Fill of a patch on the placement template, and of the orientation anchor (highlighted).
 PATCH_FILL = "#C8C8C8"
@@ -57,12 +58,6 @@ def check_kerf(layouts: Sequence[MarkerLayout], kerf: float) -> None:
     smallest = min(layout.patch_diameter for layout in layouts) / 2.0
     if kerf >= smallest:
         raise UsageError(f"--kerf {kerf:g} mm is not smaller than the smallest patch radius ({smallest:g} mm)")
-
-
-def marker_label(layout: MarkerLayout) -> str:
-    """``"ID 3 lamp"``: how templates and sheets name a marker."""
-    ident = f"ID {layout.id}" if layout.id is not None else f"code {layout.code}"
-    return printable(f"{ident} {layout.name}".strip())
 
 
 def cutting_template(layout: MarkerLayout, options: TemplateOptions) -> Document:

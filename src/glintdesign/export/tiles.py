@@ -4,7 +4,9 @@ A drawing that fits the content area is centred on one page. A larger one is cut
 windows the size of the content area that overlap by ``overlap`` mm; because the overlap is at
 least the largest circle's diameter, every circle fits wholly in some window. Cut circles are
 put on exactly one tile (the first that holds them whole) so nothing is cut twice; printed
-circles and text appear on every tile that holds them whole; lines are clipped to each window.
+circles appear on every tile that holds them whole; lines are clipped to each window. Every text
+is drawn once and whole: on the first tile that holds it whole, or, when no window does (a wide
+line under a tiled marker), on the tile that needs the shortest slide to hold it, slid inside.
 Registration crosses sit in the middle of every overlap strip, at the same drawing position on
 both neighbouring tiles, and dashed lines mark where the neighbour's window begins: lay the
 tiles over each other until the crosses coincide, then tape.
@@ -16,7 +18,7 @@ import math
 from dataclasses import dataclass
 
 from glintmarkers.errors import UsageError
-from glintdesign.export.pages import Circle, Element, Line, Op, Rect, bounds, clip_line, element_bounds, translate
+from glintdesign.export.pages import Circle, Element, Line, Op, Rect, Text, bounds, clip_line, element_bounds, translate
 
 CROSS_MM = 5.0
 
@@ -54,17 +56,46 @@ def tile_drawing(drawing: tuple[Element, ...], area: Rect, overlap: float) -> tu
     ys = _windows(box.y0, box.y1, area.height, overlap)[::-1]
     windows = [(r, c, Rect(x, y, x + area.width, y + area.height)) for r, y in enumerate(ys) for c, x in enumerate(xs)]
     marks = _registration_marks(xs, ys, area, overlap) if len(windows) > 1 else ()
+    elements = (*drawing, *marks)
+    texts = {
+        index: _text_placement(element, [window for *_, window in windows])
+        for index, element in enumerate(elements)
+        if isinstance(element, Text)
+    }
     placed_cuts: set[int] = set()
     tiles = []
-    for row, col, window in windows:
+    for number, (row, col, window) in enumerate(windows):
         dx, dy = area.x0 - window.x0, area.y0 - window.y0
         kept = []
-        for index, element in enumerate((*drawing, *marks)):
-            piece = _piece(element, window, index, placed_cuts, is_mark=index >= len(drawing))
+        for index, element in enumerate(elements):
+            if index in texts:
+                home, text = texts[index]
+                piece = text if home == number else None
+            else:
+                piece = _piece(element, window, index, placed_cuts, is_mark=index >= len(drawing))
             if piece is not None:
                 kept.append(translate(piece, dx, dy))
         tiles.append(Tile(tuple(kept), row, col, len(ys), len(xs)))
     return tuple(tiles)
+
+
+def _text_placement(text: Text, windows: list[Rect]) -> tuple[int, Text]:
+    """The one window a text goes on, and the text there: the first window holding it whole, else
+    the window it needs the shortest slide to fit in, slid inside it (never cut at a tile edge)."""
+    box = element_bounds(text)
+    for number, window in enumerate(windows):
+        if window.contains(box):
+            return number, text
+    slides = [(_slide(box.x0, box.x1, window.x0, window.x1), _slide(box.y0, box.y1, window.y0, window.y1)) for window in windows]
+    number = min(range(len(windows)), key=lambda k: math.hypot(*slides[k]))
+    return number, translate(text, *slides[number])
+
+
+def _slide(lo: float, hi: float, window_lo: float, window_hi: float) -> float:
+    """The shortest shift that brings [lo, hi] inside [window_lo, window_hi] (left-aligned when too long)."""
+    if lo < window_lo or hi - lo > window_hi - window_lo:
+        return window_lo - lo
+    return min(0.0, window_hi - hi)
 
 
 def _windows(lo: float, hi: float, size: float, overlap: float) -> list[float]:

@@ -1,8 +1,11 @@
 """Build the solids of a planned housing (imports build123d).
 
-:func:`build_housing` is the library entry point behind ``glint-design housing``: it plans the
-parts (:func:`~glintdesign.housing.plan.plan_housing`) and builds each one's solid. Tiles are cut
-from one solid of the whole plate, so they match it exactly.
+:func:`build_plan` builds the solid of every part of a
+:class:`~glintdesign.housing.plan.HousingPlan`; ``glint-design housing`` plans every housing first
+(:func:`~glintdesign.housing.plan.plan_housing`, which needs no CAD kernel, so bad options and
+existing outputs are refused before anything is built) and then calls it. :func:`build_housing`
+does both in one call for scripts and benchmarks. Tiles are cut from one solid of the whole
+plate, so they match it exactly.
 """
 
 from __future__ import annotations

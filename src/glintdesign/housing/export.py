@@ -1,9 +1,10 @@
-"""Write housing parts as STL, 3MF and STEP (imports build123d).
+"""Encode housing parts as STL, 3MF and STEP bytes (imports build123d).
 
 Each part is tessellated once, by OpenCASCADE's STL writer, at a chord tolerance of 0.005 mm
 (a 24 mm puck's volume then differs from the B-rep by < 0.05 %, its bounds by < 0.005 mm). The
 3MF is written from that same mesh (vertices merged, so it is an indexed manifold as the 3MF core
-specification requires); STEP carries the exact B-rep. Files are written atomically.
+specification requires); STEP carries the exact B-rep. Everything is encoded in memory; the
+command writes the files only once every part of every housing is encoded.
 
 Examples
 --------
@@ -15,7 +16,6 @@ from __future__ import annotations
 
 import enum
 import io
-import re
 import tempfile
 import zipfile
 from collections.abc import Sequence
@@ -25,8 +25,6 @@ from typing import Any
 import numpy as np
 
 from glintmarkers.errors import UsageError
-from glintmarkers.fileio import atomic_write_bytes
-from glintmarkers.layout import MarkerLayout
 
 #: Chord and angular tolerance of the tessellation (mm, radians).
 LINEAR_TOLERANCE_MM = 0.005
@@ -53,17 +51,6 @@ def parse_formats(text: str) -> tuple[MeshFormat, ...]:
     return tuple(dict.fromkeys(known[name] for name in names))
 
 
-def file_stem(layout: MarkerLayout) -> str:
-    """The file-name stem of a layout's parts: ``lamp-id10``, ``marker-id3``, ``marker-3x3-code10``."""
-    name = re.sub(r"[^A-Za-z0-9._-]+", "-", layout.name).strip("-._") or "marker"
-    return f"{name}-id{layout.id}" if layout.id is not None else f"{name}-{layout.grid}x{layout.grid}-code{layout.code}"
-
-
-def part_paths(folder: Path, stem: str, part_names: Sequence[str], formats: Sequence[MeshFormat]) -> list[Path]:
-    """The files a housing is written to: ``<folder>/<stem>-<part>.<ext>``."""
-    return [folder / f"{stem}-{name}.{fmt.value}" for name in part_names for fmt in formats]
-
-
 def encode_part(solid: Any, formats: Sequence[MeshFormat], title: str) -> dict[MeshFormat, bytes]:
     """The bytes of ``solid`` in each of ``formats``."""
     out: dict[MeshFormat, bytes] = {}
@@ -77,15 +64,6 @@ def encode_part(solid: Any, formats: Sequence[MeshFormat], title: str) -> dict[M
     if MeshFormat.STEP in formats:
         out[MeshFormat.STEP] = step_bytes(solid)
     return out
-
-
-def write_part(solid: Any, folder: Path, stem: str, name: str, formats: Sequence[MeshFormat], *, overwrite: bool) -> list[Path]:
-    """Write one part in every format; returns the paths in ``formats`` order."""
-    data = encode_part(solid, formats, f"{stem}-{name}")
-    paths = part_paths(folder, stem, [name], formats)
-    for path, fmt in zip(paths, formats):
-        atomic_write_bytes(path, data[fmt], overwrite=overwrite)
-    return paths
 
 
 def stl_bytes(solid: Any) -> bytes:

@@ -23,8 +23,9 @@ import math
 from dataclasses import dataclass, replace
 
 from glintmarkers.errors import GlintError
-from glintmarkers.layout import MarkerLayout, PatchRole
+from glintmarkers.layout import MarkerLayout, PatchRole, cell_centre
 
+from glintdesign.naming import marker_label
 from glintdesign.housing.options import MIN_FLOOR_MM, MIN_WALL_MM, HousingOptions, Mounting
 
 #: ISO 10642 M3 countersunk screw: clearance hole, head diameter (90° countersink).
@@ -137,8 +138,9 @@ class PlateGeometry:
 
     def cell_boundaries(self) -> tuple[float, ...]:
         """Coordinates halfway between adjacent cell columns (the same values serve for rows)."""
-        n = self.layout.grid
-        return tuple((k - n / 2.0) * self.model_pitch for k in range(1, n))
+        n, pitch = self.layout.grid, self.model_pitch
+        columns = [cell_centre(n, pitch, 0, col)[0] for col in range(n)]
+        return tuple((left + right) / 2.0 for left, right in zip(columns, columns[1:]))
 
     def deep_features(self) -> tuple[tuple[float, float, float], ...]:
         """Circles (x, y, r) that reach below the pockets: magnet pockets and screw heads."""
@@ -331,16 +333,6 @@ def _screw_positions(
     return positions
 
 
-def label_text(layout: MarkerLayout) -> str:
-    """The text debossed on a plate: ``ID 10 lamp``; the code stands in when there is no ID or name."""
-    words = []
-    if layout.id is not None:
-        words.append(f"ID {layout.id}")
-    if layout.name:
-        words.append(layout.name)
-    return " ".join(words) or f"code {layout.code}"
-
-
 def _label(
     layout: MarkerLayout,
     options: HousingOptions,
@@ -358,13 +350,12 @@ def _label(
     if not options.label:
         return None
     n = layout.grid
-    half = (n - 1) / 2.0
     best: tuple[float, float] | None = None
     for row in range(n - 1):
         upper = max((p.radius for p in pockets if p.row == row), default=0.0)
         lower = max((p.radius for p in pockets if p.row == row + 1), default=0.0)
-        y_hi = (half - row) * pitch - upper - LABEL_GAP_MM
-        y_lo = (half - row - 1) * pitch + lower + LABEL_GAP_MM
+        y_hi = cell_centre(n, pitch, row, 0)[1] - upper - LABEL_GAP_MM
+        y_lo = cell_centre(n, pitch, row + 1, 0)[1] + lower + LABEL_GAP_MM
         if any(y_lo - LABEL_GAP_MM < y < y_hi + LABEL_GAP_MM for y in avoid_y):
             continue
         height = y_hi - y_lo
@@ -374,4 +365,4 @@ def _label(
     if best is None or min(best[0], LABEL_MAX_MM) < LABEL_MIN_MM or width < 4 * LABEL_MIN_MM:
         return None
     height, y = best
-    return Label(label_text(layout), (x_min + x_max) / 2.0, y, width, min(height, LABEL_MAX_MM))
+    return Label(marker_label(layout), (x_min + x_max) / 2.0, y, width, min(height, LABEL_MAX_MM))

@@ -20,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--participant", type=int, default=0, metavar="N", help="simulated participant (0 = nominal eye; default 0)")
     parser.add_argument("--seconds-per-target", type=float, default=2.0, metavar="S", help="fixation per marker, s (default 2)")
     parser.add_argument("--settle", type=float, default=1.0, metavar="S", help="score frames this long after each target onset (default 1)")
-    parser.add_argument("--seed", type=int, default=0, metavar="N", help="random seed of the scene and sensor noise")
+    parser.add_argument("--seed", type=int, default=0, metavar="N", help="random seed of the scene and sensor noise (0 or more)")
     parser.add_argument("--force", action="store_true", help="write into an existing, non-empty output folder")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.set_defaults(handler=run)
@@ -37,6 +37,8 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--seconds-per-target must be positive and --settle between 0 and it")
     if args.participant < 0:
         raise UsageError("--participant must be 0 or more")
+    if args.seed < 0:
+        raise UsageError("--seed must be 0 or more")
     summary = run_demo(
         Path(args.output),
         participant=args.participant,

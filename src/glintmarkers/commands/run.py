@@ -45,12 +45,15 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from glintmarkers.bundled import open_library
+    from glintmarkers.errors import UsageError
     from glintmarkers.pipeline.calibration import load_calibration
     from glintmarkers.pipeline.camera import load_camera
     from glintmarkers.pipeline.detector import Detector, DetectorParams
     from glintmarkers.pipeline.io import CsvSink, JsonlSink, OverlaySink, open_source
     from glintmarkers.pipeline.runner import run_stream
 
+    if not 0 < args.fps < float("inf"):
+        raise UsageError(f"--fps must be a positive number, got {args.fps:g}")
     library = open_library(args.library)
     camera = load_camera(args.camera)
     calibration = None if args.calibration is None else load_calibration(args.calibration)

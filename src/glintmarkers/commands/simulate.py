@@ -28,23 +28,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                              "study3: the board with gaze held away; custom: --scene FILE")
     parser.add_argument("--participant", type=int, default=0, metavar="N",
                         help="simulated participant (0 = nominal eye; N ≥ 1 drawn by seed; default 0)")
-    parser.add_argument("--session", type=int, default=0, metavar="K",
-                        help="glasses session: K ≥ 1 adds that session's slip of the glasses (default 0)")
+    parser.add_argument("--session", type=int, default=None, metavar="K",
+                        help="glasses session: K ≥ 1 adds that session's slip of the glasses (default 0; not with --rig)")
     parser.add_argument("--distance", type=length_arg("--distance"), metavar="LENGTH",
                         help="board distance for study1/study3, e.g. 3m (default 3m)")
-    parser.add_argument("--head-turn", type=float, default=0.0, metavar="DEG",
-                        help="study1: head turned this far to the right, gaze still on the board (default 0)")
-    parser.add_argument("--gaze-offset", type=float, default=10.0, metavar="DEG",
+    parser.add_argument("--head-turn", type=float, default=None, metavar="DEG",
+                        help="study1: head turned this far to the right (negative: left), gaze still on the board (default 0)")
+    parser.add_argument("--gaze-offset", type=float, default=None, metavar="DEG",
                         help="study3: gaze held this far beside the board (default 10)")
     parser.add_argument("--seconds", type=float, metavar="S",
                         help="session length (default: 60 for study1/3, 90 for study2, the scene file's for custom)")
-    parser.add_argument("--fps", type=float, default=15.0, help="frame rate (default 15, the paper's camera)")
+    parser.add_argument("--fps", type=float, default=None,
+                        help="frame rate (default 15, the paper's camera; for custom, the scene file's)")
     parser.add_argument("--resolution", default=None, metavar="WxH",
                         help="image size, e.g. 1920x1080 (intrinsics scaled; default the rig camera's, 3840x2160)")
     parser.add_argument("--rig", metavar="FILE",
                         help="rig or OpenCV camera calibration YAML (replaces the participant's camera, fit and eye)")
     parser.add_argument("--scene", metavar="FILE", help="custom scene JSON (with --scenario custom)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the scenario's randomness and the noise (default 0)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the scenario's randomness and the noise (≥ 0; default 0)")
     parser.add_argument("--spurious", type=int, default=0, metavar="N",
                         help="add N spurious glints (LED reflections in the glasses' lens, shiny objects; default 0)")
     parser.add_argument("--sheeting", choices=SHEETING_NAMES, default="diamond-grade",
@@ -79,30 +80,42 @@ def build_scene(args: argparse.Namespace):
         raise UsageError(f"--participant must be ≥ 0, got {args.participant}")
     if args.seconds is not None and not args.seconds > 0:
         raise UsageError(f"--seconds must be positive, got {args.seconds}")
-    if not args.fps > 0:
+    if args.fps is not None and not 0 < args.fps < float("inf"):
         raise UsageError(f"--fps must be positive, got {args.fps}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be ≥ 0, got {args.seed}")
+    if args.session is not None and args.session < 0:
+        raise UsageError(f"--session must be ≥ 0, got {args.session}")
+    if args.session is not None and args.rig is not None:
+        raise UsageError("--session does not apply with --rig (the rig file fixes the fit)")
     if (args.scene is None) != (args.scenario != "custom"):
         raise UsageError("--scene FILE goes with --scenario custom, and only with it")
     if args.spurious < 0:
         raise UsageError(f"--spurious must be ≥ 0, got {args.spurious}")
     if args.distance is not None and args.scenario not in ("study1", "study3"):
         raise UsageError("--distance applies to study1 and study3 only")
+    if args.head_turn is not None and args.scenario != "study1":
+        raise UsageError("--head-turn applies to study1 only")
+    if args.gaze_offset is not None and args.scenario != "study3":
+        raise UsageError("--gaze-offset applies to study3 only")
     distance_m = 3.0 if args.distance is None else args.distance / 1000.0
+    fps = 15.0 if args.fps is None else args.fps
     if args.scenario == "study1":
-        return study1(args.participant, distance_m=distance_m, head_turn_deg=args.head_turn,
-                      seconds=args.seconds or 60.0, fps=args.fps, seed=args.seed, spurious=args.spurious)
+        return study1(args.participant, distance_m=distance_m, head_turn_deg=args.head_turn or 0.0,
+                      seconds=args.seconds or 60.0, fps=fps, seed=args.seed, spurious=args.spurious)
     if args.scenario == "study3":
-        return study3(args.participant, distance_m=distance_m, gaze_offset_deg=args.gaze_offset,
-                      seconds=args.seconds or 60.0, fps=args.fps, seed=args.seed, spurious=args.spurious)
+        return study3(args.participant, distance_m=distance_m, gaze_offset_deg=10.0 if args.gaze_offset is None else args.gaze_offset,
+                      seconds=args.seconds or 60.0, fps=fps, seed=args.seed, spurious=args.spurious)
     if args.scenario == "study2":
-        scene, person = study2(args.participant, fps=args.fps, seed=args.seed, spurious=args.spurious)
+        scene, person = study2(args.participant, fps=fps, seed=args.seed, spurious=args.spurious)
     else:
         from dataclasses import replace
 
         from glintmarkers.sim.scenarios import random_spurious
 
         scene, person = read_scene(args.scene, args.participant)
-        scene = replace(scene, fps=args.fps, spurious=scene.spurious + random_spurious(args.spurious, args.seed))
+        scene = replace(scene, fps=scene.fps if args.fps is None else args.fps,
+                        spurious=scene.spurious + random_spurious(args.spurious, args.seed))
     if args.seconds is not None:
         from dataclasses import replace
 
@@ -133,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     from glintmarkers.sim.render import RenderSettings
 
     scene, person = build_scene(args)
-    rig = Rig.from_yaml(args.rig) if args.rig else person.rig(args.session)
+    rig = Rig.from_yaml(args.rig) if args.rig else person.rig(args.session or 0)
     if args.resolution:
         rig = rig.with_camera(rig.camera.scaled(*parse_resolution(args.resolution)))
     settings = RenderSettings(bit_depth=args.bit_depth, noise=not args.no_noise, sheeting=args.sheeting)

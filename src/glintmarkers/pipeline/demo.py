@@ -45,6 +45,8 @@ def run_demo(
     from glintmarkers.sim import render_frame, study2
     from glintmarkers.sim.truth import truth_header, truth_line
 
+    if seed < 0 or participant < 0:
+        raise GlintError(f"demo: seed and participant must be ≥ 0, got {seed} and {participant}")
     _prepare(folder, overwrite)
     library = open_library("paper-3x3")
     offset = calibrate_gaze_study2(participant, library, seed=seed)

@@ -2,8 +2,8 @@
 
 ``Detector(library, camera, calibration).process(frame, t)`` runs pupil → glints → clusters →
 identify → pose → gaze on one eye-camera frame and returns a :class:`FrameResult`. The state
-it keeps between frames is what the stages need from the past: the pupil region that seeds
-the next search, each marker's last pose (to choose between IPPE's two solutions) and the
+it keeps between frames is what the stages need from the past: the last pupil, which seeds
+the next search, each kept marker's last pose (to choose between IPPE's two solutions) and the
 gaze vote window. Use one detector per stream; :meth:`Detector.reset` starts over.
 
 Examples
@@ -132,6 +132,8 @@ class Detector:
         lap("identify")
         posed = [self._marker(glints, ident, camera, index) for ident in identified if ident is not None]
         markers = self._best_per_id([m for m in posed if m is not None])
+        for marker in markers:  # remember only the poses kept, not a dropped duplicate's
+            self._poses[marker.id] = (index, marker.pose)
         lap("pose")
         return self._finish(t, index, pupil, markers, len(glints), timings)
 
@@ -147,7 +149,6 @@ class Detector:
         limit = max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
         if pose is None or pose.error_px > limit:
             return None
-        self._poses[ident.layout_id] = (frame, pose)
         calibration = self.calibration
         return MarkerResult(
             id=ident.layout_id,

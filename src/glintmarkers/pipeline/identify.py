@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from glintmarkers.layout import Corner, MarkerLayout, bit_cells
+from glintmarkers.layout import Corner, MarkerLayout, bit_cells, cell_centre, cell_of
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.pipeline.glints import ReadableRegion
 from glintmarkers.pipeline.results import Cluster, Glint, Identification
@@ -107,8 +107,7 @@ class LayoutIndex:
 
 def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout]) -> Family:
     rows, cols = np.meshgrid(np.arange(grid), np.arange(grid), indexing="ij")
-    half = (grid - 1) / 2.0
-    cells = np.column_stack([cols.ravel() - half, half - rows.ravel()]).astype(float)
+    cells = np.column_stack(cell_centre(grid, 1.0, rows.ravel(), cols.ravel())).astype(float)  # unit pitch
     start = _CLOCKWISE.index(anchor_corner)
     clockwise = [_CLOCKWISE[(start + k) % 4].cell(grid) for k in range(4)]
     corner_cells = np.array([r * grid + c for r, c in clockwise])
@@ -292,8 +291,7 @@ def _read(
 def _on_lattice(pixels: np.ndarray, H: np.ndarray, grid: int, tolerance: float) -> np.ndarray:
     """Whether each pixel maps (through H⁻¹) to within ``tolerance`` cells of a lattice point."""
     cells = cv2.perspectiveTransform(pixels.reshape(-1, 1, 2).astype(np.float64), np.linalg.inv(H)).reshape(-1, 2)
-    half = (grid - 1) / 2.0
-    index = np.column_stack([cells[:, 0] + half, half - cells[:, 1]])  # (col, row), integers on the lattice
+    index = np.column_stack(cell_of(grid, 1.0, cells[:, 0], cells[:, 1]))  # (row, col), integers on the lattice
     return np.all(np.abs(index - np.round(index)) < tolerance, axis=1)
 
 

@@ -13,12 +13,10 @@ closed, so a reader never sees a torn file; an existing target is refused unless
 from __future__ import annotations
 
 import abc
-import contextlib
 import csv
 import json
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -29,6 +27,8 @@ import cv2
 import numpy as np
 
 from glintmarkers.errors import GlintError
+from glintmarkers.fileio import AtomicOutput
+from glintmarkers.pipeline.pupil import to_grey
 from glintmarkers.pipeline.results import FrameResult
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
@@ -76,7 +76,22 @@ class ImageFolder(FrameSource):
 
     def __iter__(self) -> Iterator[SourceFrame]:
         for i, path in enumerate(self.paths):
-            yield SourceFrame(i, i / self.fps, cv2.imread(str(path), cv2.IMREAD_UNCHANGED), path.name)
+            yield SourceFrame(i, i / self.fps, read_grey8(path), path.name)
+
+
+def read_grey8(path: Path) -> np.ndarray | None:
+    """An image file as 8-bit grey, or ``None`` when it cannot be decoded.
+
+    Read unchanged and then reduced by :func:`~glintmarkers.pipeline.pupil.to_grey`, so a 16-bit
+    PNG keeps its levels (``>> 8``) instead of saturating, and an alpha channel is dropped.
+    """
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        return None
+    try:
+        return to_grey(image)
+    except GlintError:
+        return None
 
 
 class VideoSource(FrameSource):
@@ -141,36 +156,6 @@ def open_source(spec: str, *, fps: float = 15.0) -> FrameSource:
 
 
 # ---- sinks ---------------------------------------------------------------------------------------
-class _PendingFile:
-    """A file written under a temporary name and renamed over the target on :meth:`commit`."""
-
-    def __init__(self, target: str | os.PathLike[str], *, overwrite: bool):
-        self.target = Path(target)
-        if self.target.exists() and not overwrite:
-            raise GlintError(f"{self.target}: already exists; use --force to overwrite it")
-        folder = self.target.parent
-        if not folder.is_dir():
-            raise GlintError(f"{self.target}: folder {folder} does not exist")
-        fd, name = tempfile.mkstemp(prefix=f".{self.target.stem}.", suffix=f".tmp{self.target.suffix}", dir=folder)
-        os.close(fd)
-        self.temp = Path(name)
-
-    def commit(self) -> None:
-        mode = self.target.stat().st_mode & 0o777 if self.target.exists() else 0o666 & ~_umask()
-        os.chmod(self.temp, mode)
-        os.replace(self.temp, self.target)
-
-    def discard(self) -> None:
-        with contextlib.suppress(FileNotFoundError):
-            self.temp.unlink()
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 class Sink(abc.ABC):
     """Base of the sinks: :meth:`write` every result, then :meth:`close` once."""
 
@@ -189,7 +174,7 @@ class JsonlSink(Sink):
     """One JSON object per frame and line; to a file, or flushed to ``stream`` (stdout) live."""
 
     def __init__(self, path: str | os.PathLike[str] | None = None, *, overwrite: bool = False, stream: IO[str] | None = None):
-        self._pending = None if path is None else _PendingFile(path, overwrite=overwrite)
+        self._pending = None if path is None else AtomicOutput(path, overwrite=overwrite)
         self._handle = (stream or sys.stdout) if self._pending is None else open(self._pending.temp, "w", encoding="utf-8")
 
     def write(self, result: FrameResult, frame: np.ndarray | None) -> None:
@@ -218,7 +203,7 @@ class CsvSink(Sink):
     """One row per identified marker per frame (one row with empty marker fields when none)."""
 
     def __init__(self, path: str | os.PathLike[str], *, overwrite: bool = False):
-        self._pending = _PendingFile(path, overwrite=overwrite)
+        self._pending = AtomicOutput(path, overwrite=overwrite)
         self._handle = open(self._pending.temp, "w", encoding="utf-8", newline="")
         self._writer = csv.writer(self._handle)
         self._writer.writerow(CSV_COLUMNS)
@@ -264,29 +249,49 @@ def _blank(value: Any, fmt: str = "{}") -> str:
     return "" if value is None else fmt.format(value)
 
 
+#: Overlay video suffixes and the codec each is written with.
+OVERLAY_CODECS = {".mp4": "mp4v", ".m4v": "mp4v", ".mov": "mp4v", ".avi": "MJPG", ".mkv": "MJPG"}
+
+
 class OverlaySink(Sink):
     """A video of the frames with the pupil, gaze point, glints and marker IDs drawn on them.
 
     Frames wider than ``max_width`` are scaled down first (a 4K overlay would be slow to encode
-    and large); drawing happens at the output scale.
+    and large); drawing happens at the output scale. The suffix and the encoder are checked when
+    the sink is made (a probe writer is opened on the temporary file), so a video that cannot be
+    written is refused before any frame is processed.
     """
 
     def __init__(self, path: str | os.PathLike[str], fps: float, *, overwrite: bool = False, max_width: int = 1920):
-        self._pending = _PendingFile(path, overwrite=overwrite)
+        target = Path(path)
+        codec = OVERLAY_CODECS.get(target.suffix.lower())
+        if codec is None:
+            raise GlintError(f"{target}: cannot write an overlay video with suffix {target.suffix or '(none)'!r}; "
+                             f"use one of {', '.join(OVERLAY_CODECS)}")
+        if not fps > 0:
+            raise GlintError(f"{target}: the overlay frame rate must be positive, got {fps}")
+        self._pending = AtomicOutput(target, overwrite=overwrite)
+        self._fourcc = cv2.VideoWriter_fourcc(*codec)
         self._fps = fps
         self._max_width = max_width
         self._writer: cv2.VideoWriter | None = None
+        probe = cv2.VideoWriter(str(self._pending.temp), self._fourcc, fps, (64, 64))
+        opened = probe.isOpened()
+        probe.release()
+        if not opened:
+            self._pending.discard()
+            raise GlintError(f"{target}: OpenCV cannot write a {codec} video here")
 
     def write(self, result: FrameResult, frame: np.ndarray | None) -> None:
         if frame is None:
             return
         image = draw_overlay(frame, result, self._max_width)
         if self._writer is None:
-            fourcc = cv2.VideoWriter_fourcc(*("mp4v" if self._pending.target.suffix.lower() in (".mp4", ".m4v", ".mov") else "MJPG"))
-            self._writer = cv2.VideoWriter(str(self._pending.temp), fourcc, self._fps, (image.shape[1], image.shape[0]))
-            if not self._writer.isOpened():
+            writer = cv2.VideoWriter(str(self._pending.temp), self._fourcc, self._fps, (image.shape[1], image.shape[0]))
+            if not writer.isOpened():
                 self._pending.discard()
-                raise GlintError(f"{self._pending.target}: cannot write a video here (no encoder for this suffix?)")
+                raise GlintError(f"{self._pending.target}: OpenCV cannot write a video of {image.shape[1]}×{image.shape[0]} here")
+            self._writer = writer
         self._writer.write(image)
 
     def close(self) -> None:

@@ -1,4 +1,5 @@
-"""Raw marker pose, the paper's method: IPPE on the glint pixels, both solutions kept.
+"""Raw marker pose, the paper's method: IPPE on the glint pixels, both solutions kept
+(the chosen one as R, t; the other as the alternative).
 
 ``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE)`` returns the two poses of a planar target and their
 reprojection errors. Seen in the cornea the pattern is mirrored, so IPPE returns a turned-over
@@ -43,7 +44,8 @@ def solve_raw_pose(
     previous: RawPose | None = None,
     switch_ratio: float = 2.0,
 ) -> RawPose | None:
-    """Both IPPE solutions for coplanar ``object_points_m`` (z = 0, metres) seen at ``pixels``.
+    """Both IPPE solutions for coplanar ``object_points_m`` (z = 0, metres) seen at ``pixels``:
+    the chosen one (see the module docstring) and the alternative, in one :class:`RawPose`.
 
     The glints are undistorted as points (``Camera.undistort_points``) and solved in normalised
     coordinates; errors are reported in pixels (× the mean focal length). Returns ``None`` with
@@ -65,14 +67,24 @@ def solve_raw_pose(
     errs = [float(e) * focal for e in np.asarray(errors).ravel()[:count]]
     rotations = [cv2.Rodrigues(r)[0] for r in rvecs[:count]]
     choice = _choose(rotations, errs, previous, switch_ratio)
-    other = errs[1 - choice] if count > 1 else math.inf
+    other = 1 - choice if count > 1 else None
     return RawPose(
-        rotation=tuple(tuple(float(v) for v in row) for row in rotations[choice]),
-        translation_m=tuple(float(v) for v in np.asarray(tvecs[choice]).ravel()),
+        rotation=_matrix(rotations[choice]),
+        translation_m=_vector(tvecs[choice]),
         error_px=errs[choice],
-        alternative_error_px=other,
+        alternative_error_px=math.inf if other is None else errs[other],
         solution=choice,
+        alternative_rotation=None if other is None else _matrix(rotations[other]),
+        alternative_translation_m=None if other is None else _vector(tvecs[other]),
     )
+
+
+def _matrix(R: np.ndarray) -> tuple[tuple[float, float, float], ...]:
+    return tuple(tuple(float(v) for v in row) for row in R)
+
+
+def _vector(t: np.ndarray) -> tuple[float, float, float]:
+    return tuple(float(v) for v in np.asarray(t).ravel())
 
 
 def _choose(rotations: list[np.ndarray], errors: list[float], previous: RawPose | None, switch_ratio: float) -> int:

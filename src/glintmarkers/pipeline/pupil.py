@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from glintmarkers.errors import GlintError
 from glintmarkers.pipeline.results import Ellipse, Pupil
 
 Roi = tuple[int, int, int, int]
@@ -108,10 +109,35 @@ class PupilDetector:
 
 
 def to_grey(frame: np.ndarray) -> np.ndarray:
-    """An 8-bit single-channel view of ``frame`` (BGR is converted, grey passes through)."""
+    """An 8-bit single-channel copy or view of ``frame``.
+
+    Grey passes through; BGR and BGRA are converted; grey + alpha (2 channels) keeps the grey;
+    16-bit frames (a 16-bit PNG of the simulator, ``simulate --bit-depth 16 --frames``) are
+    scaled to 8 bits by dropping the low byte (``>> 8``), not clipped; other types are clipped
+    to 0–255. Any other shape raises :class:`~glintmarkers.errors.GlintError`.
+
+    Examples
+    --------
+    >>> to_grey(np.full((2, 2), 0x8040, np.uint16))[0, 0]
+    np.uint8(128)
+    >>> to_grey(np.zeros((2, 2, 4), np.uint8)).shape
+    (2, 2)
+    """
     if frame.ndim == 3:
-        frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-    if frame.dtype != np.uint8:
+        channels = frame.shape[2]
+        if channels in (1, 2):  # grey, grey + alpha
+            frame = np.ascontiguousarray(frame[:, :, 0])
+        elif channels == 3:
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        elif channels == 4:
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGRA2GRAY)
+        else:
+            raise GlintError(f"frame: expected 1–4 channels, got {channels}")
+    elif frame.ndim != 2:
+        raise GlintError(f"frame: expected a 2-D grey or 3-D colour image, got shape {frame.shape}")
+    if frame.dtype == np.uint16:
+        frame = (frame >> 8).astype(np.uint8)
+    elif frame.dtype != np.uint8:
         frame = np.clip(frame, 0, 255).astype(np.uint8)
     return frame
 

@@ -52,10 +52,6 @@ class Ellipse:
     def minor(self) -> float:
         return min(self.width, self.height)
 
-    def as_cv(self) -> tuple[tuple[float, float], tuple[float, float], float]:
-        """The ``((cx, cy), (w, h), angle)`` tuple OpenCV's ellipse functions take."""
-        return ((self.cx, self.cy), (self.width, self.height), self.angle)
-
     def normalised_radius(self, xy: Any) -> np.ndarray:
         """For points ``(n, 2)``: the ellipse-frame radius, < 1 inside, 1 on, > 1 outside."""
         pts = np.asarray(xy, dtype=float).reshape(-1, 2) - (self.cx, self.cy)
@@ -78,8 +74,8 @@ class Pupil:
 
     ``ellipse`` is ``None`` when nothing pupil-like was found. ``blink`` is true when the
     confidence is below the detector's threshold (closed or half-closed eye, or a miss);
-    ``roi`` is the full-resolution region ``(x0, y0, x1, y1)`` that was searched, which seeds
-    the next frame's search.
+    ``roi`` is the full-resolution region ``(x0, y0, x1, y1)`` that was searched (a diagnostic:
+    the next frame's search is seeded from the ellipse and grey levels, not from ``roi``).
     """
 
     ellipse: Ellipse | None
@@ -169,8 +165,11 @@ class Identification:
 class RawPose:
     """IPPE's pose of the marker in the eye-camera frame, as the paper uses it (uncalibrated).
 
-    ``rotation`` is R (camera ← marker), ``translation_m`` is t in metres; ``error_px`` is the
-    chosen solution's RMS reprojection error and ``alternative_error_px`` the other one's.
+    IPPE gives two poses of a planar target; both are kept. ``rotation`` is the chosen R
+    (camera ← marker), ``translation_m`` its t in metres and ``error_px`` its RMS reprojection
+    error; ``alternative_rotation``, ``alternative_translation_m`` and ``alternative_error_px``
+    are the other solution's (``None``, ``None`` and infinity when IPPE returned only one).
+    ``solution`` is IPPE's index of the chosen one.
     """
 
     rotation: tuple[tuple[float, float, float], ...]
@@ -178,6 +177,8 @@ class RawPose:
     error_px: float
     alternative_error_px: float
     solution: int
+    alternative_rotation: tuple[tuple[float, float, float], ...] | None = None
+    alternative_translation_m: tuple[float, float, float] | None = None
 
     @property
     def norm_t(self) -> float:
@@ -190,6 +191,10 @@ class RawPose:
             "norm_t_m": _round(self.norm_t, 6),
             "error_px": _round(self.error_px, 4),
             "alternative_error_px": _round(self.alternative_error_px, 4),
+            "alternative": None if self.alternative_rotation is None else {
+                "rotation": [[_round(v, 6) for v in row] for row in self.alternative_rotation],
+                "translation_m": [_round(v, 6) for v in self.alternative_translation_m],
+            },
         }
 
 

@@ -11,7 +11,6 @@ from typing import IO
 
 from glintmarkers.pipeline.detector import Detector
 from glintmarkers.pipeline.io import FrameSource, Sink
-from glintmarkers.pipeline.results import FrameResult
 
 
 @dataclass(frozen=True)
@@ -43,7 +42,6 @@ def run_stream(
     *,
     progress: IO[str] | None = None,
     warn: Callable[[str], None] = lambda text: print(text, file=sys.stderr),
-    on_result: Callable[[FrameResult], None] | None = None,
 ) -> RunSummary:
     """Process every frame of ``source``; undecodable frames are skipped with a warning.
 
@@ -66,8 +64,6 @@ def run_stream(
                 gazed[result.gazed_id] += 1
             for sink in sinks:
                 sink.write(result, item.image)
-            if on_result is not None:
-                on_result(result)
             if progress is not None:
                 print_progress(progress, frames + skipped, source.total, time.perf_counter() - start)
     finally:

@@ -2,11 +2,13 @@
 contact sheet with the true glint positions marked.
 
 :func:`write_session` is what ``glint-markers simulate`` runs; it checks every output path before
-rendering (nothing is overwritten without ``overwrite=True``) and writes each file atomically.
+rendering (nothing is overwritten without ``overwrite=True``), writes each file atomically, and
+commits them all only after the last frame has rendered.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from collections import deque
@@ -19,7 +21,7 @@ import cv2
 import numpy as np
 
 from glintmarkers.errors import GlintError, UsageError
-from glintmarkers.fileio import atomic_write_bytes, atomic_write_text
+from glintmarkers.fileio import AtomicOutput, atomic_write_bytes, atomic_write_text
 from glintmarkers.optics import Rig
 from glintmarkers.sim.participants import Participant
 from glintmarkers.sim.render import RenderSettings, render_session
@@ -64,40 +66,39 @@ def write_session(
     overwrite: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> SessionOutput:
-    """Render every frame of ``scene`` and write the session into ``folder`` (created if missing)."""
+    """Render every frame of ``scene`` and write the session into ``folder`` (created if missing).
+
+    Every output is checked before the first frame is rendered (folders, the overwrite rule).
+    Frames and the video go to temporary files that are committed, with ``truth.jsonl``,
+    ``rig.yaml`` and the preview, only once the whole session has rendered; an error or Ctrl-C
+    leaves none of this run's files behind.
+    """
     folder = Path(folder)
     count = scene.frame_count
     if count < 1:
         raise UsageError(f"{scene.name}: the session has no frames (duration {scene.duration_s} s at {scene.fps} fps)")
     if settings.bit_depth == 16 and not as_frames:
         raise UsageError("16-bit frames need --frames (MP4 video is 8-bit)")
-    folder.mkdir(parents=True, exist_ok=True)
-    targets = [folder / TRUTH_NAME, folder / RIG_NAME]
-    targets += [folder / frame_name(i) for i in range(count)] if as_frames else [folder / VIDEO_NAME]
-    if preview is not None:
-        targets.append(Path(preview))
-    if not overwrite:
-        existing = [t for t in targets if t.exists()]
-        if existing:
-            raise GlintError(f"{existing[0]}: already exists; use --force to overwrite it")
-
-    rig_path = rig.to_yaml(folder / RIG_NAME, overwrite=True)
-    writer, temp_video = (None, None) if as_frames else _open_video(folder, scene.fps, rig.camera.width, rig.camera.height)
+    created = not folder.exists()
+    _check_targets(folder, count, as_frames, None if preview is None else Path(preview), overwrite)
+    video: tuple[cv2.VideoWriter, AtomicOutput] | None = None
     lines = [json.dumps(_header(scene, person, rig, count))]
-    frame_files, sheet = [], []
+    frames: list[AtomicOutput] = []
+    sheet = []
     picks = set(np.linspace(0, count - 1, min(PREVIEW_FRAMES, count)).round().astype(int).tolist())
 
     def sink(image: np.ndarray, index: int) -> None:
         if as_frames:
-            ok, data = cv2.imencode(".png", image)
-            if not ok:
-                raise GlintError(f"{folder}: could not encode frame {index} as PNG")
-            frame_files.append(atomic_write_bytes(folder / frame_name(index), data.tobytes(), overwrite=True))
+            output = AtomicOutput(folder / frame_name(index), overwrite=overwrite)
+            frames.append(output)
+            output.temp.write_bytes(_png(image, f"{folder / frame_name(index)}"))
         else:
-            writer.write(image)
+            video[0].write(image)
 
-    # Encoding runs in a worker thread (OpenCV releases the GIL), overlapping the next render.
     try:
+        if not as_frames:
+            video = _open_video(folder, scene.fps, rig.camera.width, rig.camera.height, overwrite)
+        # Encoding runs in a worker thread (OpenCV releases the GIL), overlapping the next render.
         with ThreadPoolExecutor(max_workers=1) as pool:
             pending: deque = deque()
             for image, truth in render_session(scene, rig, seed, appearance=person.appearance, settings=settings):
@@ -111,31 +112,67 @@ def write_session(
                     progress(truth.frame + 1, count)
             while pending:
                 pending.popleft().result()
+        sheet_png = None if preview is None else _png(contact_sheet(sheet), str(preview))
+        if video is not None:
+            video[0].release()
+            video_path = video[1].commit()
+        else:
+            video_path = None
+        frame_files = tuple(output.commit() for output in frames)
     except BaseException:
-        if temp_video is not None:
-            writer.release()
-            temp_video.unlink(missing_ok=True)
+        if video is not None:
+            video[0].release()
+            video[1].discard()
+        for output in frames:
+            output.discard()
+        if created:
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if this run made it and it is still empty
         raise
-    if writer is not None:
-        writer.release()
-    video = None
-    if temp_video is not None:
-        video = folder / VIDEO_NAME
-        os.replace(temp_video, video)
     truth_path = atomic_write_text(folder / TRUTH_NAME, "\n".join(lines) + "\n", overwrite=True)
-    preview_path = None
+    rig_path = rig.to_yaml(folder / RIG_NAME, overwrite=True)
+    preview_path = None if sheet_png is None else atomic_write_bytes(preview, sheet_png, overwrite=True)
+    return SessionOutput(folder, count, video_path, frame_files, truth_path, rig_path, preview_path)
+
+
+def _check_targets(folder: Path, count: int, as_frames: bool, preview: Path | None, overwrite: bool) -> None:
+    """Refuse, before any rendering, outputs that could not be written."""
+    if folder.exists() and not folder.is_dir():
+        raise GlintError(f"{folder}: exists and is not a folder")
     if preview is not None:
-        ok, data = cv2.imencode(".png", contact_sheet(sheet))
-        preview_path = atomic_write_bytes(preview, data.tobytes(), overwrite=True)
-    return SessionOutput(folder, count, video, tuple(frame_files), truth_path, rig_path, preview_path)
+        parent = preview.parent if str(preview.parent) else Path(".")
+        if not parent.is_dir() and parent.resolve() != folder.resolve():
+            raise GlintError(f"{preview}: folder {parent} does not exist")
+        if preview.is_dir():
+            raise GlintError(f"{preview}: is a folder, not a file")
+    targets = [folder / TRUTH_NAME, folder / RIG_NAME]
+    targets += [folder / frame_name(i) for i in range(count)] if as_frames else [folder / VIDEO_NAME]
+    if preview is not None:
+        targets.append(preview)
+    if not overwrite:
+        existing = [t for t in targets if t.exists()]
+        if existing:
+            raise GlintError(f"{existing[0]}: already exists; use --force to overwrite it")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise GlintError(f"{folder}: cannot create the folder ({error.strerror})") from None
 
 
-def _open_video(folder: Path, fps: float, width: int, height: int):
-    temp = folder / f".{VIDEO_NAME}.{os.getpid()}.tmp.mp4"
-    writer = cv2.VideoWriter(str(temp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height), False)
+def _png(image: np.ndarray, what: str) -> bytes:
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise GlintError(f"{what}: OpenCV could not encode this image as PNG")
+    return data.tobytes()
+
+
+def _open_video(folder: Path, fps: float, width: int, height: int, overwrite: bool) -> tuple[cv2.VideoWriter, AtomicOutput]:
+    output = AtomicOutput(folder / VIDEO_NAME, overwrite=overwrite)
+    writer = cv2.VideoWriter(str(output.temp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height), False)
     if not writer.isOpened():
+        output.discard()
         raise GlintError(f"{folder / VIDEO_NAME}: OpenCV cannot write MP4 (mp4v) here; use --frames for PNGs")
-    return writer, temp
+    return writer, output
 
 
 def _header(scene: Scene, person: Participant, rig: Rig, count: int) -> dict:

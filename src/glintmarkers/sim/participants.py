@@ -83,6 +83,8 @@ class Participant:
             angle_below_deg=self.fit.angle_below_deg,
             angle_side_deg=self.fit.angle_side_deg,
         )
+        if session < 0:
+            raise GlintError(f"participant {self.number}: session must be ≥ 0, got {session}")
         if session == 0:
             return base
         rng = np.random.default_rng([20261, self.number, session])
@@ -100,6 +102,8 @@ class Participant:
 
     def blink_times(self, duration_s: float, seed: int = 0) -> tuple[float, ...]:
         """Spontaneous blink onsets over a session (exponential intervals, at least 1 s apart)."""
+        if seed < 0:
+            raise GlintError(f"participant {self.number}: blink seed must be ≥ 0, got {seed}")
         rng = np.random.default_rng([20262, self.number, seed])
         times, t = [], rng.uniform(0.5, self.blink_interval_s)
         while t < duration_s:

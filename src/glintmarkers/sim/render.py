@@ -499,7 +499,7 @@ def _marker_glints(track: MarkerTrack, scene: Scene, rig: Rig, t: float, gaze: n
     radii = np.array([p.diameter / 2.0 for p in patches])
     th = np.linspace(0.0, 2 * np.pi, _RIM_POINTS, endpoint=False)
     rim = (centres[:, None, :] + radii[:, None, None] * np.stack([np.cos(th), np.sin(th)], axis=1)[None]).reshape(-1, 2)
-    pts = marker_points_in_head(np.concatenate([centres, rim]), pose.R_HM, pose.position_m)
+    pts = np.concatenate([track.patch_points_head_m(pose), marker_points_in_head(rim, pose.R_HM, pose.position_m)])
     proj = rig.project_to_glints(pts, gaze)
     px = proj.pixels[:n]
     rim_px = proj.pixels[n:].reshape(n, _RIM_POINTS, 2)
@@ -510,8 +510,7 @@ def _marker_glints(track: MarkerTrack, scene: Scene, rig: Rig, t: float, gaze: n
         ends = []
         for dt in (-half, half):
             p = track.pose_at(t + dt)
-            c = marker_points_in_head(centres, p.R_HM, p.position_m)
-            ends.append(rig.project_to_glints(c, scene.gaze.direction_at(t + dt)).pixels)
+            ends.append(rig.project_to_glints(track.patch_points_head_m(p), scene.gaze.direction_at(t + dt)).pixels)
         streak = ends[1] - ends[0]
         streak = np.where(np.isfinite(streak), streak, 0.0)  # a glint appearing or vanishing mid-exposure
         cov = cov + np.einsum("ni,nj->nij", streak, streak) / 12.0

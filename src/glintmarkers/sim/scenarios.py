@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from glintmarkers.bundled import open_layouts, open_library
+from glintmarkers.bundled import is_bundled, open_layouts, open_library
 from glintmarkers.errors import FormatError, GlintError
 from glintmarkers.formats import layout_from_dict
 from glintmarkers.frames import angles_from_rotation, rot_x, rot_y, rotation_from_angles
@@ -85,6 +85,7 @@ def random_spurious(count: int, seed: int) -> tuple[SpuriousSource, ...]:
     ±30° of straight ahead (reflected in the cornea like patches)."""
     if count < 0:
         raise GlintError(f"spurious: count must be ≥ 0, got {count}")
+    _check_seed("spurious", seed)
     rng = np.random.default_rng([20266, seed])
     sources = []
     for k in range(count):
@@ -99,6 +100,11 @@ def random_spurious(count: int, seed: int) -> tuple[SpuriousSource, ...]:
     return tuple(sources)
 
 
+def _check_seed(name: str, seed: int) -> None:
+    if seed < 0:
+        raise GlintError(f"{name}: seed must be ≥ 0, got {seed}")
+
+
 def _board():
     return open_library("paper-board-4x4").layouts[0]
 
@@ -109,7 +115,10 @@ def _board_scene(name: str, person: Participant, distance_m: float, head_turn_de
         raise GlintError(f"{name}: distance must be between 0.3 m and 20 m, got {distance_m} m")
     if not seconds > 0:
         raise GlintError(f"{name}: seconds must be positive, got {seconds}")
-    rng = np.random.default_rng([20264, person.number, seed, int(round(distance_m * 1000)), int(round(head_turn_deg * 10))])
+    _check_seed(name, seed)
+    # A seed entry must be ≥ 0: a left turn (negative) wraps to 32 bits; right turns are unchanged.
+    turn_key = int(round(head_turn_deg * 10)) & 0xFFFFFFFF
+    rng = np.random.default_rng([20264, person.number, seed, int(round(distance_m * 1000)), turn_key])
     times, angles = _sweep(rng, seconds)
     position = rot_y(-head_turn_deg) @ np.array([0.0, 0.0, distance_m])
     track = MarkerTrack(_board(), times, _turned(angles, head_turn_deg), np.repeat(position[None], len(times), axis=0))
@@ -150,6 +159,7 @@ def study2(participant: int = 0, *, sweeps: int = 3, fixation_s: float = 5.0, fp
     """
     if sweeps < 1 or not fixation_s > 0:
         raise GlintError("study2: sweeps must be ≥ 1 and fixation_s positive")
+    _check_seed("study2", seed)
     person = make_participant(participant)
     library = open_library("paper-3x3")
     rng = np.random.default_rng([20265, participant, seed])
@@ -196,11 +206,13 @@ def scene_from_dict(document: dict, participant: int = 0, *, path=None) -> tuple
     ``{"format": "glintmarkers.sim.scene", "seconds": 5, "fps": 15,
     "markers": [{"library": "paper-3x3", "id": 5, "position_m": [0, 0, 2], "angles_deg": [10, 0, 0]},
     {"layout": {...layout document...}, "times_s": [0, 5], "positions_m": [[...], [...]],
-    "angles_deg": [[...], [...]]}], "gaze": {"marker": 0} | {"direction": [x, y, z]},
+    "angles_deg": [[...], [...]]}, {"file": "lamp.json", "index": 0, "position_m": [...]}],
+    "gaze": {"marker": 0} | {"direction": [x, y, z]},
     "blinks_s": [1.5], "spurious": [{"kind": "lens", "image_xy": [0.55, 0.42], "strength": 2.0},
     {"kind": "object", "position_m": [-0.4, 0.1, 2.5], "strength": 0.5}]}``.
     ``gaze.marker`` is an index into ``markers``; without ``blinks_s`` the participant blinks
-    spontaneously.
+    spontaneously. A marker's ``file`` is read relative to the scene file's folder. Every
+    problem raises :class:`~glintmarkers.errors.FormatError` naming the file and the field.
     """
     if not isinstance(document, dict) or document.get("format") != SCENE_FORMAT:
         raise FormatError(path, "format", f"expected {SCENE_FORMAT!r}")
@@ -211,44 +223,87 @@ def scene_from_dict(document: dict, participant: int = 0, *, path=None) -> tuple
     if not isinstance(markers, list) or not markers:
         raise FormatError(path, "markers", "must be a non-empty list")
     tracks = [_track_from_dict(m, f"markers[{i}]", path) for i, m in enumerate(markers)]
-    gaze_doc = document.get("gaze", {"marker": 0})
+    gaze = _gaze_from_dict(document.get("gaze", {"marker": 0}), tracks, path)
+    blinks = _blinks_from_dict(document.get("blinks_s"), path)
+    spurious_docs = document.get("spurious", [])
+    if not isinstance(spurious_docs, list):
+        raise FormatError(path, "spurious", "must be a list of spurious sources")
+    spurious = tuple(_spurious_from_dict(s, f"spurious[{i}]", path) for i, s in enumerate(spurious_docs))
+    name = document.get("name", "custom")
+    if not isinstance(name, str):
+        raise FormatError(path, "name", f"must be a string, got {name!r}")
+    scene = Scene(markers=tuple(tracks), gaze=gaze, duration_s=seconds, fps=fps,
+                  blinks_s=person.blink_times(seconds) if blinks is None else blinks,
+                  spurious=spurious, name=name)
+    return scene, person
+
+
+def _gaze_from_dict(gaze_doc, tracks: list[MarkerTrack], path) -> GazeTrack:
+    if not isinstance(gaze_doc, dict) or len(set(gaze_doc) & {"marker", "direction"}) != 1:
+        raise FormatError(path, "gaze", f'must be {{"marker": INDEX}} or {{"direction": [x, y, z]}}, got {gaze_doc!r}')
     try:
         if "direction" in gaze_doc:
-            gaze = GazeTrack.fixed(np.asarray(gaze_doc["direction"], float))
-        else:
-            index = int(gaze_doc.get("marker", 0))
-            target = tracks[index].pose_at(0.0).position_m
-            gaze = GazeTrack.fixed(target / np.linalg.norm(target))
-    except (IndexError, TypeError, ValueError, GlintError) as error:
+            return GazeTrack.fixed(_vector(gaze_doc["direction"], 3))
+        index = gaze_doc["marker"]
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(tracks):
+            raise ValueError(f"marker must be an index 0–{len(tracks) - 1} into markers, got {index!r}")
+        target = tracks[index].pose_at(0.0).position_m
+        return GazeTrack.fixed(target / np.linalg.norm(target))
+    except (TypeError, ValueError, GlintError) as error:
         raise FormatError(path, "gaze", f"bad gaze ({error})") from None
-    blinks = document.get("blinks_s")
+
+
+def _blinks_from_dict(blinks, path) -> tuple[float, ...] | None:
+    if blinks is None:
+        return None
+    if not isinstance(blinks, list) or not all(_is_number(b) and b >= 0 for b in blinks):
+        raise FormatError(path, "blinks_s", f"must be a list of blink times ≥ 0 in seconds, got {blinks!r}")
+    return tuple(float(b) for b in blinks)
+
+
+def _spurious_from_dict(s, where: str, path) -> SpuriousSource:
+    if not isinstance(s, dict):
+        raise FormatError(path, where, f"must be an object, got {s!r}")
     try:
-        spurious = tuple(SpuriousSource(s["kind"], float(s.get("strength", 0.5)), tuple(s.get("image_xy", (0.5, 0.5))),
-                                        tuple(s.get("position_m", (0.0, 0.0, 3.0))))
-                         for s in document.get("spurious", []))
-    except (KeyError, TypeError, ValueError, GlintError) as error:
-        raise FormatError(path, "spurious", f"bad spurious source ({error})") from None
-    scene = Scene(markers=tuple(tracks), gaze=gaze, duration_s=seconds, fps=fps,
-                  blinks_s=person.blink_times(seconds) if blinks is None else tuple(blinks),
-                  spurious=spurious, name=str(document.get("name", "custom")))
-    return scene, person
+        strength = s.get("strength", 0.5)
+        if not _is_number(strength):
+            raise ValueError(f"strength must be a number, got {strength!r}")
+        return SpuriousSource(s["kind"], float(strength), tuple(_vector(s.get("image_xy", (0.5, 0.5)), 2)),
+                              tuple(_vector(s.get("position_m", (0.0, 0.0, 3.0)), 3)))
+    except KeyError as error:
+        raise FormatError(path, f"{where}.{error.args[0]}", "missing") from None
+    except (TypeError, ValueError, GlintError) as error:
+        raise FormatError(path, where, f"bad spurious source ({error})") from None
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
+
+
+def _vector(value, size: int) -> np.ndarray:
+    """``value`` as a finite float vector of ``size`` numbers (ValueError otherwise)."""
+    if not isinstance(value, (list, tuple)) or len(value) != size or not all(_is_number(v) for v in value):
+        raise ValueError(f"expected {size} numbers, got {value!r}")
+    return np.asarray(value, float)
 
 
 def _number(document: dict, key: str, path, default: float) -> float:
     value = document.get(key, default)
-    if not isinstance(value, (int, float)) or not value > 0:
+    if not _is_number(value) or not value > 0:
         raise FormatError(path, key, f"must be a positive number, got {value!r}")
     return float(value)
 
 
-def _track_from_dict(d: dict, where: str, path) -> MarkerTrack:
+def _track_from_dict(d, where: str, path) -> MarkerTrack:
+    if not isinstance(d, dict):
+        raise FormatError(path, where, f"must be an object, got {d!r}")
     try:
         if "layout" in d:
-            layout = layout_from_dict(d["layout"])
+            layout = layout_from_dict(d["layout"], path=path, where=f"{where}.layout")
         elif "library" in d:
             layout = open_library(d["library"]).get(int(d["id"]))
         elif "file" in d:
-            layouts = open_layouts(d["file"]).layouts
+            layouts = open_layouts(_beside(d["file"], path)).layouts
             layout = layouts[int(d.get("index", 0))]
         else:
             raise FormatError(path, where, "needs 'layout', 'library' + 'id' or 'file'")
@@ -257,5 +312,17 @@ def _track_from_dict(d: dict, where: str, path) -> MarkerTrack:
         return MarkerTrack.static(layout, d["position_m"], d.get("angles_deg", (0.0, 0.0, 0.0)))
     except FormatError:
         raise
-    except (KeyError, TypeError, ValueError, IndexError, GlintError) as error:
+    except KeyError as error:
+        raise FormatError(path, f"{where}.{error.args[0]}", "missing") from None
+    except (TypeError, ValueError, IndexError, GlintError) as error:
         raise FormatError(path, where, f"bad marker ({error.__class__.__name__}: {error})") from None
+
+
+def _beside(file: str, scene_path) -> str | Path:
+    """A marker ``file`` named in a scene: a bundled name as it is, a relative path read from the
+    scene file's folder."""
+    if not isinstance(file, str):
+        raise TypeError(f"file must be a path string, got {file!r}")
+    if is_bundled(file) or scene_path is None or Path(file).is_absolute():
+        return file
+    return Path(scene_path).parent / file

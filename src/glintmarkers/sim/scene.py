@@ -120,29 +120,9 @@ class GazeTrack:
     def fixed(cls, direction) -> "GazeTrack":
         return cls(np.zeros(1), np.asarray(direction, float)[None])
 
-    @classmethod
-    def fixations(cls, targets_m, starts_s, saccade_s: float = 0.06) -> "GazeTrack":
-        """Fixations on points ``targets_m`` (k, 3) beginning at ``starts_s`` (k,), each reached by
-        a ``saccade_s`` transition from the previous one."""
-        targets = np.asarray(targets_m, float).reshape(-1, 3)
-        starts = np.asarray(starts_s, float).reshape(-1)
-        times, dirs = [], []
-        for i, (target, start) in enumerate(zip(targets, starts)):
-            if i > 0:
-                times.append(start - 1e-9)
-                dirs.append(dirs[-1])
-            times.append(start + (saccade_s if i > 0 else 0.0))
-            dirs.append(target / np.linalg.norm(target))
-        return cls(np.array(times), np.array(dirs))
-
     def direction_at(self, t: float) -> np.ndarray:
         d = _interp_rows(self.times_s, self.directions, t)
         return d / np.linalg.norm(d)
-
-    def speed_deg_s(self, t: float, dt: float = 1e-3) -> float:
-        """Angular speed of the gaze at ``t`` (for motion blur)."""
-        a, b = self.direction_at(t - dt / 2), self.direction_at(t + dt / 2)
-        return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))) / dt)
 
 
 @dataclass(frozen=True)
