@@ -28,28 +28,25 @@ def length_arg(what: str, *, allow_zero: bool = False) -> Callable[[str], float]
 
     ``allow_zero`` accepts a zero length (kerfs, gaps, margins, clearances).
     """
-
-    def parse(text: str) -> float:
-        try:
-            return parse_length(text, what=what, allow_zero=allow_zero)
-        except UsageError as error:
-            raise argparse.ArgumentTypeError(str(error).removeprefix(f"{what}: ")) from None
-
-    parse.__name__ = "length"
-    return parse
+    return _argparse_type(lambda text: parse_length(text, what=what, allow_zero=allow_zero), what, "length")
 
 
 def size_arg(what: str, *, bare_unit: str | None = None) -> Callable[[str], tuple[float, float]]:
     """An argparse ``type`` that reads ``WxH`` with units (see :func:`glintmarkers.units.parse_size`)."""
+    return _argparse_type(lambda text: parse_size(text, what=what, bare_unit=bare_unit), what, "size")
 
-    def parse(text: str) -> tuple[float, float]:
+
+def _argparse_type(parse: Callable[[str], Any], what: str, name: str) -> Callable[[str], Any]:
+    """Wrap a parser raising :class:`UsageError` as an argparse ``type`` (argparse names the option itself)."""
+
+    def parse_argument(text: str) -> Any:
         try:
-            return parse_size(text, what=what, bare_unit=bare_unit)
+            return parse(text)
         except UsageError as error:
             raise argparse.ArgumentTypeError(str(error).removeprefix(f"{what}: ")) from None
 
-    parse.__name__ = "size"
-    return parse
+    parse_argument.__name__ = name  # argparse says "invalid length value" for other errors
+    return parse_argument
 
 
 def json_output_path(path: str | None, default_stem: str) -> Path:
