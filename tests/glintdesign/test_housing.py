@@ -8,7 +8,6 @@ import sys
 
 import pytest
 
-from glintmarkers.bundled import open_layouts
 from glintmarkers.errors import GlintError, UsageError
 from glintmarkers.layout import MarkerLayout, PatchRole
 from glintdesign.housing.geometry import (
@@ -23,16 +22,6 @@ from glintdesign.naming import marker_label
 from glintdesign.housing.tiling import PIN_LENGTH_MM, Bed, fits_bed, plan_pucks, plan_tiles
 
 BED = Bed(220.0, 220.0)
-
-
-@pytest.fixture(scope="module")
-def marker():
-    return open_layouts("paper-3x3").get(10)
-
-
-@pytest.fixture(scope="module")
-def board():
-    return open_layouts("paper-board-4x4").layouts[0]
 
 
 def test_plate_outline_and_pockets_follow_the_layout(marker):

@@ -17,7 +17,6 @@ import pytest
 trimesh = pytest.importorskip("trimesh")
 pytest.importorskip("build123d")
 
-from glintmarkers.bundled import open_layouts  # noqa: E402
 from glintdesign.export.glyphs import font_path  # noqa: E402
 from glintdesign.housing.build import build_housing  # noqa: E402
 from glintdesign.housing.export import MeshFormat, encode_part  # noqa: E402
@@ -33,16 +32,6 @@ ALL_FORMATS = tuple(MeshFormat)
 
 def _export(housing):
     return {part.name: (part, encode_part(part.solid, ALL_FORMATS, part.name)) for part in housing.parts}
-
-
-@pytest.fixture(scope="module")
-def marker():
-    return open_layouts("paper-3x3").get(10)
-
-
-@pytest.fixture(scope="module")
-def board():
-    return open_layouts("paper-board-4x4").layouts[0]
 
 
 @pytest.fixture(scope="module")
