@@ -51,7 +51,9 @@ def main() -> None:
         if spec.grid == 4 and spec.min_distance == 4:
             worst_d4 = max(worst_d4, family.seconds)
         known = "" if family.best_known is None else str(family.best_known)
-        print(f"{spec.describe():<44} {family.size:>5} {known:>6} {family.seconds:>8.2f} {family.seconds / base:>11.1f}  {family.method}")
+        print(
+            f"{spec.describe():<44} {family.size:>5} {known:>6} {family.seconds:>8.2f} {family.seconds / base:>11.1f}  {family.method}"
+        )
     verdict = "under" if worst_d4 < 30.0 else "OVER"
     print(f"slowest 4×4 d ≥ 4 search: {worst_d4:.2f} s ({verdict} the 30 s bar)")
 

@@ -38,11 +38,11 @@ def main() -> int:
 
     import_s = time.perf_counter() - start
 
-    from glintmarkers.bundled import open_layouts
     from glintdesign.housing.build import build_housing
     from glintdesign.housing.export import MeshFormat, encode_part
     from glintdesign.housing.options import HousingOptions, Mounting
     from glintdesign.housing.tiling import Bed
+    from glintmarkers.bundled import open_layouts
 
     formats = tuple(MeshFormat)
     board = open_layouts("paper-board-4x4").layouts[0]

@@ -42,17 +42,17 @@ from itertools import combinations
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
+import cv2
+import numpy as np
 
-from glintmarkers.bundled import open_library  # noqa: E402
-from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints  # noqa: E402
-from glintmarkers.pipeline.detector import Detector  # noqa: E402
-from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_glints  # noqa: E402
-from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, read_subset  # noqa: E402
-from glintmarkers.pipeline.pose import solve_raw_pose  # noqa: E402
-from glintmarkers.pipeline.pupil import PupilDetector, to_grey  # noqa: E402
-from glintmarkers.sim import render_frame, study2  # noqa: E402
+from glintmarkers.bundled import open_library
+from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints
+from glintmarkers.pipeline.detector import Detector
+from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_glints
+from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, read_subset
+from glintmarkers.pipeline.pose import solve_raw_pose
+from glintmarkers.pipeline.pupil import PupilDetector, to_grey
+from glintmarkers.sim import render_frame, study2
 
 cv2.setNumThreads(1)
 
@@ -94,7 +94,9 @@ class PlainPipeline:
             for k in range(min(2, len(members) - 4) + 1):
                 for dropped in combinations(range(len(members)), k):
                     keep = np.setdiff1d(np.arange(len(members)), dropped)
-                    for reading in read_subset(points[keep], brightness[keep], keep, self.index, readable, self.identify_params, points[list(dropped)]):
+                    for reading in read_subset(
+                        points[keep], brightness[keep], keep, self.index, readable, self.identify_params, points[list(dropped)]
+                    ):
                         layout = self.index.layout(reading.layout_ids[0])
                         patches = {(p.row, p.col): p for p in layout.patches()}
                         obj = np.array([[patches[c].x / 1000, patches[c].y / 1000, 0.0] for c in reading.cells])
@@ -127,8 +129,12 @@ def main(argv: list[str] | None = None) -> int:
     s2 = sub.add_parser("study2", help="the Study 2 replica (object identification)")
     s2.add_argument("--participants", type=int, default=10)
     s2.add_argument("--sweeps", type=int, default=3)
-    s2.add_argument("--no-calibration", dest="calibrate", action="store_false",
-                    help="skip the per-participant gaze-offset calibration (offset 0)")
+    s2.add_argument(
+        "--no-calibration",
+        dest="calibrate",
+        action="store_false",
+        help="skip the per-participant gaze-offset calibration (offset 0)",
+    )
     s1 = sub.add_parser("study1", help="the Study 1 replica (board detection per distance)")
     s1.add_argument("--participants", type=int, default=10)
     s1.add_argument("--seconds", type=float, default=8.0, help="seconds per session")
@@ -188,10 +194,13 @@ def bench_study2(args) -> int:
         start = time.perf_counter()
         offset = calibrate_gaze_study2(p, library) if args.calibrate else None
         calibration = None if offset is None else UserCalibration(gaze_offset_px=offset)
-        score = run_study2(p, lambda camera: Detector(library, camera, calibration), sweeps=args.sweeps)
+        score = run_study2(p, lambda camera, calibration=calibration: Detector(library, camera, calibration), sweeps=args.sweeps)
         total.merge(score)
         shown = "none" if offset is None else f"({offset[0]:+.1f}, {offset[1]:+.1f}) px"
-        print(f"participant {p}: gaze offset {shown}; {score.per_frame.describe('per-frame')}  ({time.perf_counter() - start:.0f} s)", flush=True)
+        print(
+            f"participant {p}: gaze offset {shown}; {score.per_frame.describe('per-frame')}  ({time.perf_counter() - start:.0f} s)",
+            flush=True,
+        )
     print(total.per_frame.describe("ALL per-frame"))
     print(total.voted.describe("ALL voted (5)"))
     pupil = total.to_dict()["pupil"]
@@ -219,7 +228,9 @@ def bench_study1(args) -> int:
                 detector = Detector(library, rig.camera)
                 pairs = []
                 for i in range(0, scene.frame_count, args.step):
-                    image, truth = render_frame(scene, rig, scene.frame_time(i), np.random.default_rng([p, i]), appearance=person.appearance, frame=i)
+                    image, truth = render_frame(
+                        scene, rig, scene.frame_time(i), np.random.default_rng([p, i]), appearance=person.appearance, frame=i
+                    )
                     result = detector.process(image, scene.frame_time(i))
                     pairs.append((result, truth))
                     if is_open(truth) and result.pupil.centre is not None and not result.blink:
@@ -228,8 +239,13 @@ def bench_study1(args) -> int:
                 detected += d
                 eligible += e
         rate = 100 * detected / eligible if eligible else float("nan")
-        print(f"{distance:.0f} m: board detected in {detected}/{eligible} frames with all 16 glints over the pupil ({rate:.2f}%)", flush=True)
-    print(f"pupil centre within 1 px in {100 * np.mean(np.array(errors) <= 1.0):.2f}% of {len(errors)} open-eye frames with a pupil")
+        print(
+            f"{distance:.0f} m: board detected in {detected}/{eligible} frames with all 16 glints over the pupil ({rate:.2f}%)",
+            flush=True,
+        )
+    print(
+        f"pupil centre within 1 px in {100 * np.mean(np.array(errors) <= 1.0):.2f}% of {len(errors)} open-eye frames with a pupil"
+    )
     return 0
 
 
@@ -242,7 +258,9 @@ def time_video(library, camera, seconds: float, start_s: float) -> None:
         path = os.path.join(folder, "clip.mp4")
         writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), scene.fps, (camera.width, camera.height), isColor=False)
         for i in range(frames):
-            image, _ = render_frame(scene, rig, start_s + i / scene.fps, np.random.default_rng([2, i]), appearance=person.appearance)
+            image, _ = render_frame(
+                scene, rig, start_s + i / scene.fps, np.random.default_rng([2, i]), appearance=person.appearance
+            )
             writer.write(image)
         writer.release()
         detector = Detector(library, camera)

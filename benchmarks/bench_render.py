@@ -53,11 +53,12 @@ def main() -> None:
 
     frame = np.random.default_rng(1).integers(0, 256, (2160, 3840), dtype=np.uint8)
     baseline = median_ms(lambda i: cv2.GaussianBlur(frame, (0, 0), 2.0))
-    render = median_ms(lambda i: render_frame(scene, rig, i / 15.0, np.random.default_rng(i),
-                                              appearance=person.appearance))
+    render = median_ms(lambda i: render_frame(scene, rig, i / 15.0, np.random.default_rng(i), appearance=person.appearance))
     print(f"baseline  cv2.GaussianBlur 3840x2160 uint8 sigma=2: median {baseline[0]:6.1f} ms wall, {baseline[1]:6.1f} ms CPU")
-    print(f"render    3840x2160, one 16-patch marker:          median {render[0]:6.1f} ms wall, {render[1]:6.1f} ms CPU"
-          f"  ({render[0] / baseline[0]:.2f}x baseline; target <= 80 ms)")
+    print(
+        f"render    3840x2160, one 16-patch marker:          median {render[0]:6.1f} ms wall, {render[1]:6.1f} ms CPU"
+        f"  ({render[0] / baseline[0]:.2f}x baseline; target <= 80 ms)"
+    )
 
     if args.session:
         with tempfile.TemporaryDirectory() as folder:
@@ -65,9 +66,11 @@ def main() -> None:
             out = write_session(scene, rig, person, folder)
             seconds, cpu = time.perf_counter() - start, time.process_time() - start_cpu
             size = os.path.getsize(out.video) / 1e6
-        print(f"session   {out.frames} frames rendered and written as MP4 ({size:.0f} MB): {seconds:.1f} s wall "
-              f"({seconds / out.frames * 1000:.1f} ms/frame), {cpu:.1f} s CPU over render + encoder threads; "
-              "target < 120 s")
+        print(
+            f"session   {out.frames} frames rendered and written as MP4 ({size:.0f} MB): {seconds:.1f} s wall "
+            f"({seconds / out.frames * 1000:.1f} ms/frame), {cpu:.1f} s CPU over render + encoder threads; "
+            "target < 120 s"
+        )
 
 
 if __name__ == "__main__":

@@ -19,10 +19,10 @@ from pathlib import Path
 
 def write_sheet(folder: Path, fmt: str) -> int:
     """The full command path once; returns the number of sheets."""
-    from glintmarkers.bundled import open_layouts
     from glintdesign.export import RenderOptions, page_format
     from glintdesign.export.output import render_document, write_files
     from glintdesign.export.sheets import SheetOptions, pack_sheets, sheet_document
+    from glintmarkers.bundled import open_layouts
 
     library = open_layouts("paper-3x3")
     plan = pack_sheets(library.layouts, SheetOptions(page_format("a4")))

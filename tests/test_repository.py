@@ -1,8 +1,10 @@
 """The repository's promises: the README's commands and CI run the same thing."""
 
 import re
+import shutil
 import subprocess
 import sys
+import tomllib
 import zipfile
 from pathlib import Path
 
@@ -29,15 +31,47 @@ def test_wheel_ships_the_bundled_templates(tmp_path):
     """The tests run against an editable install; this checks what a normal install gets."""
     result = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", str(REPO), "-w", str(tmp_path)],
-        capture_output=True, text=True, timeout=600,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert result.returncode == 0, result.stderr
     (wheel,) = tmp_path.glob("glintmarkers-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
     bundled = {
-        path.relative_to(REPO / "src").as_posix()
-        for path in (REPO / "src" / "glintmarkers" / "templates").rglob("*")
-        if path.is_file()
+        "glintmarkers/templates/" + path.relative_to(REPO / "templates").as_posix()
+        for path in (REPO / "templates").rglob("*")
+        if path.is_file() and "__pycache__" not in path.parts
     }
     assert bundled and bundled <= names
     assert {"glintmarkers/cli.py", "glintdesign/cli.py"} <= names
+
+
+def test_top_level_is_the_design_cards():
+    """pyproject.toml, glintdesign, glintmarkers, templates, tests, README.md (plus docs, benchmarks, CI)."""
+    assert {"pyproject.toml", "glintdesign", "glintmarkers", "templates", "tests", "README.md"} <= {
+        p.name for p in REPO.iterdir()
+    }
+    assert not (REPO / "src").exists()
+
+
+def test_every_package_in_the_tree_is_installed():
+    """The explicit package list in pyproject.toml names every package folder, and nothing else."""
+    listed = set(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(init.parent.relative_to(REPO).parts)
+        for top in ("glintmarkers", "glintdesign")
+        for init in (REPO / top).rglob("__init__.py")
+    }
+    assert listed == found | {"glintmarkers.templates"}
+
+
+def test_ruff_lint_and_format_are_clean():
+    """The linter and the formatter configured in pyproject.toml find nothing to change."""
+    ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or shutil.which("ruff")
+    if ruff is None:
+        pytest.skip("ruff is not installed (the test extra installs it)")
+    lint = subprocess.run([ruff, "check", "--no-cache", str(REPO)], capture_output=True, text=True)
+    assert lint.returncode == 0, lint.stdout + lint.stderr
+    form = subprocess.run([ruff, "format", "--check", "--no-cache", str(REPO)], capture_output=True, text=True)
+    assert form.returncode == 0, form.stdout + form.stderr

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from glintdesign import codes
-from glintdesign.checks import CheckSettings, Status, run_checks
-from glintdesign.checks import anchor, code_distance, farthest, geometry, pose, resolvability
+from glintdesign.checks import CheckSettings, Status, anchor, code_distance, farthest, geometry, pose, resolvability, run_checks
 from glintdesign.checks.glints import RESOLUTION_FACTOR, GlintModel, full_grid
 from glintdesign.design import design_layout
 from glintmarkers.bundled import open_library
@@ -78,9 +77,7 @@ def test_gap_and_symmetric_codes_of_the_paper_family():
     result = geometry.check_geometry(open_library("paper-3x3"))
     assert result.numbers["smallest_gap_mm"] == pytest.approx(75.0 - (12.0 + 20.0) / 2)
     # Codes whose dot pattern (corners + bits) maps onto itself under a quarter- or half-turn.
-    expected = sorted(
-        c for c in range(32) if any(codes.rotate_code(c, 3, k) == c for k in (1, 2, 3))
-    )
+    expected = sorted(c for c in range(32) if any(codes.rotate_code(c, 3, k) == c for k in (1, 2, 3)))
     assert result.numbers["symmetric_ids"] == expected and len(expected) == 8
     assert result.status is Status.WARN
 
@@ -213,7 +210,7 @@ def test_cramer_rao_bound_matches_the_spread_of_least_squares_fits():
     fits = []
     for _ in range(100):
         noisy = clean + rng.normal(0.0, 0.2, clean.shape)
-        fits.append(least_squares(lambda p: pixels(p) - noisy, truth, jac=jacobian).x[:4])
+        fits.append(least_squares(lambda p, noisy=noisy: pixels(p) - noisy, truth, jac=jacobian).x[:4])
     empirical = np.std(np.array(fits), axis=0)
     bound = pose.cramer_rao_std(rig, points, truth[None, :3], 3.0, 0.2)[0]
     assert empirical == pytest.approx(bound, rel=0.25)

@@ -52,8 +52,12 @@ def test_rotated_code_is_the_physically_turned_marker(grid, code):
     and its bit dots to exactly the cells of rotate_code(code)."""
     upright = MarkerLayout(grid=grid, pitch=80.0, patch_diameter=16.0, anchor_diameter=30.0, code=code)
     turned = MarkerLayout(
-        grid=grid, pitch=80.0, patch_diameter=16.0, anchor_diameter=30.0,
-        code=codes.rotate_code(code, grid, 1), anchor_corner=Corner.BOTTOM_RIGHT,
+        grid=grid,
+        pitch=80.0,
+        patch_diameter=16.0,
+        anchor_diameter=30.0,
+        code=codes.rotate_code(code, grid, 1),
+        anchor_corner=Corner.BOTTOM_RIGHT,
     )
     clockwise = {(round(p.y, 6), round(-p.x, 6), p.diameter) for p in upright.patches()}  # (x, y) → (y, −x)
     assert clockwise == {(round(p.x, 6), round(p.y, 6), p.diameter) for p in turned.patches()}
@@ -63,8 +67,12 @@ def test_rotated_code_is_the_physically_turned_marker(grid, code):
 def test_mirrored_code_is_the_marker_flipped_left_right(grid, code):
     upright = MarkerLayout(grid=grid, pitch=80.0, patch_diameter=16.0, anchor_diameter=30.0, code=code)
     flipped = MarkerLayout(
-        grid=grid, pitch=80.0, patch_diameter=16.0, anchor_diameter=30.0,
-        code=codes.mirror_code(code, grid), anchor_corner=Corner.TOP_LEFT,
+        grid=grid,
+        pitch=80.0,
+        patch_diameter=16.0,
+        anchor_diameter=30.0,
+        code=codes.mirror_code(code, grid),
+        anchor_corner=Corner.TOP_LEFT,
     )
     assert {(round(-p.x, 6), round(p.y, 6), p.diameter) for p in upright.patches()} == {
         (round(p.x, 6), round(p.y, 6), p.diameter) for p in flipped.patches()
@@ -280,7 +288,9 @@ def test_codes_command_reports_an_empty_family(tmp_path, capsys):
         (["--span", "15cm", "-o", "taken.json"], 1, "already exists; use --force"),
     ],
 )
-def test_codes_command_refuses_bad_geometry_and_outputs_before_searching(tmp_path, capsys, monkeypatch, extra, exit_code, message):
+def test_codes_command_refuses_bad_geometry_and_outputs_before_searching(
+    tmp_path, capsys, monkeypatch, extra, exit_code, message
+):
     def no_search(*args, **kwargs):
         raise AssertionError("the search ran before the arguments were checked")
 

@@ -18,8 +18,6 @@ import pdfplumber
 import pypdfium2 as pdfium
 import pytest
 
-from glintmarkers.bundled import open_layouts
-from glintmarkers.layout import Corner, MarkerLayout, bit_cells, bits_to_code
 from glintdesign.cli import main
 from glintdesign.export import (
     RenderOptions,
@@ -33,7 +31,8 @@ from glintdesign.export import (
 from glintdesign.export.frame import RULER_MM
 from glintdesign.export.output import write_files
 from glintdesign.export.templates import ANCHOR_FILL, OUTLINE_WIDTH_MM
-
+from glintmarkers.bundled import open_layouts
+from glintmarkers.layout import Corner, MarkerLayout, bit_cells, bits_to_code
 
 MM_PER_PT = 25.4 / 72.0
 DPI = 600
@@ -67,7 +66,7 @@ def red_rings(image: np.ndarray, dpi: int) -> list[tuple[float, float, float]]:
     """
     redness = cv2.subtract(np.ascontiguousarray(image[..., 0]), np.ascontiguousarray(image[..., 1]))
     mask = (redness > 5).astype(np.uint8)
-    count, _, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(mask, np.ones((3, 3), np.uint8)), connectivity=8)
+    _count, _, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(mask, np.ones((3, 3), np.uint8)), connectivity=8)
     px_per_mm = dpi / 25.4
     height_mm = image.shape[0] / px_per_mm
     out = []
@@ -260,7 +259,9 @@ def test_tiled_template_draws_each_text_once_whole_inside_the_printable_area(tem
     for page in tiled.pages:
         area = content_area(A4.page.landscape() if page.width > page.height else A4.page)
         texts = [e for e in page.elements[frame:] if isinstance(e, Text)]
-        assert all(area.contains(element_bounds(e)) for e in texts), [e.text for e in texts if not area.contains(element_bounds(e))]
+        assert all(area.contains(element_bounds(e)) for e in texts), [
+            e.text for e in texts if not area.contains(element_bounds(e))
+        ]
         drawn += [e.text for e in texts]
     assert Counter(drawn) == Counter(e.text for e in whole.pages[0].elements[frame:] if isinstance(e, Text))
 
@@ -281,7 +282,9 @@ def test_svg_rendered_by_rsvg_matches_the_design(tmp_path, profile):
 @needs_rsvg
 def test_svg_draws_the_same_artwork_and_text_as_the_pdf(exported):
     """SVG text is glyph outlines of the PDF's embedded font: the two rasters coincide to a pixel."""
-    pdf = cv2.cvtColor(np.ascontiguousarray(rasterise_pdf(exported / "marker-03-lamp-placement.pdf", dpi=150)), cv2.COLOR_RGB2GRAY)
+    pdf = cv2.cvtColor(
+        np.ascontiguousarray(rasterise_pdf(exported / "marker-03-lamp-placement.pdf", dpi=150)), cv2.COLOR_RGB2GRAY
+    )
     svg = cv2.cvtColor(render_svg(exported / "marker-03-lamp-placement.svg", dpi=150), cv2.COLOR_RGB2GRAY)
     dark_pdf, dark_svg = (pdf < 160).astype(np.uint8), (svg < 160).astype(np.uint8)
     near = np.ones((3, 3), np.uint8)

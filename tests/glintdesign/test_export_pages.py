@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from glintmarkers.errors import UsageError
 from glintdesign.export.frame import content_area
 from glintdesign.export.glyphs import ASCENT, outlines, text_box
 from glintdesign.export.pages import Circle, Line, Op, Rect, Text, bounds, clip_line, page_format
 from glintdesign.export.tiles import tile_drawing
+from glintmarkers.errors import UsageError
 
 
 @pytest.mark.parametrize(

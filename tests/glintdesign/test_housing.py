@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import subprocess
 import sys
 
 import pytest
 
-from glintmarkers.errors import GlintError, UsageError
-from glintmarkers.layout import MarkerLayout, PatchRole
 from glintdesign.housing.geometry import (
     SCREW_EDGE_MM,
     SCREW_HEAD_MM,
@@ -18,8 +17,10 @@ from glintdesign.housing.geometry import (
 )
 from glintdesign.housing.options import HousingOptions, MagnetSize, Mounting, Style
 from glintdesign.housing.plan import plan_housing
-from glintdesign.naming import marker_label
 from glintdesign.housing.tiling import PIN_LENGTH_MM, Bed, fits_bed, plan_pucks, plan_tiles
+from glintdesign.naming import marker_label
+from glintmarkers.errors import GlintError, UsageError
+from glintmarkers.layout import MarkerLayout, PatchRole
 
 BED = Bed(220.0, 220.0)
 
@@ -246,6 +247,6 @@ def test_cell_boundaries_lie_halfway_between_pocket_columns_and_rows(board):
     plate = plate_geometry(board, HousingOptions(as_printed_pitch=board.pitch * 1.002))
     columns = sorted({round(p.x, 9) for p in plate.pockets})
     rows = sorted({round(p.y, 9) for p in plate.pockets})
-    halfway = [(a + b) / 2 for a, b in zip(columns, columns[1:])]
+    halfway = [(a + b) / 2 for a, b in itertools.pairwise(columns)]
     assert plate.cell_boundaries() == pytest.approx(halfway, abs=1e-9)
-    assert plate.cell_boundaries() == pytest.approx([(a + b) / 2 for a, b in zip(rows, rows[1:])], abs=1e-9)
+    assert plate.cell_boundaries() == pytest.approx([(a + b) / 2 for a, b in itertools.pairwise(rows)], abs=1e-9)

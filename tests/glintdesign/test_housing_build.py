@@ -171,7 +171,7 @@ def floor_faces(mesh, x: float, y: float, radius: float):
 
 
 def test_pocket_floors_are_at_the_pocket_depth(default_housing):
-    housing, exported = default_housing
+    _housing, exported = default_housing
     part, data = exported["plate"]
     mesh = stl_mesh(data[MeshFormat.STL])
     for pocket in part.pockets:
@@ -182,7 +182,7 @@ def test_pocket_floors_are_at_the_pocket_depth(default_housing):
 
 def test_plate_section_has_only_pockets_outline_and_notch(default_housing):
     housing, exported = default_housing
-    part, data = exported["plate"]
+    _part, data = exported["plate"]
     plate = housing.plate
     segments = section(stl_mesh(data[MeshFormat.STL]), 3.5)
     mid = segments.mean(axis=1)
@@ -235,7 +235,7 @@ def test_countersunk_screw_holes(screwed_with_window):
 def test_window_frame_opening_and_rebate(screwed_with_window):
     housing, exported = screwed_with_window
     frame = housing.frame
-    part, data = exported["window-frame"]
+    _part, data = exported["window-frame"]
     mesh = stl_mesh(data[MeshFormat.STL])
     for z, half in ((frame.lip / 2, frame.opening_half), (frame.lip + 1.0, frame.rebate_half)):
         ends = section(mesh, z).reshape(-1, 2)
@@ -262,7 +262,7 @@ def test_magnet_pockets_and_as_printed_pitch(magnet_housing):
 
 @pytest.mark.slow
 def test_board_tiles_fit_the_bed_and_are_sound(board_tiles, tmp_path):
-    housing, exported = board_tiles
+    _housing, exported = board_tiles
     assert len(exported) == 4
     for part, data in exported.values():
         width, depth = part.footprint

@@ -10,10 +10,10 @@ import subprocess
 
 import pytest
 
-from glintmarkers.cli_support import size_arg
-from glintmarkers.errors import UsageError
 from glintdesign.cli import main
 from glintdesign.selection import parse_ids
+from glintmarkers.cli_support import size_arg
+from glintmarkers.errors import UsageError
 
 pytest.importorskip("build123d")
 trimesh = pytest.importorskip("trimesh")
@@ -86,7 +86,10 @@ def test_bare_number_lengths_are_rejected(tmp_path):
 
 
 def test_pucks_with_json_summary(tmp_path, capsys):
-    assert main(["housing", "paper-3x3", "--ids", "31", "--style", "pucks", "--mount", "magnets", "-o", str(tmp_path), "--json"]) == 0
+    assert (
+        main(["housing", "paper-3x3", "--ids", "31", "--style", "pucks", "--mount", "magnets", "-o", str(tmp_path), "--json"])
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     (housing,) = summary["housings"]
     assert housing["style"] == "pucks"

@@ -10,15 +10,14 @@ import numpy as np
 import pdfplumber
 import pytest
 
-from glintmarkers.bundled import open_layouts
-from glintmarkers.errors import GlintError, UsageError
-from glintmarkers.layout import MarkerLayout
 from glintdesign.cli import main
 from glintdesign.export import page_format
 from glintdesign.export.glyphs import text_box
 from glintdesign.export.pages import Op, Text
 from glintdesign.export.sheets import SheetOptions, make_block, pack_sheets, sheet_document
-
+from glintmarkers.bundled import open_layouts
+from glintmarkers.errors import GlintError, UsageError
+from glintmarkers.layout import MarkerLayout
 
 MM_PER_PT = 25.4 / 72.0
 LIBRARY = open_layouts("paper-3x3")

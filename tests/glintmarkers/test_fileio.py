@@ -79,6 +79,8 @@ def test_atomic_write_refuses_and_keeps_an_existing_file(tmp_path):
 def test_lock_in_a_missing_folder_is_a_one_line_error(tmp_path):
     from glintmarkers.fileio import file_lock
 
-    with pytest.raises(GlintError, match=r"home.json: cannot lock the file for writing \(No such file or directory\)"):
-        with file_lock(tmp_path / "nodir" / "home.json"):
-            pass
+    with (
+        pytest.raises(GlintError, match=r"home.json: cannot lock the file for writing \(No such file or directory\)"),
+        file_lock(tmp_path / "nodir" / "home.json"),
+    ):
+        pass

@@ -15,8 +15,16 @@ from glintmarkers.layout import Corner, MarkerLayout
 
 
 def lamp():
-    return MarkerLayout(grid=3, pitch=75.0, patch_diameter=12.0, anchor_diameter=20.0, code=10, name="lamp",
-                        anchor_corner=Corner.BOTTOM_LEFT, min_gap=2.5)
+    return MarkerLayout(
+        grid=3,
+        pitch=75.0,
+        patch_diameter=12.0,
+        anchor_diameter=20.0,
+        code=10,
+        name="lamp",
+        anchor_corner=Corner.BOTTOM_LEFT,
+        min_gap=2.5,
+    )
 
 
 def write(tmp_path, doc, name="m.json"):
@@ -53,7 +61,10 @@ def doc_with(**changes):
 @pytest.mark.parametrize(
     ("doc", "message"),
     [
-        ({"format": "glintmarkers.layout", "version": 2, "layout": {}}, "field 'version': glintmarkers.layout version 2 is newer"),
+        (
+            {"format": "glintmarkers.layout", "version": 2, "layout": {}},
+            "field 'version': glintmarkers.layout version 2 is newer",
+        ),
         ({"format": "something.else", "version": 1}, "field 'format': must be"),
         ({"format": "glintmarkers.layout", "version": "1"}, "field 'version': must be a whole number"),
         ({"format": "glintmarkers.layout", "version": 1}, "field 'layout': missing"),

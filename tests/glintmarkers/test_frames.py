@@ -14,7 +14,9 @@ from glintmarkers.frames import (
 
 
 @given(
-    st.floats(-179.0, 179.0), st.floats(-89.0, 89.0), st.floats(-179.0, 179.0),
+    st.floats(-179.0, 179.0),
+    st.floats(-89.0, 89.0),
+    st.floats(-179.0, 179.0),
 )
 def test_angles_round_trip(yaw, pitch, roll):
     R = rotation_from_angles(yaw, pitch, roll)

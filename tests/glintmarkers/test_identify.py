@@ -212,7 +212,11 @@ def test_ippe_recovers_a_direct_pose_and_keeps_the_solution_consistent_over_time
     assert flipped.solution == first.solution
     other_rotation = cv2.solvePnPGeneric(obj, noisy, camera.matrix, None, flags=cv2.SOLVEPNP_IPPE)[1][1 - first.solution]
     previous_other = first.__class__(
-        tuple(map(tuple, cv2.Rodrigues(other_rotation)[0])), first.translation_m, first.alternative_error_px, first.error_px, 1 - first.solution
+        tuple(map(tuple, cv2.Rodrigues(other_rotation)[0])),
+        first.translation_m,
+        first.alternative_error_px,
+        first.error_px,
+        1 - first.solution,
     )
     assert solve_raw_pose(obj, noisy, camera, previous=previous_other).solution == 1 - first.solution
 
@@ -268,7 +272,10 @@ def test_raw_pose_keeps_both_ippe_solutions():
     count, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj.reshape(-1, 1, 3), normalised, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE)
     assert count == 2
     order = (pose.solution, 1 - pose.solution)
-    for R, t, k in ((pose.rotation, pose.translation_m, order[0]), (pose.alternative_rotation, pose.alternative_translation_m, order[1])):
+    for R, t, k in (
+        (pose.rotation, pose.translation_m, order[0]),
+        (pose.alternative_rotation, pose.alternative_translation_m, order[1]),
+    ):
         np.testing.assert_allclose(R, cv2.Rodrigues(rvecs[k])[0], atol=1e-9)
         np.testing.assert_allclose(t, np.ravel(tvecs[k]), atol=1e-9)
     assert rotation_angle_deg(pose.rotation, R_true) < 1.0 or rotation_angle_deg(pose.alternative_rotation, R_true) < 1.0

@@ -27,8 +27,12 @@ def distance_to_rays(points_mm, origins, directions):
 RIGS = {
     "sphere": Rig.paper_prototype(),
     "distorted": Rig.paper_prototype(
-        camera=Camera(K=((3310.0, 0.0, 1905.0), (0.0, 3290.0, 1090.0), (0.0, 0.0, 1.0)),
-                      dist=(-0.12, 0.05, 0.001, -0.0008, 0.01), width=3840, height=2160)
+        camera=Camera(
+            K=((3310.0, 0.0, 1905.0), (0.0, 3290.0, 1090.0), (0.0, 0.0, 1.0)),
+            dist=(-0.12, 0.05, 0.001, -0.0008, 0.01),
+            width=3840,
+            height=2160,
+        )
     ),
     "aspheric": Rig.paper_prototype(eye=EyeModel(asphericity=-0.25, kappa_deg=(4.0, 1.5))),
 }
@@ -74,9 +78,9 @@ def quartic_reflection_point(O, C, r, P):
         s = s / abs(s)
         a, b = (o - s) / abs(o - s), (p - s) / abs(p - s)
         bis = a + b
-        if (a * np.conj(s)).real > 0 and (b * np.conj(s)).real > 0 and (bis * np.conj(s)).real > 0:
-            if abs((bis * np.conj(s)).imag) / abs(bis) < 1e-6:
-                best = s
+        facing = (a * np.conj(s)).real > 0 and (b * np.conj(s)).real > 0 and (bis * np.conj(s)).real > 0
+        if facing and abs((bis * np.conj(s)).imag) / abs(bis) < 1e-6:
+            best = s
     assert best is not None
     return C + r * (best.real * u + best.imag * v)
 
@@ -169,10 +173,12 @@ def test_visibility_is_the_corneal_cap_and_the_camera_side():
     pose = rig.eye_pose()
     # A fan of directions around the head, 3 m away, in the horizontal and vertical planes.
     angles = np.radians(np.arange(-170.0, 180.0, 10.0))
-    pts = np.concatenate([
-        np.column_stack([3 * np.sin(angles), np.zeros_like(angles), 3 * np.cos(angles)]),
-        np.column_stack([np.zeros_like(angles), 3 * np.sin(angles), 3 * np.cos(angles)]),
-    ])
+    pts = np.concatenate(
+        [
+            np.column_stack([3 * np.sin(angles), np.zeros_like(angles), 3 * np.cos(angles)]),
+            np.column_stack([np.zeros_like(angles), 3 * np.sin(angles), 3 * np.cos(angles)]),
+        ]
+    )
     proj = rig.project_to_glints(pts)
     S = proj.reflection_points_head_mm
     off_axis = np.degrees(np.arccos(((S - pose.cornea_centre_head_mm) / 7.8) @ pose.optical_axis_head))

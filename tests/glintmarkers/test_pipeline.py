@@ -12,10 +12,10 @@ import pytest
 
 from glintmarkers.bundled import open_library
 from glintmarkers.cli import main
+from glintmarkers.errors import FormatError
 from glintmarkers.pipeline.calibration import UserCalibration, load_calibration
 from glintmarkers.pipeline.detector import Detector
 from glintmarkers.pipeline.gaze import gaze_offset
-from glintmarkers.errors import FormatError
 
 PAPER = open_library("paper-3x3")
 A, B = PAPER.lookup(0b10110)[0], PAPER.lookup(0b01101)[0]
@@ -61,7 +61,9 @@ def clip(n=8, blink_at=(5,)):
         centre_a, centre_b = (pupil[0] - 22.0, pupil[1] + 4.0), (pupil[0] + 26.0, pupil[1] - 6.0)
         gaze_on_a = i < n // 2
         offset = -8.0 if gaze_on_a else 8.0  # the pupil centre lies nearer the gazed marker
-        spots = marker_spots(A, (centre_a[0] - offset, centre_a[1]), 0.13, 8.0) + marker_spots(B, (centre_b[0] - offset, centre_b[1]), 0.13, -4.0)
+        spots = marker_spots(A, (centre_a[0] - offset, centre_a[1]), 0.13, 8.0) + marker_spots(
+            B, (centre_b[0] - offset, centre_b[1]), 0.13, -4.0
+        )
         closed = i in blink_at
         frames.append(eye_frame(pupil, spots, closed=closed, seed=i))
         gazed.append(None if closed else (A.id if gaze_on_a else B.id))
@@ -95,8 +97,17 @@ def test_detector_identifies_both_markers_and_the_gazed_one():
 def test_calibration_offsets_the_gaze_and_reports_orientation_and_distance(tmp_path):
     frames, _ = clip(n=2, blink_at=())
     path = tmp_path / "user.json"
-    path.write_text(json.dumps({"format": "glintmarkers.calibration", "version": 1, "gaze_offset_px": [40.0, 0.0],
-                                "distance_scale": 10.0, "distance_curve": [[0.0, 0.0], [10.0, 20.0]]}))
+    path.write_text(
+        json.dumps(
+            {
+                "format": "glintmarkers.calibration",
+                "version": 1,
+                "gaze_offset_px": [40.0, 0.0],
+                "distance_scale": 10.0,
+                "distance_curve": [[0.0, 0.0], [10.0, 20.0]],
+            }
+        )
+    )
     calibration = load_calibration(path)
     result = Detector(PAPER, calibration=calibration).process(frames[0], 0.0)
     # the offset moves the gaze point 40 px right, from marker A onto marker B
@@ -107,10 +118,12 @@ def test_calibration_offsets_the_gaze_and_reports_orientation_and_distance(tmp_p
 
 
 def test_gaze_offset_is_the_median_marker_to_pupil_offset():
-    frames, gazed = clip(n=4, blink_at=())
+    frames, _gazed = clip(n=4, blink_at=())
     detector = Detector(PAPER)
     results = [detector.process(f, i / 15.0) for i, f in enumerate(frames)]
-    expected = np.median([np.subtract(next(m.centroid for m in r.markers if m.id == A.id), r.pupil.centre) for r in results], axis=0)
+    expected = np.median(
+        [np.subtract(next(m.centroid for m in r.markers if m.id == A.id), r.pupil.centre) for r in results], axis=0
+    )
     assert gaze_offset(results, [A.id] * 4) == pytest.approx(tuple(expected))
     assert gaze_offset(results, [99] * 4) is None  # that marker is never seen
 
@@ -133,7 +146,9 @@ def test_run_on_an_image_folder_writes_jsonl_csv_and_overlay(tmp_path, capsys):
     out = tmp_path / "out.jsonl"
     table = tmp_path / "out.csv"
     overlay = tmp_path / "out.avi"
-    code = main(["run", str(folder), "--library", "paper-3x3", "--jsonl", str(out), "--csv", str(table), "--overlay", str(overlay)])
+    code = main(
+        ["run", str(folder), "--library", "paper-3x3", "--jsonl", str(out), "--csv", str(table), "--overlay", str(overlay)]
+    )
     assert code == 0
     err = capsys.readouterr().err
     assert "f100.png: cannot decode" in err and "8 frames" in err and "1 skipped" in err
@@ -189,7 +204,7 @@ def write_grey_alpha_png(path, pixels):
 def test_sixteen_bit_and_alpha_frames_are_read_as_their_8_bit_grey(tmp_path):
     from glintmarkers.pipeline.io import ImageFolder
     from glintmarkers.pipeline.pupil import PupilDetector, to_grey
-    from glintmarkers.sim import RenderSettings, participant, render_frame, study2
+    from glintmarkers.sim import RenderSettings, render_frame, study2
 
     scene, person = study2(participant=0, sweeps=1, fixation_s=1.0)
     rig = person.rig().with_camera(person.rig().camera.scaled(960, 540))
@@ -269,7 +284,10 @@ def test_a_discarded_duplicate_reading_does_not_become_the_previous_pose():
     pupil = (320.0, 240.0)
     rng = np.random.default_rng(5)
     good = marker_spots(A, (pupil[0] - 30.0, pupil[1]), 0.13, 8.0)
-    bad = [((x + rng.normal(0, 0.35), y + rng.normal(0, 0.35)), a) for (x, y), a in marker_spots(A, (pupil[0] + 30.0, pupil[1]), 0.13, -20.0)]
+    bad = [
+        ((x + rng.normal(0, 0.35), y + rng.normal(0, 0.35)), a)
+        for (x, y), a in marker_spots(A, (pupil[0] + 30.0, pupil[1]), 0.13, -20.0)
+    ]
     frame = eye_frame(pupil, good + bad, seed=1)
     detector = Detector(PAPER)
     result = detector.process(frame, 0.0)

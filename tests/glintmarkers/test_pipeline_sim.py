@@ -20,7 +20,9 @@ def _stream(scene, person, frames, seed=0):
     rig = person.rig(0)
     detector = Detector(open_library("paper-3x3" if scene.name == "study2" else "paper-board-4x4"), rig.camera)
     for i in frames:
-        image, truth = render_frame(scene, rig, scene.frame_time(i), np.random.default_rng([seed, i]), appearance=person.appearance, frame=i)
+        image, truth = render_frame(
+            scene, rig, scene.frame_time(i), np.random.default_rng([seed, i]), appearance=person.appearance, frame=i
+        )
         yield detector.process(image, scene.frame_time(i)), truth
 
 
@@ -40,7 +42,9 @@ def test_study2_stream_through_a_blink_pupil_gaze_and_ids():
         reported = {m.id for m in result.markers}
         pupil = Ellipse(*truth.pupil.centre_px, *truth.pupil.axes_px, truth.pupil.angle_deg)
         well_inside = {  # every glint visible and clear of the pupil's border (one on it is not detectable)
-            m.id for m in truth.markers if all(g.visible for g in m.glints) and np.all(pupil.normalised_radius([g.pixel for g in m.glints]) < 0.95)
+            m.id
+            for m in truth.markers
+            if all(g.visible for g in m.glints) and np.all(pupil.normalised_radius([g.pixel for g in m.glints]) < 0.95)
         }
         assert reported <= {m.id for m in truth.markers}  # never an ID that is not in the scene
         assert well_inside <= reported

@@ -11,11 +11,23 @@ import pytest
 from glintmarkers.bundled import open_library
 from glintmarkers.errors import FormatError, GlintError
 from glintmarkers.sim import (
-    FrameTruth, GazeTrack, MarkerTrack, RenderSettings, Scene, SpuriousSource, participant, read_truth,
-    render_frame, render_session, scene_from_dict, study1, study2, study3,
+    FrameTruth,
+    GazeTrack,
+    MarkerTrack,
+    RenderSettings,
+    Scene,
+    SpuriousSource,
+    participant,
+    read_truth,
+    render_frame,
+    render_session,
+    scene_from_dict,
+    study1,
+    study2,
+    study3,
 )
-from glintmarkers.sim.scenarios import random_spurious
 from glintmarkers.sim.photometry import SHEETINGS, fresnel_reflectance, relative_glint_energy
+from glintmarkers.sim.scenarios import random_spurious
 from glintmarkers.sim.truth import truth_header, truth_line
 
 FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures" / "nir-eyes"
@@ -45,10 +57,15 @@ def centroid(image: np.ndarray, pixel, half: int = 6) -> np.ndarray:
     return np.array([(w * xs).sum() / w.sum(), (w * ys).sum() / w.sum()])
 
 
-@pytest.mark.parametrize("number, distance_m, angles", [
-    (0, 2.0, (0, 0, 0)), (0, 3.0, (25, -15, 30)), (0, 4.0, (-30, 10, -20)),
-    (3, 3.0, (10, 20, -40)),  # an aspheric cornea, kappa and fit drawn for participant 3
-])
+@pytest.mark.parametrize(
+    "number, distance_m, angles",
+    [
+        (0, 2.0, (0, 0, 0)),
+        (0, 3.0, (25, -15, 30)),
+        (0, 4.0, (-30, 10, -20)),
+        (3, 3.0, (10, 20, -40)),  # an aspheric cornea, kappa and fit drawn for participant 3
+    ],
+)
 def test_isolated_unsaturated_glint_centroids_match_the_forward_projection(number, distance_m, angles):
     person = participant(number)
     rig = person.rig()
@@ -72,14 +89,20 @@ def test_motion_blur_streaks_glints_during_a_saccade():
     scene = Scene(markers=(track,), gaze=saccade, duration_s=1.0)
     peaks = {}
     for blur in (False, True):
-        _, truth = render_frame(scene, participant(0).rig(), 0.05, np.random.default_rng(0),
-                                settings=RenderSettings(noise=False, spurious=False, motion_blur=blur))
+        _, truth = render_frame(
+            scene,
+            participant(0).rig(),
+            0.05,
+            np.random.default_rng(0),
+            settings=RenderSettings(noise=False, spurious=False, motion_blur=blur),
+        )
         peaks[blur] = np.array([g.peak_dn for g in truth.markers[0].glints])
     assert np.all(peaks[True] < 0.7 * peaks[False])
     still = static_scene(layout, (0.0, 0.0, 2.0))
     _, a = render_frame(still, participant(0).rig(), 0.0, np.random.default_rng(0), settings=QUIET)
-    _, b = render_frame(still, participant(0).rig(), 0.0, np.random.default_rng(0),
-                        settings=RenderSettings(noise=False, spurious=False))
+    _, b = render_frame(
+        still, participant(0).rig(), 0.0, np.random.default_rng(0), settings=RenderSettings(noise=False, spurious=False)
+    )
     assert [g.peak_dn for g in a.markers[0].glints] == pytest.approx([g.peak_dn for g in b.markers[0].glints])
 
 
@@ -90,7 +113,9 @@ def test_markers_leaving_the_cornea_during_the_exposure_render_cleanly():
     scene = Scene(markers=(track,), gaze=GazeTrack.fixed((0.0, 0.0, 1.0)), duration_s=1.0, fps=20.0)
     rig = participant(0).rig()
     rig = rig.with_camera(rig.camera.scaled(1920, 1080))
-    counts = [truth.markers[0].visible_count for _, truth in render_session(scene, rig, 0, settings=RenderSettings(spurious=False))]
+    counts = [
+        truth.markers[0].visible_count for _, truth in render_session(scene, rig, 0, settings=RenderSettings(spurious=False))
+    ]
     assert counts[0] == 16 and counts[-1] == 0
     assert any(0 < c < 16 for c in counts)
 
@@ -133,8 +158,7 @@ def test_image_levels_are_like_real_nir_eye_images():
 
 def test_pupil_truth_matches_the_rendered_pupil():
     scene, person = study1(participant=5, distance_m=2.0, seconds=1.0)
-    image, truth = render_frame(scene, person.rig(), 0.3, np.random.default_rng(0), appearance=person.appearance,
-                                settings=QUIET)
+    image, truth = render_frame(scene, person.rig(), 0.3, np.random.default_rng(0), appearance=person.appearance, settings=QUIET)
     dark = (image < (person.appearance.pupil_level + person.appearance.iris_level) / 2).astype(np.uint8)
     contours, _ = cv2.findContours(dark, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     (cx, cy), axes, _ = cv2.fitEllipse(max(contours, key=cv2.contourArea))
@@ -164,8 +188,7 @@ def test_blinks_close_the_lid_over_pupil_and_glints_and_reopen():
 
 def test_truth_round_trips_through_jsonl(tmp_path):
     scene, person = study2(participant=1, seed=2)
-    _, truth = render_frame(scene, person.rig(), 7.0, np.random.default_rng(1), appearance=person.appearance,
-                            settings=QUIET)
+    _, truth = render_frame(scene, person.rig(), 7.0, np.random.default_rng(1), appearance=person.appearance, settings=QUIET)
     path = tmp_path / "truth.jsonl"
     path.write_text("\n".join([__import__("json").dumps(truth_header("study2", 1, 15.0, 1)), truth_line(truth)]) + "\n")
     header, frames = read_truth(path)
@@ -189,7 +212,7 @@ def test_ground_truth_angles_and_distance_follow_the_scene():
 
 
 def test_study1_sweeps_within_the_robot_limits_at_about_20_deg_per_second():
-    scene, person = study1(participant=2, distance_m=4.0, head_turn_deg=20.0)
+    scene, _person = study1(participant=2, distance_m=4.0, head_turn_deg=20.0)
     assert scene.frame_count == 900 and scene.fps == 15.0
     track = scene.markers[0]
     turned = np.array([track.pose_at(t).yaw_pitch_roll_deg for t in np.arange(0.0, 60.0, 0.1)])
@@ -205,7 +228,7 @@ def test_study1_sweeps_within_the_robot_limits_at_about_20_deg_per_second():
 
 
 def test_study2_six_markers_ids_and_gaze_on_the_announced_target():
-    scene, person = study2(participant=3, seed=4)
+    scene, _person = study2(participant=3, seed=4)
     ids = sorted(t.layout.id for t in scene.markers)
     assert ids == [1, 2, 3, 4, 5, 6]
     assert sorted(t.layout.dot_count for t in scene.markers) == [5, 5, 5, 6, 6, 6]
@@ -221,8 +244,7 @@ def test_study2_six_markers_ids_and_gaze_on_the_announced_target():
 
 def test_study3_gaze_is_held_away_from_the_board():
     scene, person = study3(participant=1, distance_m=2.0, gaze_offset_deg=20.0, seconds=2.0)
-    _, truth = render_frame(scene, person.rig(), 1.0, np.random.default_rng(0), appearance=person.appearance,
-                            settings=QUIET)
+    _, truth = render_frame(scene, person.rig(), 1.0, np.random.default_rng(0), appearance=person.appearance, settings=QUIET)
     board = truth.markers[0]
     angle = np.degrees(np.arccos(np.dot(truth.gaze_dir_head, board.position_m) / board.distance_m))
     assert angle == pytest.approx(20.0, abs=1.5)
@@ -283,8 +305,9 @@ def test_spurious_glints_and_sixteen_bit_frames():
     assert truth.spurious[0].pixel == pytest.approx((0.16 * 3840 - 0.5, 0.19 * 2160 - 0.5))
     for s in truth.spurious:
         assert image8[int(round(s.pixel[1])), int(round(s.pixel[0]))] == 255
-    image16, _ = render_frame(scene, person.rig(), 0.0, np.random.default_rng(0),
-                              settings=RenderSettings(noise=False, motion_blur=False, bit_depth=16))
+    image16, _ = render_frame(
+        scene, person.rig(), 0.0, np.random.default_rng(0), settings=RenderSettings(noise=False, motion_blur=False, bit_depth=16)
+    )
     assert image16.dtype == np.uint16
     assert np.abs(image16.astype(float) / 257.0 - image8).max() <= 0.51
 
@@ -299,10 +322,22 @@ def test_random_spurious_sources_are_seeded_and_mixed():
 
 
 def test_custom_scene_documents_and_their_errors():
-    doc = {"format": "glintmarkers.sim.scene", "seconds": 2, "markers": [
-        {"library": "paper-3x3", "id": 5, "position_m": [0.0, 0.0, 2.0], "angles_deg": [10, 0, 0]},
-        {"library": "paper-3x3", "id": 6, "times_s": [0, 2], "positions_m": [[0.5, 0, 2], [0.6, 0, 2]],
-         "angles_deg": [[0, 0, 0], [0, 0, 30]]}], "gaze": {"marker": 1}, "blinks_s": []}
+    doc = {
+        "format": "glintmarkers.sim.scene",
+        "seconds": 2,
+        "markers": [
+            {"library": "paper-3x3", "id": 5, "position_m": [0.0, 0.0, 2.0], "angles_deg": [10, 0, 0]},
+            {
+                "library": "paper-3x3",
+                "id": 6,
+                "times_s": [0, 2],
+                "positions_m": [[0.5, 0, 2], [0.6, 0, 2]],
+                "angles_deg": [[0, 0, 0], [0, 0, 30]],
+            },
+        ],
+        "gaze": {"marker": 1},
+        "blinks_s": [],
+    }
     scene, _ = scene_from_dict(doc)
     assert [t.layout.id for t in scene.markers] == [5, 6] and scene.blinks_s == ()
     assert scene.markers[1].pose_at(1.0).yaw_pitch_roll_deg[2] == pytest.approx(15.0)
@@ -322,27 +357,33 @@ def test_rendered_eye_resembles_the_real_fixture_histogram():
     # Both: a dark pupil mode near 20–25 DN, nothing else that dark, most pixels 80–170 DN.
     for img in (real, image):
         assert 18 <= np.percentile(img, 0.5) <= 30
-        assert 0.75 < np.mean((img >= 80) & (img <= 170))
+        assert np.mean((img >= 80) & (img <= 170)) > 0.75
 
 
-SCENE = {"format": "glintmarkers.sim.scene", "seconds": 1, "markers": [
-    {"library": "paper-3x3", "id": 5, "position_m": [0.0, 0.0, 2.0]}]}
+SCENE = {
+    "format": "glintmarkers.sim.scene",
+    "seconds": 1,
+    "markers": [{"library": "paper-3x3", "id": 5, "position_m": [0.0, 0.0, 2.0]}],
+}
 
 
-@pytest.mark.parametrize("change, field, problem", [
-    ({"gaze": [0, 0, 1]}, "gaze", "must be"),
-    ({"gaze": {"direction": [0, "x", 1]}}, "gaze", "expected 3 numbers"),
-    ({"gaze": {"marker": 3}}, "gaze", "index"),
-    ({"blinks_s": ["a"]}, "blinks_s", "blink times"),
-    ({"blinks_s": 2}, "blinks_s", "blink times"),
-    ({"spurious": [{"strength": 1}]}, "spurious[0].kind", "missing"),
-    ({"spurious": [{"kind": "lens", "image_xy": "top"}]}, "spurious[0]", "expected 2 numbers"),
-    ({"markers": [{"layout": {"grid": 3}, "position_m": [0, 0, 2]}]}, "markers[0].layout.", "missing"),
-    ({"markers": [{"library": "paper-3x3", "position_m": [0, 0, 2]}]}, "markers[0].id", "missing"),
-    ({"markers": [7]}, "markers[0]", "must be an object"),
-    ({"name": 3}, "name", "string"),
-    ({"fps": True}, "fps", "positive number"),
-])
+@pytest.mark.parametrize(
+    "change, field, problem",
+    [
+        ({"gaze": [0, 0, 1]}, "gaze", "must be"),
+        ({"gaze": {"direction": [0, "x", 1]}}, "gaze", "expected 3 numbers"),
+        ({"gaze": {"marker": 3}}, "gaze", "index"),
+        ({"blinks_s": ["a"]}, "blinks_s", "blink times"),
+        ({"blinks_s": 2}, "blinks_s", "blink times"),
+        ({"spurious": [{"strength": 1}]}, "spurious[0].kind", "missing"),
+        ({"spurious": [{"kind": "lens", "image_xy": "top"}]}, "spurious[0]", "expected 2 numbers"),
+        ({"markers": [{"layout": {"grid": 3}, "position_m": [0, 0, 2]}]}, "markers[0].layout.", "missing"),
+        ({"markers": [{"library": "paper-3x3", "position_m": [0, 0, 2]}]}, "markers[0].id", "missing"),
+        ({"markers": [7]}, "markers[0]", "must be an object"),
+        ({"name": 3}, "name", "string"),
+        ({"fps": True}, "fps", "positive number"),
+    ],
+)
 def test_every_bad_scene_field_is_a_format_error_naming_the_file(tmp_path, change, field, problem):
     from glintmarkers.sim import read_scene
 

@@ -17,8 +17,22 @@ SMALL = ["--resolution", "960x540", "--seconds", "1"]
 
 def test_study1_writes_video_truth_rig_and_preview(tmp_path, capsys):
     out = tmp_path / "s1"
-    code = main(["simulate", "--scenario", "study1", "--participant", "2", "--distance", "2m", *SMALL,
-                 "-o", str(out), "--preview", str(tmp_path / "sheet.png")])
+    code = main(
+        [
+            "simulate",
+            "--scenario",
+            "study1",
+            "--participant",
+            "2",
+            "--distance",
+            "2m",
+            *SMALL,
+            "-o",
+            str(out),
+            "--preview",
+            str(tmp_path / "sheet.png"),
+        ]
+    )
     assert code == 0
     captured = capsys.readouterr()
     assert "Wrote 15 frames" in captured.out and "rendering 15/15" in captured.err
@@ -46,8 +60,26 @@ def test_study1_writes_video_truth_rig_and_preview(tmp_path, capsys):
 
 def test_frames_mode_writes_numbered_pngs_matching_the_truth(tmp_path):
     out = tmp_path / "s2"
-    assert main(["simulate", "--scenario", "study2", "--participant", "1", "--seconds", "0.2", "--resolution",
-                 "1920x1080", "--frames", "--no-noise", "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--scenario",
+                "study2",
+                "--participant",
+                "1",
+                "--seconds",
+                "0.2",
+                "--resolution",
+                "1920x1080",
+                "--frames",
+                "--no-noise",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     files = sorted(out.glob("frame-*.png"))
     assert [f.name for f in files] == ["frame-000000.png", "frame-000001.png", "frame-000002.png"]
     header, truths = read_truth(out / "truth.jsonl")
@@ -60,30 +92,45 @@ def test_frames_mode_writes_numbered_pngs_matching_the_truth(tmp_path):
 
 def test_custom_scene_and_rig_file(tmp_path):
     scene = tmp_path / "scene.json"
-    scene.write_text(json.dumps({"format": "glintmarkers.sim.scene", "seconds": 0.2, "markers": [
-        {"library": "paper-3x3", "id": 7, "position_m": [0.0, 0.0, 2.5], "angles_deg": [0, 20, 0]}]}))
+    scene.write_text(
+        json.dumps(
+            {
+                "format": "glintmarkers.sim.scene",
+                "seconds": 0.2,
+                "markers": [{"library": "paper-3x3", "id": 7, "position_m": [0.0, 0.0, 2.5], "angles_deg": [0, 20, 0]}],
+            }
+        )
+    )
     rig_file = Rig.paper_prototype(angle_below_deg=30.0).camera.scaled(640, 360).to_yaml(tmp_path / "calib.yaml")
     out = tmp_path / "c"
-    assert main(["simulate", "--scenario", "custom", "--scene", str(scene), "--rig", str(rig_file), "--frames",
-                 "-o", str(out)]) == 0
+    assert (
+        main(["simulate", "--scenario", "custom", "--scene", str(scene), "--rig", str(rig_file), "--frames", "-o", str(out)]) == 0
+    )
     _, truths = read_truth(out / "truth.jsonl")
     assert truths[0].markers[0].id == 7 and truths[0].markers[0].pitch_deg == pytest.approx(20.0)
     assert cv2.imread(str(out / "frame-000000.png"), cv2.IMREAD_UNCHANGED).shape == (360, 640)
 
 
-@pytest.mark.parametrize("argv, code, message", [
-    (["--scenario", "study2", "--distance", "3m"], 2, "--distance applies to study1 and study3 only"),
-    (["--scenario", "custom"], 2, "--scene FILE goes with --scenario custom"),
-    (["--scenario", "study1", "--resolution", "big"], 2, "--resolution: expected WIDTHxHEIGHT"),
-    (["--scenario", "study1", "--seconds", "-1"], 2, "--seconds must be positive"),
-    (["--scenario", "study1", "--bit-depth", "16"], 2, "16-bit frames need --frames"),
-    (["--scenario", "custom", "--scene", "missing.json"], 1, "missing.json: cannot read"),
-    (["--scenario", "study1", "--rig", "missing.yaml"], 1, "missing.yaml: no such file"),
-])
+@pytest.mark.parametrize(
+    "argv, code, message",
+    [
+        (["--scenario", "study2", "--distance", "3m"], 2, "--distance applies to study1 and study3 only"),
+        (["--scenario", "custom"], 2, "--scene FILE goes with --scenario custom"),
+        (["--scenario", "study1", "--resolution", "big"], 2, "--resolution: expected WIDTHxHEIGHT"),
+        (["--scenario", "study1", "--seconds", "-1"], 2, "--seconds must be positive"),
+        (["--scenario", "study1", "--bit-depth", "16"], 2, "16-bit frames need --frames"),
+        (["--scenario", "custom", "--scene", "missing.json"], 1, "missing.json: cannot read"),
+        (["--scenario", "study1", "--rig", "missing.yaml"], 1, "missing.yaml: no such file"),
+    ],
+)
 def test_bad_parameters_get_one_line_errors(tmp_path, capsys, monkeypatch, argv, code, message):
     monkeypatch.chdir(tmp_path)
-    defaults = [flag_value for flag, value in (("--seconds", "0.2"), ("--resolution", "320x180")) if flag not in argv
-                for flag_value in (flag, value)]
+    defaults = [
+        flag_value
+        for flag, value in (("--seconds", "0.2"), ("--resolution", "320x180"))
+        if flag not in argv
+        for flag_value in (flag, value)
+    ]
     assert main(["simulate", *argv, *defaults, "-o", str(tmp_path / "o")]) == code
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
@@ -99,8 +146,16 @@ def test_existing_outputs_are_not_overwritten_without_force(tmp_path, capsys):
 
 def _scene_file(tmp_path, **extra):
     scene = tmp_path / "scene.json"
-    scene.write_text(json.dumps({"format": "glintmarkers.sim.scene", "seconds": 0.4, "markers": [
-        {"library": "paper-3x3", "id": 7, "position_m": [0.0, 0.0, 2.5]}], **extra}))
+    scene.write_text(
+        json.dumps(
+            {
+                "format": "glintmarkers.sim.scene",
+                "seconds": 0.4,
+                "markers": [{"library": "paper-3x3", "id": 7, "position_m": [0.0, 0.0, 2.5]}],
+                **extra,
+            }
+        )
+    )
     return scene
 
 
@@ -108,26 +163,47 @@ def _scene_file(tmp_path, **extra):
 def test_custom_scene_keeps_its_own_fps_unless_fps_is_given(tmp_path, fps_args, expected_fps, expected_frames):
     scene = _scene_file(tmp_path, fps=5)
     out = tmp_path / "c"
-    assert main(["simulate", "--scenario", "custom", "--scene", str(scene), "--resolution", "320x180", "--frames",
-                 *fps_args, "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--scenario",
+                "custom",
+                "--scene",
+                str(scene),
+                "--resolution",
+                "320x180",
+                "--frames",
+                *fps_args,
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     header, truths = read_truth(out / "truth.jsonl")
     assert header["fps"] == expected_fps and len(truths) == expected_frames
 
 
 def test_studies_default_to_15_fps(tmp_path):
     out = tmp_path / "s"
-    assert main(["simulate", "--scenario", "study2", "--seconds", "0.2", "--resolution", "320x180", "--frames", "-o", str(out)]) == 0
+    assert (
+        main(["simulate", "--scenario", "study2", "--seconds", "0.2", "--resolution", "320x180", "--frames", "-o", str(out)]) == 0
+    )
     header, truths = read_truth(out / "truth.jsonl")
     assert header["fps"] == 15.0 and len(truths) == 3
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--scenario", "study1", "--seed", "-1"], "--seed must be ≥ 0"),
-    (["--scenario", "study1", "--session", "-2"], "--session must be ≥ 0"),
-    (["--scenario", "study2", "--head-turn", "10"], "--head-turn applies to study1 only"),
-    (["--scenario", "study1", "--gaze-offset", "10"], "--gaze-offset applies to study3 only"),
-    (["--scenario", "study1", "--session", "1", "--rig", "r.yaml"], "--session does not apply with --rig"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--scenario", "study1", "--seed", "-1"], "--seed must be ≥ 0"),
+        (["--scenario", "study1", "--session", "-2"], "--session must be ≥ 0"),
+        (["--scenario", "study2", "--head-turn", "10"], "--head-turn applies to study1 only"),
+        (["--scenario", "study1", "--gaze-offset", "10"], "--gaze-offset applies to study3 only"),
+        (["--scenario", "study1", "--session", "1", "--rig", "r.yaml"], "--session does not apply with --rig"),
+    ],
+)
 def test_negative_and_inapplicable_options_are_usage_errors(tmp_path, capsys, argv, message):
     assert main(["simulate", *argv, "--seconds", "0.2", "--resolution", "320x180", "-o", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -143,8 +219,26 @@ def test_demo_refuses_a_negative_seed(tmp_path, capsys):
 
 def test_a_left_head_turn_renders(tmp_path):
     out = tmp_path / "left"
-    assert main(["simulate", "--scenario", "study1", "--head-turn", "-20", "--seconds", "0.2", "--resolution", "320x180",
-                 "--frames", "--no-noise", "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--scenario",
+                "study1",
+                "--head-turn",
+                "-20",
+                "--seconds",
+                "0.2",
+                "--resolution",
+                "320x180",
+                "--frames",
+                "--no-noise",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     _, truths = read_truth(out / "truth.jsonl")
     assert truths[0].markers[0].distance_m == pytest.approx(3.0)
 
@@ -199,8 +293,21 @@ def test_preview_in_a_missing_folder_is_refused_before_rendering(tmp_path, capsy
         raise AssertionError("rendered before checking the outputs")
 
     monkeypatch.setattr(output, "render_session", never)
-    code = main(["simulate", "--scenario", "study1", "--seconds", "0.2", "--resolution", "320x180", "-o",
-                 str(tmp_path / "o"), "--preview", str(tmp_path / "missing" / "sheet.png")])
+    code = main(
+        [
+            "simulate",
+            "--scenario",
+            "study1",
+            "--seconds",
+            "0.2",
+            "--resolution",
+            "320x180",
+            "-o",
+            str(tmp_path / "o"),
+            "--preview",
+            str(tmp_path / "missing" / "sheet.png"),
+        ]
+    )
     assert code == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "missing" in err[0] and "does not exist" in err[0]

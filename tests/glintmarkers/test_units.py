@@ -10,8 +10,19 @@ from glintmarkers.units import format_length, parse_length, parse_size
 
 @pytest.mark.parametrize(
     ("text", "mm"),
-    [("15cm", 150.0), ("150mm", 150.0), ("0.15m", 150.0), ("6in", 152.4), ('6"', 152.4), ("6 inch", 152.4),
-     ("12.5 mm", 12.5), (".5cm", 5.0), ("1e2mm", 100.0), ("250um", 0.25), ("15CM", 150.0)],
+    [
+        ("15cm", 150.0),
+        ("150mm", 150.0),
+        ("0.15m", 150.0),
+        ("6in", 152.4),
+        ('6"', 152.4),
+        ("6 inch", 152.4),
+        ("12.5 mm", 12.5),
+        (".5cm", 5.0),
+        ("1e2mm", 100.0),
+        ("250um", 0.25),
+        ("15CM", 150.0),
+    ],
 )
 def test_lengths_with_units(text, mm):
     assert parse_length(text) == pytest.approx(mm)
@@ -24,7 +35,7 @@ def test_bare_number_rejected_with_hint():
 
 @pytest.mark.parametrize("text", ["0cm", "-1mm", "0", "-0.0mm"])
 def test_zero_and_negative_rejected(text):
-    with pytest.raises(UsageError, match="positive|bare number"):
+    with pytest.raises(UsageError, match=r"positive|bare number"):
         parse_length(text)
 
 
@@ -55,8 +66,14 @@ def test_zero_only_where_allowed():
 
 @pytest.mark.parametrize(
     ("text", "bare", "mm"),
-    [("300x200mm", None, (300.0, 200.0)), ("22cmx20cm", None, (220.0, 200.0)), ("30x20cm", None, (300.0, 200.0)),
-     ("220x220", "mm", (220.0, 220.0)), ("10x2mm", "mm", (10.0, 2.0)), ("8 × 2 mm", None, (8.0, 2.0))],
+    [
+        ("300x200mm", None, (300.0, 200.0)),
+        ("22cmx20cm", None, (220.0, 200.0)),
+        ("30x20cm", None, (300.0, 200.0)),
+        ("220x220", "mm", (220.0, 220.0)),
+        ("10x2mm", "mm", (10.0, 2.0)),
+        ("8 × 2 mm", None, (8.0, 2.0)),
+    ],
 )
 def test_sizes(text, bare, mm):
     assert parse_size(text, bare_unit=bare) == pytest.approx(mm)
@@ -64,8 +81,12 @@ def test_sizes(text, bare, mm):
 
 @pytest.mark.parametrize(
     ("text", "message"),
-    [("220x220", "bare size '220x220' is ambiguous"), ("axb", "cannot read"), ("0x5mm", "must be positive"),
-     ("10x5furlong", "unknown unit")],
+    [
+        ("220x220", "bare size '220x220' is ambiguous"),
+        ("axb", "cannot read"),
+        ("0x5mm", "must be positive"),
+        ("10x5furlong", "unknown unit"),
+    ],
 )
 def test_bad_sizes(text, message):
     with pytest.raises(UsageError, match=message):

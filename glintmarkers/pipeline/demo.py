@@ -1,0 +1,138 @@
+"""The demo behind ``glint-markers demo``: render, detect, write the outputs, score against the truth.
+
+The clip is Study 2 in miniature: the paper's six 15 cm 3×3 markers 2 m away, participant
+``participant`` fixating each once for ``seconds_per_target`` seconds, after a 2 s gaze
+calibration on a separate recording (the paper's per-user gaze offset). Every frame is rendered
+at the rig's resolution (3840×2160), run through one :class:`Detector` as a live stream, and
+written to ``overlay.mp4`` and ``results.jsonl``; the renderer's truth goes to ``truth.jsonl``.
+Frames at least ``settle_s`` after each target's onset are scored (gazed ID vs the target,
+per frame and with non-overlapping 5-frame votes; pupil centre error) into ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from glintmarkers.bundled import open_library
+from glintmarkers.errors import GlintError
+from glintmarkers.fileio import atomic_write_text
+from glintmarkers.pipeline.calibration import UserCalibration
+from glintmarkers.pipeline.detector import Detector
+from glintmarkers.pipeline.evaluate import Study2Score, calibrate_gaze_study2, score_trial, study2_scored_frames
+from glintmarkers.pipeline.io import JsonlSink, OverlaySink
+from glintmarkers.pipeline.runner import print_progress
+
+OUTPUTS = ("overlay.mp4", "results.jsonl", "truth.jsonl", "summary.json")
+
+
+def run_demo(
+    folder: Path,
+    *,
+    participant: int = 0,
+    seconds_per_target: float = 2.0,
+    settle_s: float = 1.0,
+    seed: int = 0,
+    overwrite: bool = False,
+    progress: IO[str] | None = None,
+) -> dict[str, Any]:
+    """Run the demo into ``folder`` (created); returns the summary of ``summary.json`` plus its
+    human-readable ``text``."""
+    from glintmarkers.sim import render_frame, study2
+    from glintmarkers.sim.truth import truth_header, truth_line
+
+    if seed < 0 or participant < 0:
+        raise GlintError(f"demo: seed and participant must be ≥ 0, got {seed} and {participant}")
+    _prepare(folder, overwrite)
+    library = open_library("paper-3x3")
+    offset = calibrate_gaze_study2(participant, library, seed=seed)
+    calibration = None if offset is None else UserCalibration(gaze_offset_px=offset)
+    scene, person = study2(participant=participant, sweeps=1, fixation_s=seconds_per_target, seed=seed)
+    rig = person.rig(0)
+    detector = Detector(library, rig.camera, calibration)
+    sinks = [
+        JsonlSink(folder / "results.jsonl", overwrite=True),
+        OverlaySink(folder / "overlay.mp4", scene.fps, overwrite=True, max_width=1280),
+    ]
+    results, truths, lines = [], [], [json.dumps(truth_header(scene.name, participant, scene.fps, scene.frame_count))]
+    render_s = detect_s = 0.0
+    try:
+        for i in range(scene.frame_count):
+            t = scene.frame_time(i)
+            start = time.perf_counter()
+            image, truth = render_frame(
+                scene, rig, t, np.random.default_rng([seed, participant, i]), appearance=person.appearance, frame=i
+            )
+            middle = time.perf_counter()
+            result = detector.process(image, t)
+            detect_s += time.perf_counter() - middle
+            render_s += middle - start
+            for sink in sinks:
+                sink.write(result, image)
+            results.append(result)
+            truths.append(truth)
+            lines.append(truth_line(truth))
+            if progress is not None:
+                print_progress(progress, i + 1, scene.frame_count, render_s + detect_s)
+    except BaseException:
+        for sink in sinks:
+            sink.abort()
+        raise
+    for sink in sinks:
+        sink.close()
+    if progress is not None:
+        progress.write("\n")
+    atomic_write_text(folder / "truth.jsonl", "\n".join(lines) + "\n")
+    score = Study2Score()
+    for frames, target in study2_scored_frames(scene.trials, scene.fps, scene.duration_s, settle_s):
+        score.merge(score_trial([results[i] for i in frames], [truths[i] for i in frames], target))
+    summary = {
+        "folder": str(folder),
+        "frames": len(results),
+        "resolution": [rig.camera.width, rig.camera.height],
+        "participant": participant,
+        "gaze_offset_px": None if offset is None else [round(offset[0], 2), round(offset[1], 2)],
+        "settle_s": settle_s,
+        "detector_ms_per_frame": round(1000.0 * detect_s / max(1, len(results)), 2),
+        "render_ms_per_frame": round(1000.0 * render_s / max(1, len(results)), 2),
+        **score.to_dict(),
+    }
+    atomic_write_text(folder / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return {**summary, "text": _describe(summary, score)}
+
+
+def _prepare(folder: Path, overwrite: bool) -> None:
+    if folder.exists() and not folder.is_dir():
+        raise GlintError(f"{folder}: exists and is not a folder")
+    if folder.is_dir() and any(folder.iterdir()) and not overwrite:
+        raise GlintError(f"{folder}: folder is not empty; use --force to write into it")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise GlintError(f"{folder}: cannot create the folder ({error.strerror})") from None
+
+
+def _px(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.3f} px"
+
+
+def _describe(summary: dict[str, Any], score: Study2Score) -> str:
+    pupil = summary["pupil"]
+    return "\n".join(
+        [
+            f"Demo: {summary['frames']} frames of {summary['resolution'][0]}×{summary['resolution'][1]} "
+            f"(six paper-3x3 markers at 2 m, participant {summary['participant']}) → {summary['folder']}/",
+            f"  detector {summary['detector_ms_per_frame']:.1f} ms/frame, renderer {summary['render_ms_per_frame']:.1f} ms/frame; "
+            f"gaze offset from a 2 s calibration fixation: {summary['gaze_offset_px']} px",
+            f"  scored frames: ≥ {summary['settle_s']:g} s after each target onset",
+            "  " + score.per_frame.describe("gazed-ID accuracy per frame"),
+            "  " + score.voted.describe("with 5-frame votes"),
+            f"  pupil centre within 1 px in {100 * (pupil['within_1px'] or 0):.1f}% of {pupil['open_frames']} open-eye frames "
+            f"(median {_px(pupil['median_error_px'])}); {score.blinks_flagged}/{score.blink_frames} hidden-pupil frames flagged as blinks",
+            "  files: " + ", ".join(OUTPUTS),
+        ]
+    )

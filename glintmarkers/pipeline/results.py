@@ -1,0 +1,268 @@
+"""The frozen records that flow between the pipeline's stages, and the per-frame result.
+
+Each stage is a function of the previous stage's record(s): ``pupil`` → :class:`Pupil`,
+``glints`` → tuple of :class:`Glint`, ``clusters`` → tuple of :class:`Cluster`, ``identify`` →
+:class:`Identification`, ``pose`` → :class:`RawPose`. The detector assembles them into one
+:class:`FrameResult` per frame, whose :meth:`FrameResult.to_dict` is plain JSON (lists, floats,
+ints, strings, ``None``) so a sink can write it as it is.
+
+Conventions: pixel coordinates follow the eye camera (``docs/frames.md``): (0, 0) is the centre
+of the top-left pixel, +x right, +y down. Ellipse axes are *full* lengths in pixels and the
+angle is OpenCV's (degrees, of the first axis from +x, clockwise on screen).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+def _round(value: float | None, digits: int = 3) -> float | None:
+    if value is None or not math.isfinite(value):
+        return None
+    return round(float(value), digits)
+
+
+def _point(point: tuple[float, float] | None, digits: int = 3) -> list[float] | None:
+    return None if point is None else [_round(point[0], digits), _round(point[1], digits)]
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """An ellipse in pixels: centre, full axes (``width`` along ``angle``, ``height`` across) and angle."""
+
+    cx: float
+    cy: float
+    width: float
+    height: float
+    angle: float
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        return (self.cx, self.cy)
+
+    @property
+    def major(self) -> float:
+        return max(self.width, self.height)
+
+    @property
+    def minor(self) -> float:
+        return min(self.width, self.height)
+
+    def normalised_radius(self, xy: Any) -> np.ndarray:
+        """For points ``(n, 2)``: the ellipse-frame radius, < 1 inside, 1 on, > 1 outside."""
+        pts = np.asarray(xy, dtype=float).reshape(-1, 2) - (self.cx, self.cy)
+        c, s = math.cos(math.radians(self.angle)), math.sin(math.radians(self.angle))
+        u = pts[:, 0] * c + pts[:, 1] * s
+        v = -pts[:, 0] * s + pts[:, 1] * c
+        return np.hypot(u / (self.width / 2.0), v / (self.height / 2.0))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "centre": _point(self.centre),
+            "axes": [_round(self.width), _round(self.height)],
+            "angle_deg": _round(self.angle),
+        }
+
+
+@dataclass(frozen=True)
+class Pupil:
+    """The pupil stage's output for one frame.
+
+    ``ellipse`` is ``None`` when nothing pupil-like was found. ``blink`` is true when the
+    confidence is below the detector's threshold (closed or half-closed eye, or a miss);
+    ``roi`` is the full-resolution region ``(x0, y0, x1, y1)`` that was searched (a diagnostic:
+    the next frame's search is seeded from the ellipse and grey levels, not from ``roi``).
+    """
+
+    ellipse: Ellipse | None
+    confidence: float
+    blink: bool
+    roi: tuple[int, int, int, int] | None = None
+    pupil_level: float | None = None
+    iris_level: float | None = None
+
+    @property
+    def centre(self) -> tuple[float, float] | None:
+        return None if self.ellipse is None else self.ellipse.centre
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "ellipse": None if self.ellipse is None else self.ellipse.to_dict(),
+            "confidence": _round(self.confidence),
+            "blink": self.blink,
+        }
+
+
+@dataclass(frozen=True)
+class Glint:
+    """One glint: sub-pixel centre, background-subtracted brightness and area, peak level.
+
+    ``brightness`` is the summed background-subtracted intensity (DN·px) inside the glint's
+    Voronoi-clipped window; ``area`` counts its pixels above half the peak; ``saturated`` says
+    whether the centre came from the Gaussian fit with clipped pixels masked.
+    """
+
+    x: float
+    y: float
+    brightness: float
+    area: float
+    peak: float
+    scale: float
+    saturated: bool = False
+
+    @property
+    def xy(self) -> tuple[float, float]:
+        return (self.x, self.y)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "xy": _point(self.xy),
+            "brightness": _round(self.brightness, 1),
+            "area": _round(self.area, 1),
+            "saturated": self.saturated,
+        }
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """A group of glints that may be one marker; ``indices`` point into the frame's glint tuple."""
+
+    indices: tuple[int, ...]
+    centroid: tuple[float, float]
+    radius: float
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+
+@dataclass(frozen=True)
+class Identification:
+    """A cluster matched to a library layout.
+
+    ``glint_indices[i]`` is the frame glint matched to ``layout.patches()[patch_indices[i]]``;
+    ``dropped`` lists the cluster's glints left out as spurious; ``erasures`` the ID bits whose
+    cells fell outside the readable region; ``homography`` maps marker-frame mm to pixels;
+    ``error_px`` is the RMS distance between the matched glints and the cells the homography
+    predicts.
+    """
+
+    layout_id: int
+    layout_name: str
+    glint_indices: tuple[int, ...]
+    patch_indices: tuple[int, ...]
+    dropped: tuple[int, ...]
+    erasures: tuple[int, ...]
+    homography: tuple[tuple[float, ...], ...]
+    error_px: float
+    spacing_px: float
+
+
+@dataclass(frozen=True)
+class RawPose:
+    """IPPE's pose of the marker in the eye-camera frame, as the paper uses it (uncalibrated).
+
+    IPPE gives two poses of a planar target; both are kept. ``rotation`` is the chosen R
+    (camera ← marker), ``translation_m`` its t in metres and ``error_px`` its RMS reprojection
+    error; ``alternative_rotation``, ``alternative_translation_m`` and ``alternative_error_px``
+    are the other solution's (``None``, ``None`` and infinity when IPPE returned only one).
+    ``solution`` is IPPE's index of the chosen one.
+    """
+
+    rotation: tuple[tuple[float, float, float], ...]
+    translation_m: tuple[float, float, float]
+    error_px: float
+    alternative_error_px: float
+    solution: int
+    alternative_rotation: tuple[tuple[float, float, float], ...] | None = None
+    alternative_translation_m: tuple[float, float, float] | None = None
+
+    @property
+    def norm_t(self) -> float:
+        return math.sqrt(sum(c * c for c in self.translation_m))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "rotation": [[_round(v, 6) for v in row] for row in self.rotation],
+            "translation_m": [_round(v, 6) for v in self.translation_m],
+            "norm_t_m": _round(self.norm_t, 6),
+            "error_px": _round(self.error_px, 4),
+            "alternative_error_px": _round(self.alternative_error_px, 4),
+            "alternative": None
+            if self.alternative_rotation is None
+            else {
+                "rotation": [[_round(v, 6) for v in row] for row in self.alternative_rotation],
+                "translation_m": [_round(v, 6) for v in self.alternative_translation_m],
+            },
+        }
+
+
+@dataclass(frozen=True)
+class MarkerResult:
+    """Everything reported for one identified marker in one frame."""
+
+    id: int
+    name: str
+    glints: tuple[tuple[float, float], ...]
+    centroid: tuple[float, float]
+    pose: RawPose | None
+    error_px: float
+    gazed: bool
+    yaw_pitch_roll_deg: tuple[float, float, float] | None = None
+    distance_m: float | None = None
+    erasures: tuple[int, ...] = ()
+    dropped: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "name": self.name,
+            "gazed": self.gazed,
+            "centroid": _point(self.centroid),
+            "glints": [_point(g) for g in self.glints],
+            "error_px": _round(self.error_px, 4),
+            "pose": None if self.pose is None else self.pose.to_dict(),
+            "yaw_pitch_roll_deg": None if self.yaw_pitch_roll_deg is None else [_round(a, 3) for a in self.yaw_pitch_roll_deg],
+            "distance_m": _round(self.distance_m, 4),
+            "erasures": list(self.erasures),
+            "dropped_glints": self.dropped,
+        }
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """The detector's answer for one frame (see :meth:`to_dict` for the JSON shape).
+
+    ``gazed_id`` is this frame's gazed marker; ``gazed_id_voted`` the majority over the last
+    ``vote`` frames (ties broken by the lowest mean reprojection error).
+    """
+
+    t: float
+    index: int
+    pupil: Pupil
+    gaze_point: tuple[float, float] | None
+    markers: tuple[MarkerResult, ...]
+    gazed_id: int | None
+    gazed_id_voted: int | None
+    glint_count: int = 0
+    timings_ms: dict[str, float] = field(default_factory=dict, compare=False)
+
+    @property
+    def blink(self) -> bool:
+        return self.pupil.blink
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "t": _round(self.t, 6),
+            "frame": self.index,
+            "blink": self.blink,
+            "pupil": self.pupil.to_dict(),
+            "gaze_point": _point(self.gaze_point),
+            "glint_count": self.glint_count,
+            "gazed_id": self.gazed_id,
+            "gazed_id_voted": self.gazed_id_voted,
+            "markers": [m.to_dict() for m in self.markers],
+        }
