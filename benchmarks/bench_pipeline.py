@@ -185,8 +185,8 @@ def bench_speed(args) -> int:
 
 
 def bench_study2(args) -> int:
+    from glintmarkers.evaluation.scoring import Study2Score, calibrate_gaze_study2, run_study2
     from glintmarkers.pipeline.calibration import UserCalibration
-    from glintmarkers.pipeline.evaluate import Study2Score, calibrate_gaze_study2, run_study2
 
     library = open_library("paper-3x3")
     total = Study2Score()
@@ -213,7 +213,7 @@ def bench_study2(args) -> int:
 
 
 def bench_study1(args) -> int:
-    from glintmarkers.pipeline.evaluate import board_detection_rate, is_open
+    from glintmarkers.evaluation.scoring import board_detection_rate, is_open
     from glintmarkers.sim import study1
 
     library = open_library("paper-board-4x4")

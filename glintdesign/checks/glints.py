@@ -6,7 +6,7 @@ frame, the wearer fixating it) and turned through the orientation sweep. For eve
 * its glint pixel is the optics model's exact forward projection of the patch centre
   (``Rig.project_to_glints``), and its footprint diameter g the mean extent of the projected rim;
 * its blob is the footprint (a disc: variance g²/16) blurred by the PSF: σ² = σ_psf² + g²/16;
-* its integrated signal follows ``glintmarkers.sim.photometry.relative_glint_energy`` (area,
+* its integrated signal follows ``glintmarkers.photometry.patch_glint_energy``, the renderer's own (area,
   retroreflection at the observation and entrance angles, 1/D⁴, corneal Fresnel reflectance),
   scaled so that the calibration patch at the calibration distance has a peak of exactly
   ``detection_snr`` noise units; the peak is signal / (2πσ²);
@@ -27,7 +27,7 @@ from glintdesign.checks.settings import CheckSettings
 from glintmarkers.frames import marker_points_in_head, rotation_from_angles
 from glintmarkers.layout import MarkerLayout, Patch, PatchRole
 from glintmarkers.optics import Rig
-from glintmarkers.sim.photometry import SHEETINGS, angle_between_deg, relative_glint_energy
+from glintmarkers.photometry import SHEETINGS, patch_glint_energy
 
 #: Unit offsets of the four rim points used to measure a glint's footprint.
 _RIM = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -138,18 +138,16 @@ class GlintModel:
 
     def _photometry(self, patches, orientations, distance_m, projection, footprint):
         rig = self.rig
-        eye_centre = rig.cornea_centre_head_mm()
-        points = projection["points_mm"]
-        reflection = projection["reflection_mm"]
         normals = np.stack([marker_pose(o, distance_m)[0][:, 2] for o in orientations])[:, None, :]
-        to_eye = eye_centre - points
-        observation = angle_between_deg(rig.led_position - points, to_eye)
-        entrance = angle_between_deg(np.broadcast_to(normals, points.shape), to_eye)
-        surface_normal = (reflection - eye_centre) / rig.eye.cornea_radius_mm
-        incidence = angle_between_deg(surface_normal, rig.camera_position - reflection)
         diameters = np.array([p.diameter for p in patches])[None, :]
-        energy = relative_glint_energy(
-            diameters, np.linalg.norm(to_eye, axis=-1) / 1000.0, observation, entrance, incidence, self.sheeting
+        energy, _ = patch_glint_energy(
+            projection["points_mm"],
+            projection["reflection_mm"],
+            normals,
+            diameters,
+            rig.camera_position,
+            rig.led_position,
+            self.sheeting,
         )
         sigma = np.sqrt(self.settings.psf_sigma_px**2 + footprint**2 / 16.0)
         return energy, sigma

@@ -29,7 +29,7 @@ class CheckSettings:
         (``RenderSettings.blur_sigma_px``: lens PSF 1.0 px, defocus disc of radius 0.8 px and pixel
         integration in quadrature, ≈ 1.115 px), so that checks and renders agree.
     sheeting : str
-        Retroreflective material of every patch (``glintmarkers.sim.photometry.SHEETINGS``).
+        Retroreflective material of every patch (``glintmarkers.photometry.SHEETINGS``).
     noise_dn : float
         Image noise on the pupil background (shot noise of ≈ 22 DN plus read noise), DN.
     headroom_dn : float
@@ -90,7 +90,7 @@ class CheckSettings:
             raise UsageError(f"range must satisfy 0 < near ≤ far, got {self.near_m:g} m..{self.far_m:g} m")
         if self.psf_sigma_px <= 0 or self.noise_dn <= 0 or self.glint_noise_px <= 0:
             raise UsageError("PSF, image noise and glint noise must be positive")
-        from glintmarkers.sim.photometry import SHEETINGS
+        from glintmarkers.photometry import SHEETINGS
 
         if self.sheeting not in SHEETINGS:
             raise UsageError(f"unknown sheeting {self.sheeting!r} (known: {', '.join(SHEETINGS)})")

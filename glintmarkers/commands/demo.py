@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
 
     from glintmarkers.cli_support import print_json
     from glintmarkers.errors import UsageError
-    from glintmarkers.pipeline.demo import run_demo
+    from glintmarkers.evaluation.demo import run_demo
 
     if not args.seconds_per_target > 0 or args.settle < 0 or args.settle >= args.seconds_per_target:
         raise UsageError("--seconds-per-target must be positive and --settle between 0 and it")

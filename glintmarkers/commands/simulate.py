@@ -8,7 +8,7 @@ import sys
 from glintmarkers.cli_support import length_arg
 
 SCENARIOS = ("study1", "study2", "study3", "custom")
-#: The keys of ``glintmarkers.sim.photometry.SHEETINGS`` (kept here so ``--help`` imports nothing heavy).
+#: The keys of ``glintmarkers.photometry.SHEETINGS`` (kept here so ``--help`` imports nothing heavy).
 SHEETING_NAMES = ("engineer", "high-intensity", "diamond-grade", "long-distance")
 
 

@@ -13,7 +13,7 @@ Typical use (the pipeline's test frames)::
         ...
 
 Modules: ``scene`` (markers with poses over time, gaze, blinks), ``participants`` (seeded eyes,
-glasses fit, appearance), ``photometry`` (glint brightness), ``render`` (the image model),
+glasses fit, appearance), ``render`` (the image model; glint brightness from :mod:`glintmarkers.photometry`),
 ``truth`` (frozen ground-truth records and JSON Lines), ``scenarios`` (Study 1/2/3 and custom
 scenes). See ``docs/simulator.md``.
 """

@@ -47,8 +47,8 @@ from glintmarkers.errors import GlintError
 from glintmarkers.frames import marker_points_in_head
 from glintmarkers.layout import PatchRole
 from glintmarkers.optics import EyePose, Rig
+from glintmarkers.photometry import SHEETINGS, angle_between_deg, observation_angle_deg, patch_glint_energy
 from glintmarkers.sim.participants import Appearance
-from glintmarkers.sim.photometry import SHEETINGS, angle_between_deg, relative_glint_energy
 from glintmarkers.sim.scene import MarkerPose, MarkerTrack, Scene
 from glintmarkers.sim.truth import FrameTruth, GlintTruth, MarkerTruth, PupilTruth, SpuriousTruth
 
@@ -528,21 +528,13 @@ def _marker_glints(
         streak = ends[1] - ends[0]
         streak = np.where(np.isfinite(streak), streak, 0.0)  # a glint appearing or vanishing mid-exposure
         cov = cov + np.einsum("ni,nj->nij", streak, streak) / 12.0
-    # Photometry.
     P = pts[:n] * 1000.0
     S = proj.reflection_points_head_mm[:n]
-    O = rig.camera_position
-    normal_m = pose.R_HM[:, 2]
-    to_eye = S - P
-    observation = angle_between_deg(rig.led_position - P, to_eye)
-    entrance = angle_between_deg(np.broadcast_to(normal_m, to_eye.shape), to_eye)
-    incidence = 0.5 * angle_between_deg(O - S, P - S)
-    energy = settings.glint_energy_ref * relative_glint_energy(
-        2.0 * radii, np.linalg.norm(to_eye, axis=1) / 1000.0, observation, entrance, incidence, SHEETINGS[settings.sheeting]
+    energy, faces_eye = patch_glint_energy(
+        P, S, pose.R_HM[:, 2], 2.0 * radii, rig.camera_position, rig.led_position, SHEETINGS[settings.sheeting]
     )
-    faces_eye = (to_eye @ normal_m) > 0
-    glints = _Glints(px, proj.visible[:n] & faces_eye, proj.over_pupil[:n], np.where(faces_eye, energy, 0.0), cov)
-    return pose, glints, float(np.median(observation))
+    glints = _Glints(px, proj.visible[:n] & faces_eye, proj.over_pupil[:n], settings.glint_energy_ref * energy, cov)
+    return pose, glints, float(np.median(observation_angle_deg(P, S, rig.led_position)))
 
 
 def _splat(canvas: _Canvas, centre: np.ndarray, cov: np.ndarray, energy: float) -> float:

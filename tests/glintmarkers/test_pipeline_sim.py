@@ -10,8 +10,8 @@ import pytest
 
 from glintmarkers.bundled import open_library
 from glintmarkers.cli import main
+from glintmarkers.evaluation.scoring import is_hidden, is_open
 from glintmarkers.pipeline.detector import Detector
-from glintmarkers.pipeline.evaluate import is_hidden, is_open
 from glintmarkers.pipeline.results import Ellipse
 from glintmarkers.sim import render_frame, study1, study2
 

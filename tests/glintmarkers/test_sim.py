@@ -10,6 +10,7 @@ import pytest
 
 from glintmarkers.bundled import open_library
 from glintmarkers.errors import FormatError, GlintError
+from glintmarkers.photometry import SHEETINGS, fresnel_reflectance, relative_glint_energy
 from glintmarkers.sim import (
     FrameTruth,
     GazeTrack,
@@ -26,7 +27,6 @@ from glintmarkers.sim import (
     study2,
     study3,
 )
-from glintmarkers.sim.photometry import SHEETINGS, fresnel_reflectance, relative_glint_energy
 from glintmarkers.sim.scenarios import random_spurious
 from glintmarkers.sim.truth import truth_header, truth_line
 

@@ -20,10 +20,10 @@ import numpy as np
 
 from glintmarkers.bundled import open_library
 from glintmarkers.errors import GlintError
+from glintmarkers.evaluation.scoring import Study2Score, calibrate_gaze_study2, score_trial, study2_scored_frames
 from glintmarkers.fileio import atomic_write_text
 from glintmarkers.pipeline.calibration import UserCalibration
 from glintmarkers.pipeline.detector import Detector
-from glintmarkers.pipeline.evaluate import Study2Score, calibrate_gaze_study2, score_trial, study2_scored_frames
 from glintmarkers.pipeline.io import JsonlSink, OverlaySink
 from glintmarkers.pipeline.runner import print_progress
 

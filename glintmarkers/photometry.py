@@ -15,6 +15,11 @@ normal to the eye), θᵢ the angle of incidence on the cornea.
 R_A values (cd·lx⁻¹·m⁻², white, entrance −4°) at 0.2° and 0.5° observation are ASTM D4956 type
 minima and 3M bulletins 983/3970 (see ``optics.md``); between and beyond they follow a power law in
 α; the entrance-angle falloff is cos(β)^k fitted to the sheeting's 30° entrance value.
+
+One geometry for every consumer: :func:`patch_glint_energy` takes the patch centres and their
+reflection points on the cornea (``Rig.project_to_glints``) and derives α, β, θᵢ and D from
+them, so the renderer (:mod:`glintmarkers.sim.render`) and the designer's range checks
+(``glintdesign.checks.glints``) cannot disagree about how bright a glint is.
 """
 
 from __future__ import annotations
@@ -78,6 +83,46 @@ def relative_glint_energy(
     falloff = (REFERENCE_DISTANCE_M / np.asarray(distance_m, float)) ** 4
     fresnel = fresnel_reflectance(incidence_deg) / fresnel_reflectance(0.0)
     return area * ra * falloff * fresnel
+
+
+def patch_glint_energy(
+    patch_points_mm: np.ndarray,
+    reflection_points_mm: np.ndarray,
+    normals: np.ndarray,
+    diameters_mm: np.ndarray,
+    camera_position_mm: np.ndarray,
+    led_position_mm: np.ndarray,
+    sheeting: Sheeting,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Relative glint energy of patches seen through their corneal reflection points, and whether each faces the eye.
+
+    All positions in one frame (millimetres, e.g. the head frame); arrays broadcast over leading
+    axes with the last axis of size 3. ``normals`` are the patches' front normals. The light
+    reaches the eye at the reflection point S, so the patch-to-eye direction is S − P; the
+    observation angle α is between the LED and S as seen from P; the entrance angle β between
+    the normal and S − P; the angle of incidence on the cornea is half the angle between the
+    camera and the patch seen from S (the law of reflection). A patch that turns its back on the
+    eye returns nothing (energy 0, ``faces`` false).
+    """
+    P = np.asarray(patch_points_mm, float)
+    S = np.asarray(reflection_points_mm, float)
+    to_eye = S - P
+    normals = np.broadcast_to(np.asarray(normals, float), to_eye.shape)
+    observation = angle_between_deg(np.asarray(led_position_mm, float) - P, to_eye)
+    entrance = angle_between_deg(normals, to_eye)
+    incidence = 0.5 * angle_between_deg(np.asarray(camera_position_mm, float) - S, P - S)
+    distance_m = np.linalg.norm(to_eye, axis=-1) / 1000.0
+    energy = relative_glint_energy(diameters_mm, distance_m, observation, entrance, incidence, sheeting)
+    faces = np.sum(to_eye * normals, axis=-1) > 0
+    return np.where(faces, energy, 0.0), faces
+
+
+def observation_angle_deg(
+    patch_points_mm: np.ndarray, reflection_points_mm: np.ndarray, led_position_mm: np.ndarray
+) -> np.ndarray:
+    """The observation angle α (LED–patch–eye) of each patch, degrees."""
+    P = np.asarray(patch_points_mm, float)
+    return angle_between_deg(np.asarray(led_position_mm, float) - P, np.asarray(reflection_points_mm, float) - P)
 
 
 def angle_between_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
