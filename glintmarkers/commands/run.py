@@ -57,8 +57,9 @@ def run(args: argparse.Namespace) -> int:
     from glintmarkers.pipeline.calibration import load_calibration
     from glintmarkers.pipeline.camera import load_camera
     from glintmarkers.pipeline.detector import Detector, DetectorParams
-    from glintmarkers.pipeline.io import CsvSink, JsonlSink, OverlaySink, open_source
     from glintmarkers.pipeline.runner import run_stream
+    from glintmarkers.pipeline.sinks import CsvSink, JsonlSink, OverlaySink
+    from glintmarkers.pipeline.sources import open_source
 
     if not 0 < args.fps < float("inf"):
         raise UsageError(f"--fps must be a positive number, got {args.fps:g}")

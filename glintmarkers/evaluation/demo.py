@@ -24,8 +24,8 @@ from glintmarkers.evaluation.scoring import Study2Score, calibrate_gaze_study2, 
 from glintmarkers.fileio import atomic_write_text
 from glintmarkers.pipeline.calibration import UserCalibration
 from glintmarkers.pipeline.detector import Detector
-from glintmarkers.pipeline.io import JsonlSink, OverlaySink
 from glintmarkers.pipeline.runner import print_progress
+from glintmarkers.pipeline.sinks import JsonlSink, OverlaySink
 
 OUTPUTS = ("overlay.mp4", "results.jsonl", "truth.jsonl", "summary.json")
 

@@ -10,7 +10,8 @@ from dataclasses import dataclass, field
 from typing import IO
 
 from glintmarkers.pipeline.detector import Detector
-from glintmarkers.pipeline.io import FrameSource, Sink
+from glintmarkers.pipeline.sinks import Sink
+from glintmarkers.pipeline.sources import FrameSource
 
 
 @dataclass(frozen=True)

@@ -202,8 +202,8 @@ def write_grey_alpha_png(path, pixels):
 
 
 def test_sixteen_bit_and_alpha_frames_are_read_as_their_8_bit_grey(tmp_path):
-    from glintmarkers.pipeline.io import ImageFolder
     from glintmarkers.pipeline.pupil import PupilDetector, to_grey
+    from glintmarkers.pipeline.sources import ImageFolder
     from glintmarkers.sim import RenderSettings, render_frame, study2
 
     scene, person = study2(participant=0, sweeps=1, fixation_s=1.0)
@@ -245,7 +245,7 @@ def test_run_refuses_an_overlay_it_cannot_write_before_processing(tmp_path, caps
 
 def test_overlay_writer_failure_on_the_first_frame_leaves_nothing(tmp_path, monkeypatch):
     from glintmarkers.errors import GlintError
-    from glintmarkers.pipeline import io
+    from glintmarkers.pipeline import sinks as io
 
     sink = io.OverlaySink(tmp_path / "o.avi", 15.0)
 
