@@ -234,7 +234,7 @@ def bench_study1(args) -> int:
                     result = detector.process(image, scene.frame_time(i))
                     pairs.append((result, truth))
                     if is_open(truth) and result.pupil.centre is not None and not result.blink:
-                        errors.append(float(np.hypot(*np.subtract(result.pupil.centre, truth.pupil.centre_px))))
+                        errors.append(float(np.hypot(*np.subtract(result.pupil.centre, truth.pupil.ellipse.centre))))
                 d, e = board_detection_rate(pairs, board_id)
                 detected += d
                 eligible += e

@@ -5,14 +5,16 @@ logs) or :func:`atomic_write_bytes` (whole documents, built on it): the data goe
 file in the destination folder, is fsynced, then renamed over the target, so a reader sees
 either the old file or the new one and a crash mid-write never leaves a torn file. Without
 ``overwrite`` an existing file is never replaced, not even one that appears during the write.
-:func:`file_lock` serialises read-modify-write cycles (two processes adding layouts to one library at once) with ``fcntl.flock`` on a ``.lock`` file beside the target.
+:func:`file_lock` serialises read-modify-write cycles (two processes adding layouts to one library
+at once) with an exclusive lock on a ``.lock`` file beside the target: ``fcntl.flock`` on POSIX,
+``msvcrt.locking`` on Windows (where ``fcntl`` does not exist, so it is imported only there).
 """
 
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -146,11 +148,24 @@ def file_lock(path: str | os.PathLike[str]) -> Iterator[None]:
     except OSError as error:
         raise GlintError(f"{path}: cannot lock the file for writing ({error.strerror or error})") from None
     with handle:
-        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        _lock(handle.fileno(), exclusive=True)
         try:
             yield
         finally:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+            _lock(handle.fileno(), exclusive=False)
+
+
+def _lock(fd: int, *, exclusive: bool) -> None:
+    """Take (``exclusive``) or release the lock on an open file, blocking until it is free."""
+    if sys.platform == "win32":
+        import msvcrt
+
+        os.lseek(fd, 0, os.SEEK_SET)  # msvcrt locks a byte range from the current position
+        msvcrt.locking(fd, msvcrt.LK_LOCK if exclusive else msvcrt.LK_UNLCK, 1)
+    else:
+        import fcntl
+
+        fcntl.flock(fd, fcntl.LOCK_EX if exclusive else fcntl.LOCK_UN)
 
 
 def _fsync_folder(folder: Path) -> None:

@@ -70,6 +70,18 @@ def wrap_degrees(angle: float | np.ndarray) -> float | np.ndarray:
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
 
 
+def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle of the rotation taking ``a`` to ``b`` (two rotation matrices), degrees in [0, 180].
+
+    Examples
+    --------
+    >>> round(rotation_angle_deg(rot_z(10.0), rot_z(-25.0)), 6)
+    35.0
+    """
+    cos = (np.trace(np.asarray(a, dtype=float).T @ np.asarray(b, dtype=float)) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
 def marker_points_in_head(points_mm: np.ndarray, rotation: np.ndarray, translation_m: np.ndarray) -> np.ndarray:
     """Map marker-frame points (mm, shape (n, 2) or (n, 3)) into the head frame (metres).
 

@@ -26,7 +26,7 @@ import numpy as np
 from glintdesign.checks.glints import describe_geometry, geometries
 from glintdesign.checks.report import CheckResult, Status
 from glintdesign.checks.settings import CheckSettings
-from glintmarkers.frames import marker_points_in_head, rotation_from_angles
+from glintmarkers.frames import marker_points_in_head, rotation_angle_deg, rotation_from_angles
 from glintmarkers.layout import MarkerLayout, PatchRole
 from glintmarkers.library import LayoutLibrary
 
@@ -89,7 +89,7 @@ def ippe_flip_fraction(
         count, rvecs, _, _ = cv2.solvePnPGeneric(objects, bearings[frame], np.eye(3), np.zeros(5), flags=cv2.SOLVEPNP_IPPE)
         if count < 2:
             continue
-        errors = [_rotation_angle(frames_head[frame] @ cv2.Rodrigues(rvec)[0], truth_rotations[frame]) for rvec in rvecs[:2]]
+        errors = [rotation_angle_deg(frames_head[frame] @ cv2.Rodrigues(rvec)[0], truth_rotations[frame]) for rvec in rvecs[:2]]
         frames += 1
         flips += errors[0] > errors[1]
     return flips / frames if frames else float("nan")
@@ -106,10 +106,6 @@ def _virtual_cameras(directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     R_hv = np.stack([x, y, z], axis=2)  # columns: the virtual camera's axes in the head frame
     local = np.einsum("mni,mij->mnj", directions, R_hv)
     return R_hv, np.ascontiguousarray(local[:, :, :2] / local[:, :, 2:3])
-
-
-def _rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--camera", metavar="CAM.yaml", help="eye-camera calibration (OpenCV YAML); default: the paper's 4K camera"
     )
     parser.add_argument("--calibration", metavar="USER.json", help="per-user calibration (gaze offset, orientation, distance)")
+    parser.add_argument(
+        "--params", metavar="PARAMS.json", help="detector settings (write the defaults with 'glint-markers params -o FILE')"
+    )
     parser.add_argument("--jsonl", metavar="OUT.jsonl", help="write one JSON line per frame here instead of stdout")
     parser.add_argument("--csv", metavar="OUT.csv", help="also write one CSV row per marker and frame")
     parser.add_argument("--overlay", metavar="OUT.mp4", help="also write a video with the detections drawn")
@@ -54,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
 
     from glintmarkers.bundled import open_library
     from glintmarkers.errors import UsageError
+    from glintmarkers.params import load_params
     from glintmarkers.pipeline.calibration import load_calibration
     from glintmarkers.pipeline.camera import load_camera
     from glintmarkers.pipeline.detector import Detector, DetectorParams
@@ -66,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     library = open_library(args.library)
     camera = load_camera(args.camera)
     calibration = None if args.calibration is None else load_calibration(args.calibration)
-    params = DetectorParams()
+    params = DetectorParams() if args.params is None else load_params(DetectorParams, args.params)
     if args.as_printed:
         params = replace(params, identify=replace(params.identify, mirrored=False))
     detector = Detector(library, camera, calibration, vote=args.vote, params=params)

@@ -190,7 +190,7 @@ def score_trial(results: Sequence[FrameResult], truths: Sequence, target: int, w
             score.blinks_flagged += result.blink
         elif is_open(truth):
             found = result.pupil.centre is not None and not result.blink
-            score.pupil_errors.append(math.dist(result.pupil.centre, truth.pupil.centre_px) if found else math.inf)
+            score.pupil_errors.append(math.dist(result.pupil.centre, truth.pupil.ellipse.centre) if found else math.inf)
             score.false_blinks += result.blink
     for voted in vote_windows(results, window):
         score.voted.add(target, voted)

@@ -20,21 +20,30 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from sklearn.cluster import DBSCAN
 
+from glintmarkers.params import Params, setting
 from glintmarkers.pipeline.results import Cluster, Glint
 
 
 @dataclass(frozen=True)
-class ClusterParams:
+class ClusterParams(Params):
     """Settings of the clustering stage (pixels)."""
 
-    eps_factor: float = 2.5
-    min_eps: float = 4.0
-    max_eps: float = 80.0
-    min_glints: int = 4
+    title: ClassVar[str] = "The clustering stage (`glintmarkers.pipeline.clusters`)."
+
+    eps_factor: float = setting(
+        2.5,
+        "cell spacings",
+        "DBSCAN radius over the median nearest-neighbour distance: joins a marker's glints (corner-only rows "
+        "two cells apart included) without bridging to the next marker.",
+    )
+    min_eps: float = setting(4.0, "px", "Smallest radius, for glints that nearly touch.")
+    max_eps: float = setting(80.0, "px", "Largest radius, for a few sparse glints whose median spacing says little.")
+    min_glints: int = setting(4, "", "Smallest cluster that can be a marker: its four corners.")
 
 
 def cluster_radius(points: np.ndarray, params: ClusterParams) -> float:

@@ -19,13 +19,15 @@ Examples
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
 from glintmarkers.layout import MarkerLayout
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.optics import Camera
+from glintmarkers.params import Params, setting
 from glintmarkers.pipeline.calibration import UserCalibration
 from glintmarkers.pipeline.camera import camera_for_frames
 from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints
@@ -38,21 +40,31 @@ from glintmarkers.pipeline.results import FrameResult, Glint, Identification, Ma
 
 
 @dataclass(frozen=True)
-class DetectorParams:
-    """Every stage's settings plus the detector's own."""
+class DetectorParams(Params):
+    """Every stage's settings plus the detector's own (``docs/parameters.md`` lists them all).
 
-    pupil: PupilParams = field(default_factory=PupilParams)
-    glints: GlintParams = field(default_factory=GlintParams)
-    clusters: ClusterParams = field(default_factory=ClusterParams)
-    identify: IdentifyParams = field(default_factory=IdentifyParams)
-    #: A marker whose IPPE reprojection error (RMS px) exceeds both this and
-    #: ``max_pose_error_fraction`` × its cell spacing is not reported.
-    max_pose_error_px: float = 1.5
-    max_pose_error_fraction: float = 0.12
-    #: Keep IPPE's solution nearest the previous frame unless its error is this much worse.
-    switch_ratio: float = 2.0
-    #: Forget a marker's previous pose after this many frames without it.
-    pose_memory_frames: int = 15
+    Save, edit and reload them as JSON (:func:`glintmarkers.params.save_params`,
+    ``glint-markers run --params FILE``).
+    """
+
+    title: ClassVar[str] = "The detector: one record per stage, and the detector's own settings."
+
+    pupil: PupilParams = setting(PupilParams(), "", "The pupil stage.")
+    glints: GlintParams = setting(GlintParams(), "", "The glint stage.")
+    clusters: ClusterParams = setting(ClusterParams(), "", "The clustering stage.")
+    identify: IdentifyParams = setting(IdentifyParams(), "", "The identification stage.")
+    max_pose_error_px: float = setting(
+        1.5, "px", "A marker whose IPPE reprojection error (RMS) exceeds both this and the fraction below is not reported."
+    )
+    max_pose_error_fraction: float = setting(
+        0.12, "cell spacings", "The same limit relative to the marker's cell spacing in the image."
+    )
+    switch_ratio: float = setting(
+        2.0, "", "Keep IPPE's solution nearest the previous frame's unless its error is this many times the other's."
+    )
+    pose_memory_frames: int = setting(
+        15, "frames", "Forget a marker's previous pose after this many frames without it (1 s at 15 fps)."
+    )
 
 
 class Detector:

@@ -18,7 +18,7 @@ on the pupil's bounding box only (never the whole frame):
 Examples
 --------
 >>> import numpy as np
->>> from glintmarkers.pipeline.results import Ellipse
+>>> from glintmarkers.ellipse import Ellipse
 >>> yy, xx = np.mgrid[0:200, 0:200]
 >>> frame = 20.0 + 120.0 * np.exp(-((xx - 90.3) ** 2 + (yy - 101.6) ** 2) / 2.0)
 >>> glints = detect_glints(frame.astype(np.uint8), Ellipse(100.0, 100.0, 120.0, 120.0, 0.0))
@@ -31,11 +31,14 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
-from glintmarkers.pipeline.results import Ellipse, Glint, Pupil
+from glintmarkers.ellipse import Ellipse
+from glintmarkers.params import Params, setting
+from glintmarkers.pipeline.results import Glint, Pupil
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,16 +76,34 @@ class ReadableRegion:
 
 
 @dataclass(frozen=True)
-class GlintParams:
+class GlintParams(Params):
     """Settings of the glint detector (pixels, DN)."""
 
-    sigmas: tuple[float, ...] = (1.0, 1.6, 2.56)
-    k_noise: float = 8.0
-    min_response: float = 2.0
-    min_separation: float = 2.5
-    max_candidates: int = 80
-    inside: float = 0.98
-    saturation: float = 250.0
+    title: ClassVar[str] = "The glint stage (`glintmarkers.pipeline.glints`)."
+
+    sigmas: tuple[float, ...] = setting(
+        (1.0, 1.6, 2.56),
+        "px",
+        "DoG scales G(σ) − G(1.6σ): a 1.6 progression shares blurs; they span the blurred glints of 12–30 mm patches at 2–4 m on the 4K rig.",
+    )
+    k_noise: float = setting(
+        8.0,
+        "noise σ",
+        "A candidate's DoG response must exceed this many robust noise units (1.4826·MAD of the response over the pupil).",
+    )
+    min_response: float = setting(2.0, "DN", "Floor of that threshold, for a pupil so clean its noise estimate is near zero.")
+    min_separation: float = setting(
+        2.5, "px", "Maxima closer than this to a stronger one are the same spot (the flat top of a clipped glint)."
+    )
+    max_candidates: int = setting(
+        80, "", "Most candidates kept per frame, strongest first: bounds the cost of a frame full of stray spots."
+    )
+    inside: float = setting(
+        0.98, "pupil radii", "Candidates must lie inside the pupil ellipse shrunk by this factor (the dark, flat background)."
+    )
+    saturation: float = setting(
+        250.0, "DN", "A peak at or above this is clipped: its centre comes from a Gaussian fitted to the unclipped pixels."
+    )
 
 
 def detect_glints(grey: np.ndarray, pupil: Ellipse, params: GlintParams | None = None) -> tuple[Glint, ...]:

@@ -38,12 +38,14 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
 from glintmarkers.layout import Corner, MarkerLayout, bit_cells, cell_centre, cell_of
 from glintmarkers.library import LayoutLibrary
+from glintmarkers.params import Params, setting
 from glintmarkers.pipeline.glints import ReadableRegion
 from glintmarkers.pipeline.results import Cluster, Glint, Identification
 
@@ -52,19 +54,47 @@ _CLOCKWISE = tuple(Corner)
 
 
 @dataclass(frozen=True)
-class IdentifyParams:
+class IdentifyParams(Params):
     """Settings of the identification stage."""
 
-    mirrored: bool = True
-    max_dropped: int = 2
-    anchor_ratio: float = 1.3
-    cell_tolerance: float = 0.3
-    max_error_px: float = 0.5
-    max_error_fraction: float = 0.04
-    max_bit_errors: int = 1
-    max_skew: float = 0.1
-    ambiguity_ratio: float = 1.5
-    ambiguity_slack_px: float = 0.1
+    title: ClassVar[str] = "The identification stage (`glintmarkers.pipeline.identify`)."
+
+    mirrored: bool = setting(
+        True,
+        "",
+        "Read patterns as the cornea mirrors them (corners counter-clockwise on screen); false for a camera looking at markers directly.",
+    )
+    max_dropped: int = setting(2, "glints", "Most glints of a cluster left out as spurious (the paper: usually one or two).")
+    anchor_ratio: float = setting(
+        1.3,
+        "",
+        "Every corner within this factor of the brightest is tried as the orientation anchor, so an unclear anchor gives competing readings instead of a guess.",
+    )
+    cell_tolerance: float = setting(0.3, "cell spacings", "Largest distance of a glint from its predicted cell centre.")
+    max_error_px: float = setting(
+        0.5,
+        "px",
+        "Largest RMS residual of the least-squares homography over the matched glints (or the fraction below, if larger).",
+    )
+    max_error_fraction: float = setting(
+        0.04, "cell spacings", "The same limit relative to the cell spacing, for close markers whose glints are large."
+    )
+    max_bit_errors: int = setting(
+        1, "bits", "Most ID bits a reading may differ from its code (and only while 2·errors + erasures < d)."
+    )
+    max_skew: float = setting(
+        0.1,
+        "",
+        "Largest gap between the corners' diagonal midpoints over their mean length: rendered boards stay below 0.052, three corners and an edge glint give about 0.2.",
+    )
+    ambiguity_ratio: float = setting(
+        1.5,
+        "",
+        "A reading of another ID within this factor (plus the slack) of the best error makes the cluster ambiguous: no ID.",
+    )
+    ambiguity_slack_px: float = setting(
+        0.1, "px", "Added to that limit so two near-perfect readings (errors of a few hundredths) still count as ambiguous."
+    )
 
 
 @dataclass(frozen=True)

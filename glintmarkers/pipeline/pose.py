@@ -27,14 +27,9 @@ import math
 import cv2
 import numpy as np
 
+from glintmarkers.frames import rotation_angle_deg
 from glintmarkers.optics import Camera
 from glintmarkers.pipeline.results import RawPose
-
-
-def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
-    """The angle of the rotation between two rotation matrices, degrees."""
-    cos = (np.trace(np.asarray(a).T @ np.asarray(b)) - 1.0) / 2.0
-    return math.degrees(math.acos(float(np.clip(cos, -1.0, 1.0))))
 
 
 def solve_raw_pose(

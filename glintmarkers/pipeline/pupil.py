@@ -34,38 +34,69 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
+from glintmarkers.ellipse import Ellipse
 from glintmarkers.errors import GlintError
-from glintmarkers.pipeline.results import Ellipse, Pupil
+from glintmarkers.params import Params, setting
+from glintmarkers.pipeline.results import Pupil
 
 Roi = tuple[int, int, int, int]
 
 
 @dataclass(frozen=True)
-class PupilParams:
+class PupilParams(Params):
     """Settings of the pupil detector.
 
     Radii are fractions of the frame width, so the defaults suit any resolution with the eye
     filling most of the frame (the paper's 4K rig and 640×480 eye cameras alike).
     """
 
-    coarse_width: int = 320
-    min_radius: float = 0.02
-    max_radius: float = 0.15
-    radius_steps: int = 7
-    min_contrast: float = 12.0
-    roi_margin: float = 2.0
-    seeded_margin: float = 1.4
-    edge_band: float = 0.25
-    ransac_iterations: int = 80
-    ransac_points: int = 400
-    ransac_seed: int = 0
-    inlier_px: float = 1.5
-    lid_margin: float = 0.6
-    blink_threshold: float = 0.6
+    title: ClassVar[str] = "The pupil stage (`glintmarkers.pipeline.pupil`)."
+
+    coarse_width: int = setting(
+        320,
+        "px",
+        "Width of the downscaled copy the coarse dark-disc search runs on: wide enough to resolve a 2 mm pupil, small enough to take well under a millisecond.",
+    )
+    min_radius: float = setting(
+        0.02, "frame widths", "Smallest pupil radius the coarse search tries (a constricted pupil filling little of the frame)."
+    )
+    max_radius: float = setting(
+        0.15, "frame widths", "Largest pupil radius the coarse search tries (a dilated pupil close to the camera)."
+    )
+    radius_steps: int = setting(7, "", "Radii tried between the two, geometrically spaced.")
+    min_contrast: float = setting(
+        12.0,
+        "DN",
+        "Least surround-minus-inside brightness of a coarse candidate; real pupils are 60+ DN darker than the iris, shadows are not.",
+    )
+    roi_margin: float = setting(
+        2.0, "pupil radii", "Half-size of the full-resolution region around an unseeded (coarse) estimate."
+    )
+    seeded_margin: float = setting(
+        1.4, "pupil radii", "Half-size of the region around the previous frame's pupil (the eye moves little between frames)."
+    )
+    edge_band: float = setting(
+        0.25, "fraction of the radius", "Edge pixels farther than this from the first (blob) ellipse are not pupil outline."
+    )
+    ransac_iterations: int = setting(
+        80, "", "Most 5-point RANSAC samples per frame (fewer when the inlier ratio allows early stopping)."
+    )
+    ransac_points: int = setting(400, "", "Edge points a RANSAC candidate is scored on (a random subset: the refit uses all).")
+    ransac_seed: int = setting(0, "", "Seed of the RANSAC sampling, so a frame always gives the same ellipse.")
+    inlier_px: float = setting(
+        1.5, "px", "Radial distance within which an edge point supports a candidate (at least 1 % of the minor axis)."
+    )
+    lid_margin: float = setting(
+        0.6, "pupil–iris contrasts", "An edge whose outside is brighter than iris + this × contrast is eyelid skin, not iris."
+    )
+    blink_threshold: float = setting(
+        0.6, "", "Confidence below which the frame is a blink: less than about 60 % of the outline seen."
+    )
 
 
 @dataclass(frozen=True)
@@ -230,8 +261,7 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     fitted = ransac_ellipse(points, first, params) if len(points) >= 5 else None
     ellipse, inliers = fitted if fitted is not None else (first, np.empty((0, 2)))
     confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level)
-    shifted = Ellipse(ellipse.cx + x0, ellipse.cy + y0, ellipse.width, ellipse.height, ellipse.angle)
-    return Pupil(shifted, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
+    return Pupil(ellipse.shifted(x0, y0), confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
 
 
 def _refine_levels(patch: np.ndarray, seed: _Seed) -> tuple[float, float] | None:
@@ -286,10 +316,8 @@ def _ellipse_from_contour(points: np.ndarray) -> Ellipse | None:
     hull = cv2.convexHull(points.astype(np.float32))
     if len(hull) < 5:
         return None
-    (cx, cy), (w, h), angle = cv2.fitEllipse(hull)
-    if not (w > 2 and h > 2):
-        return None
-    return Ellipse(cx, cy, w, h, angle)
+    ellipse = Ellipse.from_rotated_rect(cv2.fitEllipse(hull))
+    return ellipse if ellipse.minor > 2 else None
 
 
 def outline_points(
@@ -367,72 +395,23 @@ def _subpixel_along(image: np.ndarray, pts: np.ndarray, direction: np.ndarray) -
     return pts + offset[:, None] * direction
 
 
-def _radial_distance(ellipse: Ellipse, pts: np.ndarray) -> np.ndarray:
-    """Distance from each point to the ellipse along the ray from its centre (pixels)."""
-    rel = ellipse.normalised_radius(pts)
-    norm = np.linalg.norm(pts - ellipse.centre, axis=1)
-    return np.abs(norm * (1.0 - 1.0 / np.maximum(rel, 1e-9)))
-
-
 def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> tuple[Ellipse, np.ndarray] | None:
     """A robust ellipse through ``points``: RANSAC over 5-point fits, then a refit on the inliers.
 
     Candidate ellipses are kept only when their axes lie within a factor 1.6 of the first
     estimate, so a lid line or lash arc cannot win.
     """
-    rng = np.random.default_rng(params.ransac_seed)
-    scored = (
-        points if len(points) <= params.ransac_points else points[rng.choice(len(points), params.ransac_points, replace=False)]
+    return Ellipse.ransac(
+        points,
+        threshold_px=max(params.inlier_px, 0.01 * first.minor),
+        iterations=params.ransac_iterations,
+        rng=np.random.default_rng(params.ransac_seed),
+        max_points=params.ransac_points,
+        accept=lambda candidate: _plausible(candidate, first),
     )
-    pts32 = scored.astype(np.float32)
-    threshold = max(params.inlier_px, 0.01 * first.minor)
-    best: Ellipse | None = None
-    best_count = 0
-    needed = params.ransac_iterations
-    iteration = 0
-    while iteration < min(needed, params.ransac_iterations):
-        iteration += 1
-        sample = pts32[rng.choice(len(scored), 5, replace=False)]
-        try:
-            (cx, cy), (w, h), angle = cv2.fitEllipseDirect(sample)
-        except cv2.error:
-            continue
-        candidate = Ellipse(cx, cy, w, h, angle)
-        if not _plausible(candidate, first):
-            continue
-        count = int((_radial_distance(candidate, scored) < threshold).sum())
-        if count > best_count:
-            best_count, best = count, candidate
-            needed = _iterations_needed(count / len(scored))
-    if best is None or best_count < 5:
-        return None
-    ellipse = best
-    for _ in range(3):  # re-collect inliers among all points around the best fit, and refit
-        inliers = _radial_distance(ellipse, points) < threshold
-        if inliers.sum() < 5:
-            break
-        ellipse = _refit(points[inliers])
-    if not _plausible(ellipse, first):
-        return None
-    return ellipse, points[_radial_distance(ellipse, points) < threshold]
-
-
-def _iterations_needed(inlier_ratio: float, confidence: float = 0.999) -> int:
-    """RANSAC trials for ``confidence`` of one all-inlier 5-point sample."""
-    p_good = inlier_ratio**5
-    if p_good >= 1.0:
-        return 1
-    return int(math.ceil(math.log(1.0 - confidence) / math.log(1.0 - p_good))) if p_good > 0 else 1 << 30
-
-
-def _refit(points: np.ndarray) -> Ellipse:
-    (cx, cy), (w, h), angle = cv2.fitEllipseDirect(points.astype(np.float32))
-    return Ellipse(cx, cy, w, h, angle)
 
 
 def _plausible(candidate: Ellipse, first: Ellipse) -> bool:
-    if not all(math.isfinite(v) for v in (candidate.cx, candidate.cy, candidate.width, candidate.height)):
-        return False
     if candidate.minor <= 2 or candidate.minor / candidate.major < 0.3:
         return False
     ratio = candidate.major / first.major

@@ -7,8 +7,8 @@ Each stage is a function of the previous stage's record(s): ``pupil`` → :class
 ints, strings, ``None``) so a sink can write it as it is.
 
 Conventions: pixel coordinates follow the eye camera (``docs/frames.md``): (0, 0) is the centre
-of the top-left pixel, +x right, +y down. Ellipse axes are *full* lengths in pixels and the
-angle is OpenCV's (degrees, of the first axis from +x, clockwise on screen).
+of the top-left pixel, +x right, +y down. Ellipses are :class:`glintmarkers.ellipse.Ellipse`
+(full axes in pixels, OpenCV's angle in degrees), the renderer's and the truth's convention too.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
+from glintmarkers.ellipse import Ellipse
 
 
 def _round(value: float | None, digits: int = 3) -> float | None:
@@ -28,44 +28,6 @@ def _round(value: float | None, digits: int = 3) -> float | None:
 
 def _point(point: tuple[float, float] | None, digits: int = 3) -> list[float] | None:
     return None if point is None else [_round(point[0], digits), _round(point[1], digits)]
-
-
-@dataclass(frozen=True)
-class Ellipse:
-    """An ellipse in pixels: centre, full axes (``width`` along ``angle``, ``height`` across) and angle."""
-
-    cx: float
-    cy: float
-    width: float
-    height: float
-    angle: float
-
-    @property
-    def centre(self) -> tuple[float, float]:
-        return (self.cx, self.cy)
-
-    @property
-    def major(self) -> float:
-        return max(self.width, self.height)
-
-    @property
-    def minor(self) -> float:
-        return min(self.width, self.height)
-
-    def normalised_radius(self, xy: Any) -> np.ndarray:
-        """For points ``(n, 2)``: the ellipse-frame radius, < 1 inside, 1 on, > 1 outside."""
-        pts = np.asarray(xy, dtype=float).reshape(-1, 2) - (self.cx, self.cy)
-        c, s = math.cos(math.radians(self.angle)), math.sin(math.radians(self.angle))
-        u = pts[:, 0] * c + pts[:, 1] * s
-        v = -pts[:, 0] * s + pts[:, 1] * c
-        return np.hypot(u / (self.width / 2.0), v / (self.height / 2.0))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "centre": _point(self.centre),
-            "axes": [_round(self.width), _round(self.height)],
-            "angle_deg": _round(self.angle),
-        }
 
 
 @dataclass(frozen=True)

@@ -198,7 +198,7 @@ def _tile(image: np.ndarray, truth: FrameTruth) -> np.ndarray:
     tw, th = PREVIEW_TILE
     crop_w = min(w, max(tw, w // 4))
     crop_h = min(h, crop_w * th // tw)
-    cx, cy = truth.pupil.centre_px
+    cx, cy = truth.pupil.ellipse.centre
     x0 = int(np.clip(cx - crop_w / 2, 0, w - crop_w))
     y0 = int(np.clip(cy - crop_h / 2, 0, h - crop_h))
     tile = cv2.resize(img8[y0 : y0 + crop_h, x0 : x0 + crop_w], (tw, th), interpolation=cv2.INTER_AREA)

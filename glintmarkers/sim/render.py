@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from glintmarkers.ellipse import Ellipse
 from glintmarkers.errors import GlintError
 from glintmarkers.frames import marker_points_in_head
 from glintmarkers.layout import PatchRole
@@ -122,71 +123,6 @@ class RenderSettings:
         return math.sqrt(self.psf_sigma_px**2 + self.defocus_radius_px**2 / 4.0 + 1.0 / 12.0)
 
 
-# --------------------------------------------------------------------------------------------
-# Ellipses
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Ellipse:
-    """An image ellipse: centre, semi-axes (a along ``angle_rad`` from +x), angle."""
-
-    cx: float
-    cy: float
-    a: float
-    b: float
-    angle_rad: float
-
-    def normalise(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Coordinates mapped so the ellipse becomes the unit circle, keeping image orientation
-        (continuous even when the ellipse is nearly a circle)."""
-        c, s = math.cos(self.angle_rad), math.sin(self.angle_rad)
-        dx, dy = x - self.cx, y - self.cy
-        u = (c * dx + s * dy) / self.a
-        v = (-s * dx + c * dy) / self.b
-        return c * u - s * v, s * u + c * v
-
-    def scaled(self, k: float) -> Ellipse:
-        """The ellipse in an image scaled by 1/k (pixel-centre aligned)."""
-        return Ellipse((self.cx + 0.5) / k - 0.5, (self.cy + 0.5) / k - 0.5, self.a / k, self.b / k, self.angle_rad)
-
-    def bbox(self, margin: float, width: int, height: int) -> tuple[int, int, int, int]:
-        c, s = math.cos(self.angle_rad), math.sin(self.angle_rad)
-        hx = math.hypot(self.a * c, self.b * s) + margin
-        hy = math.hypot(self.a * s, self.b * c) + margin
-        x0, x1 = max(0, int(math.floor(self.cx - hx))), min(width, int(math.ceil(self.cx + hx)) + 1)
-        y0, y1 = max(0, int(math.floor(self.cy - hy))), min(height, int(math.ceil(self.cy + hy)) + 1)
-        return x0, y0, x1, y1
-
-    def truth(self, visible_fraction: float) -> PupilTruth:
-        return PupilTruth(
-            (float(self.cx), float(self.cy)),
-            (float(2 * self.a), float(2 * self.b)),
-            float(math.degrees(self.angle_rad)),
-            float(visible_fraction),
-        )
-
-
-def fit_ellipse(points: np.ndarray) -> Ellipse:
-    """Least-squares conic through image points (exact for the projection of a circle)."""
-    pts = np.asarray(points, float)
-    mean = pts.mean(axis=0)
-    scale = np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1)))
-    x, y = ((pts - mean) / scale).T
-    design = np.column_stack([x * x, x * y, y * y, x, y, np.ones_like(x)])
-    A, B, C, D, E, F = np.linalg.svd(design)[2][-1]
-    x0, y0 = np.linalg.solve([[2 * A, B], [B, 2 * C]], [-D, -E])
-    f0 = A * x0 * x0 + B * x0 * y0 + C * y0 * y0 + D * x0 + E * y0 + F
-    evals, evecs = np.linalg.eigh(np.array([[A, B / 2], [B / 2, C]]))
-    semi = np.sqrt(-f0 / evals)
-    k = int(np.argmax(semi))
-    angle = math.atan2(evecs[1, k], evecs[0, k])
-    angle = (angle + math.pi / 2) % math.pi - math.pi / 2
-    return Ellipse(
-        float(mean[0] + scale * x0), float(mean[1] + scale * y0), float(scale * semi[k]), float(scale * semi[1 - k]), angle
-    )
-
-
 def _circle_points(centre: np.ndarray, normal: np.ndarray, radius: float, n: int = _CIRCLE_POINTS) -> np.ndarray:
     helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(normal, helper)
@@ -251,9 +187,9 @@ def _frame_geometry(scene: Scene, rig: Rig, t: float) -> _Geometry:
     pose = rig.eye_pose(gaze)
     eye = rig.eye
     o = pose.optical_axis_head
-    pupil = fit_ellipse(rig.project_head_points(_circle_points(pose.pupil_centre_head_mm, o, eye.entrance_pupil_radius_mm)))
+    pupil = Ellipse.fit(rig.project_head_points(_circle_points(pose.pupil_centre_head_mm, o, eye.entrance_pupil_radius_mm)))
     limbus_centre = pose.apex_head_mm - eye.limbus_depth_mm * o
-    limbus = fit_ellipse(rig.project_head_points(_circle_points(limbus_centre, o, eye.iris_radius_mm)))
+    limbus = Ellipse.fit(rig.project_head_points(_circle_points(limbus_centre, o, eye.iris_radius_mm)))
     closure = scene.eyelid_closure(t)
     upper, lower = _lid_margins(rig, gaze, closure)
     ends = rig.project_head_points(np.array([pose.cornea_centre_head_mm, pose.cornea_centre_head_mm + [1.0, 0, 0]]))
@@ -400,7 +336,7 @@ def _paint_iris(eye_layer: np.ndarray, limbus: Ellipse, static: _StaticFields, w
     map_y = (np.minimum(rho, 1.05) * ((n_r - 1) / 1.05)).astype(np.float32)
     texture = static.iris_polar + static.cornea_polar if with_cornea else static.iris_polar
     iris = cv2.remap(texture, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-    alpha = np.clip((1.0 - rho) * min(limbus.a, limbus.b) / 1.2 + 0.5, 0.0, 1.0)
+    alpha = np.clip((1.0 - rho) * 0.5 * limbus.minor / 1.2 + 0.5, 0.0, 1.0)
     region = eye_layer[y0:y1, x0:x1]
     region += alpha * (iris - region)
 
@@ -456,10 +392,7 @@ def _paint_lids_and_lashes(
 def _pupil_alpha(pupil: Ellipse, x0: int, y0: int, shape: tuple[int, int], edge_px: float) -> np.ndarray:
     """Coverage of the pupil ellipse over a window: an anti-aliased 1/256-px polygon, blurred by
     the optics' edge spread."""
-    th = np.linspace(0.0, 2 * np.pi, 360, endpoint=False)
-    c, s = math.cos(pupil.angle_rad), math.sin(pupil.angle_rad)
-    ex, ey = pupil.a * np.cos(th), pupil.b * np.sin(th)
-    pts = np.column_stack([pupil.cx + c * ex - s * ey - x0, pupil.cy + s * ex + c * ey - y0])
+    pts = pupil.points(360) - (x0, y0)
     mask = np.zeros(shape, np.uint8)
     cv2.fillPoly(mask, [np.round(pts * 256.0).astype(np.int32)], 255, cv2.LINE_AA, 8)
     alpha = mask.astype(np.float32) * (1.0 / 255.0)
@@ -673,7 +606,7 @@ def render_frame(
         gazed_marker_id=_gazed_marker(scene, t, geo.gaze),
         eyelid_closure=float(geo.closure),
         blinking=bool(geo.closure > 0.5),
-        pupil=geo.pupil.truth(pupil_visible),
+        pupil=PupilTruth(geo.pupil, float(pupil_visible)),
         cornea_centre_head_mm=tuple(float(v) for v in geo.pose.cornea_centre_head_mm),
         markers=tuple(markers),
         spurious=spurious,

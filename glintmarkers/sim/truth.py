@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
 
+from glintmarkers.ellipse import Ellipse
 from glintmarkers.errors import FormatError
 
 TRUTH_FORMAT = "glintmarkers.sim.truth"
@@ -25,11 +26,10 @@ TRUTH_VERSION = 1
 
 @dataclass(frozen=True)
 class PupilTruth:
-    """The entrance pupil's image: an ellipse, and how much of it the lids leave uncovered."""
+    """The entrance pupil's image (the toolkit's one :class:`~glintmarkers.ellipse.Ellipse`
+    convention), and how much of it the lids leave uncovered."""
 
-    centre_px: tuple[float, float]
-    axes_px: tuple[float, float]
-    angle_deg: float
+    ellipse: Ellipse
     visible_fraction: float
 
 
@@ -118,9 +118,9 @@ class FrameTruth:
             "eyelid_closure": self.eyelid_closure,
             "blinking": self.blinking,
             "pupil": {
-                "centre_px": list(self.pupil.centre_px),
-                "axes_px": list(self.pupil.axes_px),
-                "angle_deg": self.pupil.angle_deg,
+                "centre_px": list(self.pupil.ellipse.centre),
+                "axes_px": list(self.pupil.ellipse.axes),
+                "angle_deg": self.pupil.ellipse.angle,
                 "visible_fraction": self.pupil.visible_fraction,
             },
             "cornea_centre_head_mm": list(self.cornea_centre_head_mm),
@@ -166,7 +166,10 @@ class FrameTruth:
             gazed_marker_id=d["gazed_marker_id"],
             eyelid_closure=float(d["eyelid_closure"]),
             blinking=bool(d["blinking"]),
-            pupil=PupilTruth(tuple(p["centre_px"]), tuple(p["axes_px"]), float(p["angle_deg"]), float(p["visible_fraction"])),
+            pupil=PupilTruth(
+                Ellipse(*map(float, p["centre_px"]), *map(float, p["axes_px"]), float(p["angle_deg"])),
+                float(p["visible_fraction"]),
+            ),
             cornea_centre_head_mm=tuple(d["cornea_centre_head_mm"]),
             markers=tuple(
                 MarkerTruth(

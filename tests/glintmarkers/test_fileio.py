@@ -84,3 +84,13 @@ def test_lock_in_a_missing_folder_is_a_one_line_error(tmp_path):
         file_lock(tmp_path / "nodir" / "home.json"),
     ):
         pass
+
+
+def test_the_package_imports_where_fcntl_does_not_exist():
+    """Windows has no fcntl: importing the toolkit (and its file helpers) must not need it."""
+    import subprocess
+    import sys
+
+    code = "import sys; sys.modules['fcntl'] = None; import glintmarkers, glintmarkers.fileio, glintmarkers.library; print('ok')"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert result.stdout.strip() == "ok", result.stderr

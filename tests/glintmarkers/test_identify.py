@@ -9,13 +9,14 @@ import numpy as np
 import pytest
 
 from glintmarkers.bundled import open_library
+from glintmarkers.frames import rotation_angle_deg
 from glintmarkers.layout import MarkerLayout
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.optics import Camera
 from glintmarkers.pipeline.clusters import cluster_glints
 from glintmarkers.pipeline.glints import ReadableRegion, detect_glints
 from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, identify
-from glintmarkers.pipeline.pose import rotation_angle_deg, solve_raw_pose
+from glintmarkers.pipeline.pose import solve_raw_pose
 from glintmarkers.pipeline.results import Cluster, Ellipse, Glint
 
 PAPER = open_library("paper-3x3")

@@ -222,7 +222,7 @@ def test_sixteen_bit_and_alpha_frames_are_read_as_their_8_bit_grey(tmp_path):
     for frame in frames:
         assert np.abs(frame.image.astype(int) - expected).max() <= 1  # BGRA→grey may round by one
         pupil = PupilDetector().detect(frame.image)
-        assert not pupil.blink and math.dist(pupil.centre, truth.pupil.centre_px) < 1.0
+        assert not pupil.blink and math.dist(pupil.centre, truth.pupil.ellipse.centre) < 1.0
     # to_grey on the arrays themselves: 16-bit is scaled, not clipped to white
     np.testing.assert_array_equal(to_grey(image16), expected)
     np.testing.assert_array_equal(to_grey(np.dstack([image16, image16])), expected)

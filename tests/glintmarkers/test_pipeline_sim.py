@@ -12,7 +12,6 @@ from glintmarkers.bundled import open_library
 from glintmarkers.cli import main
 from glintmarkers.evaluation.scoring import is_hidden, is_open
 from glintmarkers.pipeline.detector import Detector
-from glintmarkers.pipeline.results import Ellipse
 from glintmarkers.sim import render_frame, study1, study2
 
 
@@ -36,11 +35,11 @@ def test_study2_stream_through_a_blink_pupil_gaze_and_ids():
     assert len(open_pairs) >= 12 and hidden
     for result, truth in open_pairs:
         assert not result.blink
-        assert math.dist(result.pupil.centre, truth.pupil.centre_px) < 1.0
+        assert math.dist(result.pupil.centre, truth.pupil.ellipse.centre) < 1.0
         if truth.gazed_marker_id is not None:
             assert result.gazed_id == truth.gazed_marker_id
         reported = {m.id for m in result.markers}
-        pupil = Ellipse(*truth.pupil.centre_px, *truth.pupil.axes_px, truth.pupil.angle_deg)
+        pupil = truth.pupil.ellipse
         well_inside = {  # every glint visible and clear of the pupil's border (one on it is not detectable)
             m.id
             for m in truth.markers

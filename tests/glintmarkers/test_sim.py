@@ -135,14 +135,8 @@ def test_same_seed_same_frame_bit_for_bit_and_different_seeds_differ():
 def test_image_levels_are_like_real_nir_eye_images():
     scene, person = study1(participant=0, distance_m=3.0, seconds=1.0)
     image, truth = render_frame(scene, person.rig(), 0.0, np.random.default_rng(0), appearance=person.appearance)
-    p = truth.pupil
-    cx, cy = p.centre_px
-    a, b = p.axes_px[0] / 2, p.axes_px[1] / 2
     ys, xs = np.mgrid[0 : image.shape[0], 0 : image.shape[1]]
-    c, s = np.cos(np.radians(p.angle_deg)), np.sin(np.radians(p.angle_deg))
-    u = ((xs - cx) * c + (ys - cy) * s) / a
-    v = (-(xs - cx) * s + (ys - cy) * c) / b
-    r = np.hypot(u, v)
+    r = truth.pupil.ellipse.normalised_radius(np.column_stack([xs.ravel(), ys.ravel()])).reshape(xs.shape)
     glint_free = np.ones(image.shape, bool)
     for g in truth.markers[0].glints:
         x, y = map(int, g.pixel)
@@ -162,8 +156,8 @@ def test_pupil_truth_matches_the_rendered_pupil():
     dark = (image < (person.appearance.pupil_level + person.appearance.iris_level) / 2).astype(np.uint8)
     contours, _ = cv2.findContours(dark, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     (cx, cy), axes, _ = cv2.fitEllipse(max(contours, key=cv2.contourArea))
-    assert np.hypot(cx - truth.pupil.centre_px[0], cy - truth.pupil.centre_px[1]) < 0.5
-    assert sorted(axes) == pytest.approx(sorted(truth.pupil.axes_px), rel=0.01)
+    assert np.hypot(cx - truth.pupil.ellipse.centre[0], cy - truth.pupil.ellipse.centre[1]) < 0.5
+    assert sorted(axes) == pytest.approx(sorted(truth.pupil.ellipse.axes), rel=0.01)
 
 
 def test_blinks_close_the_lid_over_pupil_and_glints_and_reopen():
