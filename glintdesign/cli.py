@@ -15,7 +15,7 @@ from glintmarkers import __version__
 from glintmarkers.cli_support import run_cli
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ("new", "show", "library", "codes", "check", "export", "sheet", "housing")
+COMMANDS = ("new", "show", "library", "codes", "check", "export", "sheet", "housing", "board")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -156,12 +156,17 @@ class Camera:
         OpenCV distortion coefficients (k1, k2, p1, p2[, k3[, k4, k5, k6[, s1..s4[, τx, τy]]]]).
     width, height : int
         Image size in pixels.
+    size_known : bool
+        False for a calibration file that gives no image size (only ``camera_matrix``): the
+        size above is then a guess from the principal point, and the pipeline applies the
+        intrinsics to frames of any size as they are instead of scaling them.
     """
 
     K: tuple[tuple[float, float, float], ...]
     dist: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
     width: int = 3840
     height: int = 2160
+    size_known: bool = True
 
     def __post_init__(self) -> None:
         K = np.asarray(self.K, dtype=float)
@@ -252,9 +257,19 @@ class Camera:
     def _project_normalised(self, xy: np.ndarray) -> np.ndarray:
         return self.project(np.column_stack([xy, np.ones(len(xy))]))
 
-    def to_yaml(self, path: str | PathLike[str], *, overwrite: bool = True) -> Path:
-        """Write the calibration as OpenCV FileStorage YAML (``camera_matrix``, ...)."""
-        return _write_storage(path, lambda fs: self._write_nodes(fs), overwrite=overwrite)
+    def to_yaml(self, path: str | PathLike[str], *, overwrite: bool = True, extra: dict | None = None) -> Path:
+        """Write the calibration as OpenCV FileStorage YAML (``camera_matrix``, ...).
+
+        ``extra`` adds nodes after the camera's (numbers, strings or arrays), e.g. the
+        reprojection error of the calibration that produced it.
+        """
+
+        def write(fs) -> None:
+            self._write_nodes(fs)
+            for name, value in (extra or {}).items():
+                fs.write(name, np.asarray(value, dtype=float) if isinstance(value, (list, tuple, np.ndarray)) else value)
+
+        return _write_storage(path, write, overwrite=overwrite)
 
     @classmethod
     def from_yaml(cls, path: str | PathLike[str]) -> Camera:
@@ -263,8 +278,9 @@ class Camera:
             return cls._read_nodes(fs, path)
 
     def _write_nodes(self, fs) -> None:
-        fs.write("image_width", self.width)
-        fs.write("image_height", self.height)
+        if self.size_known:
+            fs.write("image_width", self.width)
+            fs.write("image_height", self.height)
         fs.write("camera_matrix", self.matrix)
         fs.write("distortion_coefficients", self.dist_array.reshape(1, -1))
 
@@ -272,12 +288,22 @@ class Camera:
     def _read_nodes(cls, fs, path) -> Camera:
         K = _read_matrix(fs, "camera_matrix", path)
         dist = _read_matrix(fs, "distortion_coefficients", path, required=False)
-        width = _read_int(fs, "image_width", path)
-        height = _read_int(fs, "image_height", path)
         if K.shape != (3, 3):
             raise FormatError(path, "camera_matrix", f"must be 3×3, got shape {K.shape}")
+        width = _read_int(fs, "image_width", path, required=False)
+        height = _read_int(fs, "image_height", path, required=False)
+        size_known = width is not None and height is not None
+        if not size_known:  # a bare camera_matrix: guess the size from a centred principal point
+            width = width or max(1, round(2 * K[0, 2] + 1))
+            height = height or max(1, round(2 * K[1, 2] + 1))
         try:
-            return cls(K=tuple(map(tuple, K)), dist=() if dist is None else tuple(dist.ravel()), width=width, height=height)
+            return cls(
+                K=tuple(map(tuple, K)),
+                dist=() if dist is None else tuple(dist.ravel()),
+                width=width,
+                height=height,
+                size_known=size_known,
+            )
         except GlintError as error:
             raise FormatError(path, None, str(error)) from None
 
@@ -810,9 +836,11 @@ def _read_matrix(fs, name: str, path, *, required: bool = True):
     return np.asarray(mat, dtype=float)
 
 
-def _read_int(fs, name: str, path) -> int:
+def _read_int(fs, name: str, path, *, required: bool = True) -> int | None:
     node = fs.getNode(name)
     if node.empty():
+        if not required:
+            return None
         raise FormatError(path, name, "missing")
     value = node.real()
     if value != int(value) or value <= 0:

@@ -10,6 +10,7 @@ and only the points that need it (glint centres for the pose) go through
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 from glintmarkers.optics import Camera
 
@@ -23,10 +24,13 @@ def camera_for_frames(camera: Camera | None, width: int, height: int) -> Camera:
     """The camera for frames of ``width`` × ``height`` pixels.
 
     Without a calibration, the paper prototype's 4K eye camera scaled to the frame size; a
-    calibration made at another resolution (a downscaled recording) is scaled to fit.
+    calibration made at another resolution (a downscaled recording) is scaled to fit; one that
+    gives no image size (``camera_matrix`` alone) is taken to be made at the frames' size.
     """
     if camera is None:
         return Camera.paper_default().scaled(width, height)
+    if not camera.size_known:
+        return replace(camera, width=width, height=height, size_known=True)
     if (camera.width, camera.height) != (width, height):
         return camera.scaled(width, height)
     return camera
