@@ -82,20 +82,60 @@ def read_grey8(path: Path) -> np.ndarray | None:
         return None
 
 
+@dataclass(frozen=True)
+class CameraSettings:
+    """What to ask of a live (UVC) camera; ``None`` leaves the camera's own setting.
+
+    ``exposure`` is in the driver's units (V4L2 on Linux: 100 µs steps; DirectShow: log2
+    seconds) and turns auto exposure off. The camera may round or refuse a request:
+    :func:`apply_camera_settings` reports what it got.
+    """
+
+    width: int | None = None
+    height: int | None = None
+    fps: float | None = None
+    exposure: float | None = None
+    gain: float | None = None
+
+
+def apply_camera_settings(capture, settings: CameraSettings, label: str) -> list[str]:
+    """Ask ``capture`` for ``settings``; returns a warning for each setting the camera did not take."""
+    requests = []
+    if settings.width is not None and settings.height is not None:
+        requests += [("width", cv2.CAP_PROP_FRAME_WIDTH, settings.width), ("height", cv2.CAP_PROP_FRAME_HEIGHT, settings.height)]
+    if settings.fps is not None:
+        requests.append(("fps", cv2.CAP_PROP_FPS, settings.fps))
+    if settings.exposure is not None:
+        capture.set(cv2.CAP_PROP_AUTO_EXPOSURE, 1)  # V4L2: 1 = manual (3 = auto)
+        requests.append(("exposure", cv2.CAP_PROP_EXPOSURE, settings.exposure))
+    if settings.gain is not None:
+        requests.append(("gain", cv2.CAP_PROP_GAIN, settings.gain))
+    for _, prop, value in requests:
+        capture.set(prop, float(value))
+    warnings = []
+    for name, prop, value in requests:
+        got = capture.get(prop)
+        if abs(got - float(value)) > 1e-3 * max(1.0, abs(float(value))):
+            warnings.append(f"warning: {label}: asked for {name} {value:g}, the camera gives {got:g}")
+    return warnings
+
+
 class VideoSource(FrameSource):
     """Frames of a video file or a live camera (``cv2.VideoCapture``).
 
     Files report their own timestamps; a live camera's frames are stamped with the time since
     the first one. Up to ``max_bad`` consecutive undecodable frames inside a file are reported as
-    corrupt and skipped; the stream ends at the file's end.
+    corrupt and skipped; the stream ends at the file's end. ``settings`` (live cameras) are
+    applied on opening; the ones the camera did not take are in :attr:`warnings`.
     """
 
-    def __init__(self, spec: str | int, *, live: bool, max_bad: int = 25):
+    def __init__(self, spec: str | int, *, live: bool, max_bad: int = 25, settings: CameraSettings | None = None):
         self.capture = cv2.VideoCapture(spec)
         self.live = live
         self.label = f"camera:{spec}" if live else str(spec)
         if not self.capture.isOpened():
             raise GlintError(f"{self.label}: cannot open this {'camera' if live else 'video file'}")
+        self.warnings = [] if settings is None else apply_camera_settings(self.capture, settings, self.label)
         count = int(self.capture.get(cv2.CAP_PROP_FRAME_COUNT))
         self.total = None if live or count <= 0 else count
         fps = self.capture.get(cv2.CAP_PROP_FPS)
@@ -128,14 +168,28 @@ class VideoSource(FrameSource):
         self.capture.release()
 
 
-def open_source(spec: str, *, fps: float = 15.0) -> FrameSource:
-    """A source from a command-line INPUT: ``camera:N``, a folder of images, or a video file."""
+def open_source(spec: str, *, fps: float = 15.0, eye: int | None = None, camera: CameraSettings | None = None) -> FrameSource:
+    """A source from a command-line INPUT.
+
+    ``camera:N`` (a UVC camera by index, with ``camera`` settings), ``pupil-capture:HOST[:PORT]``
+    (Pupil Capture's live frame publisher), a Pupil recording folder (``eye0.mp4`` +
+    ``eye0_timestamps.npy``; ``eye`` picks the eye), a folder of images, or a video file.
+    """
+    from glintmarkers.pipeline import pupil_labs
+
     if spec.startswith("camera:"):
         number = spec.removeprefix("camera:")
         if not number.isdigit():
             raise GlintError(f"{spec}: a live camera is camera:N with N a device number, e.g. camera:0")
-        return VideoSource(int(number), live=True)
+        return VideoSource(int(number), live=True, settings=camera)
+    if spec.startswith("pupil-capture:"):
+        host, _, port = spec.removeprefix("pupil-capture:").partition(":")
+        if not host or (port and not port.isdigit()):
+            raise GlintError(f"{spec}: Pupil Capture is pupil-capture:HOST[:PORT], e.g. pupil-capture:127.0.0.1:50020")
+        return pupil_labs.PupilCaptureSource(host, int(port or pupil_labs.DEFAULT_REMOTE_PORT), eye or 0)
     path = Path(spec)
+    if path.is_dir() and (eye is not None or pupil_labs.is_pupil_recording(path)):
+        return pupil_labs.PupilRecording(path, eye)
     if path.is_dir():
         return ImageFolder(path, fps)
     if not path.exists():
