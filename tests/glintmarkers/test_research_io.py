@@ -68,9 +68,9 @@ def test_pupil_recording_runs_and_keeps_its_timestamps(pupil_folder, clip, tmp_p
 
 def test_pupil_recording_errors(tmp_path):
     (tmp_path / "eye1.mp4").write_bytes(b"")
-    with pytest.raises(GlintError, match="eye1_timestamps.npy: missing"):
+    with pytest.raises(GlintError, match=r"eye1_timestamps\.npy: missing"):
         PupilRecording(tmp_path)
-    with pytest.raises(GlintError, match="no eye0.mp4 or eye0.mjpeg"):
+    with pytest.raises(GlintError, match=r"no eye0\.mp4 or eye0\.mjpeg"):
         open_source(str(tmp_path), eye=0)
 
 
@@ -94,7 +94,7 @@ def test_csv_and_jsonl_read_back_as_the_same_table(clip, tmp_path):
 def test_read_results_names_the_bad_line(tmp_path):
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"t": 1}\n')
-    with pytest.raises(GlintError, match="bad.jsonl: field 'line 1'"):
+    with pytest.raises(GlintError, match=r"bad\.jsonl: field 'line 1'"):
         read_results(bad)
 
 
@@ -156,7 +156,7 @@ def test_pupil_capture_not_running_is_one_line():
 def test_frame_publisher_formats():
     grey = np.arange(12, dtype=np.uint8).reshape(3, 4)
     assert np.array_equal(decode_frame({"width": 4, "height": 3, "format": "gray"}, grey.tobytes()), grey)
-    ok, jpeg = cv2.imencode(".jpg", np.full((8, 8), 77, np.uint8))
+    _, jpeg = cv2.imencode(".jpg", np.full((8, 8), 77, np.uint8))
     assert decode_frame({"width": 8, "height": 8, "format": "jpeg"}, jpeg.tobytes()).shape == (8, 8)
     assert decode_frame({"width": 5, "height": 3, "format": "gray"}, grey.tobytes()) is None
 
