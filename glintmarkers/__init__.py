@@ -9,6 +9,7 @@ The public API, in one import (names load lazily, so ``import glintmarkers`` and
     result = gm.detect(frame, library)               # one eye-camera frame → gm.FrameResult
     detector = gm.Detector(library, gm.Camera.from_yaml("eye.yaml"))   # a stream, with its state
     results = [detector.process(f, t) for t, f in frames]
+    table = gm.read_results("run.jsonl")            # a run's JSONL or CSV → rows / pandas DataFrame
 
 The core package holds the shared marker model (:mod:`glintmarkers.layout`,
 :mod:`glintmarkers.library`, :mod:`glintmarkers.frames`, :mod:`glintmarkers.units`,
@@ -56,6 +57,8 @@ _LAZY = {
     "load_calibration": "glintmarkers.pipeline.calibration",
     "load_params": "glintmarkers.params",
     "save_params": "glintmarkers.params",
+    "read_results": "glintmarkers.results_file",
+    "CalibrationBoard": "glintmarkers.camera_calibration",
     "rotation_from_angles": "glintmarkers.frames",
     "angles_from_rotation": "glintmarkers.frames",
 }

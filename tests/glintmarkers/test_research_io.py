@@ -1,6 +1,6 @@
 """Research inputs and outputs: Pupil Labs recordings and live frames, LSL, the JSON socket, read_results.
 
-One short rendered Study-2 clip (``glint-markers simulate``) is shared by the module; the Pupil
+The input is one short rendered Study-2 clip (the session fixture ``sim_clip``); the Pupil
 recording is that clip laid out as Pupil Capture writes it, with odd (Pupil-time) timestamps.
 """
 
@@ -29,22 +29,14 @@ from glintmarkers.pipeline.streams import SocketSink
 from glintmarkers.results_file import COLUMNS, read_results
 
 REPO = Path(__file__).resolve().parents[2]
-FRAMES = 8
+FRAMES = 8  # the frames of conftest.sim_clip
 
 
 @pytest.fixture(scope="module")
-def clip(tmp_path_factory) -> Path:
-    """A rendered Study-2 clip at 1920×1080 (eye.mp4, rig.yaml), 8 frames."""
-    out = tmp_path_factory.mktemp("clip")
-    assert main(["simulate", "--scenario", "study2", "--seconds", str(FRAMES / 15), "--resolution", "1920x1080", "-o", str(out), "--force"]) == 0  # fmt: skip
-    return out
-
-
-@pytest.fixture(scope="module")
-def pupil_folder(clip, tmp_path_factory) -> Path:
+def pupil_folder(sim_clip, tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("pupil") / "000"
     folder.mkdir()
-    (folder / "eye0.mp4").write_bytes((clip / "eye.mp4").read_bytes())
+    (folder / "eye0.mp4").write_bytes((sim_clip / "eye.mp4").read_bytes())
     stamps = 81234.5 + np.cumsum(np.r_[0.0, np.full(FRAMES - 1, 1 / 15)] + np.linspace(0, 0.003, FRAMES))
     np.save(folder / "eye0_timestamps.npy", stamps.round(6))
     (folder / "info.player.json").write_text("{}")
@@ -56,9 +48,9 @@ def _results(path: Path) -> list[dict]:
 
 
 @pytest.mark.slow
-def test_pupil_recording_runs_and_keeps_its_timestamps(pupil_folder, clip, tmp_path):
+def test_pupil_recording_runs_and_keeps_its_timestamps(pupil_folder, sim_clip, tmp_path):
     out = tmp_path / "r.jsonl"
-    args = ["run", str(pupil_folder), "--library", "paper-3x3", "--camera", str(clip / "rig.yaml"), "--jsonl", str(out)]
+    args = ["run", str(pupil_folder), "--library", "paper-3x3", "--camera", str(sim_clip / "rig.yaml"), "--jsonl", str(out)]
     assert main(args) == 0
     results = _results(out)
     stamps = np.load(pupil_folder / "eye0_timestamps.npy")
@@ -75,9 +67,9 @@ def test_pupil_recording_errors(tmp_path):
 
 
 @pytest.mark.slow
-def test_csv_and_jsonl_read_back_as_the_same_table(clip, tmp_path):
+def test_csv_and_jsonl_read_back_as_the_same_table(sim_clip, tmp_path):
     jsonl, csv = tmp_path / "r.jsonl", tmp_path / "r.csv"
-    args = ["run", str(clip / "eye.mp4"), "--library", "paper-3x3", "--camera", str(clip / "rig.yaml")]
+    args = ["run", str(sim_clip / "eye.mp4"), "--library", "paper-3x3", "--camera", str(sim_clip / "rig.yaml")]
     assert main([*args, "--jsonl", str(jsonl), "--csv", str(csv)]) == 0
     rows_j, rows_c = read_results(jsonl, as_frame=False), read_results(csv, as_frame=False)
     assert rows_j == rows_c and len(rows_j) >= FRAMES
@@ -213,7 +205,7 @@ def _short_stream(clip: Path, sinks) -> None:
 
 
 @pytest.mark.slow
-def test_socket_client_example_prints_what_the_jsonl_holds(clip, tmp_path):
+def test_socket_client_example_prints_what_the_jsonl_holds(sim_clip, tmp_path):
     example = REPO / "examples" / "socket_client.py"
     assert len(example.read_text().splitlines()) <= 20
     sink = SocketSink(0)
@@ -222,7 +214,7 @@ def test_socket_client_example_prints_what_the_jsonl_holds(clip, tmp_path):
     while sink.clients == 0 and time.monotonic() < deadline:
         time.sleep(0.05)
     jsonl = tmp_path / "r.jsonl"
-    _short_stream(clip, [JsonlSink(jsonl), sink])
+    _short_stream(sim_clip, [JsonlSink(jsonl), sink])
     out, _ = client.communicate(timeout=20)
     records = _results(jsonl)
     lines = out.strip().splitlines()
@@ -242,7 +234,7 @@ def test_socket_port_in_use_is_one_line():
 
 
 @pytest.mark.slow
-def test_lsl_inlet_receives_the_jsonl_records(clip, tmp_path):
+def test_lsl_inlet_receives_the_jsonl_records(sim_clip, tmp_path):
     pylsl = pytest.importorskip("pylsl")
     from glintmarkers.pipeline.streams import LslSink
 
@@ -252,7 +244,7 @@ def test_lsl_inlet_receives_the_jsonl_records(clip, tmp_path):
     inlet = pylsl.StreamInlet(info, max_buflen=60)
     inlet.open_stream(timeout=5)
     jsonl = tmp_path / "r.jsonl"
-    _short_stream(clip, [JsonlSink(jsonl), sink])
+    _short_stream(sim_clip, [JsonlSink(jsonl), sink])
     samples, stamps = [], []
     deadline = time.monotonic() + 10
     while len(samples) < FRAMES and time.monotonic() < deadline:
