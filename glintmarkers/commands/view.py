@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--loop", action="store_true", help="start a file over at its end")
     parser.add_argument(
-        "--display-width", type=int, default=960, metavar="PX", help="width of the image sent to the page (default 960)"
+        "--display-width", type=int, default=800, metavar="PX", help="width of the image sent to the page (default 800)"
     )
     parser.add_argument(
         "--snapshots",

@@ -39,20 +39,26 @@ class GlintMeasure:
     sigma_px: float
 
 
-def measure_glint(grey: np.ndarray, xy: tuple[float, float], radius: int) -> GlintMeasure:
-    """Peak, background (window median) and σ (from the area above half maximum) around ``xy``."""
-    x, y = round(xy[0]), round(xy[1])
+def measure_glints(grey: np.ndarray, points: np.ndarray, radius: int) -> list[GlintMeasure]:
+    """Peak, background (window median) and σ (from the area above half maximum) around each point.
+
+    One (2·radius + 1)² window per point, all gathered at once (windows at the border are
+    clamped to the image).
+    """
+    pts = np.rint(np.asarray(points, dtype=float).reshape(-1, 2)).astype(int)
+    if len(pts) == 0:
+        return []
     h, w = grey.shape
-    x0, x1, y0, y1 = max(0, x - radius), min(w, x + radius + 1), max(0, y - radius), min(h, y + radius + 1)
-    window = grey[y0:y1, x0:x1].astype(float)
-    if window.size == 0:
-        return GlintMeasure(float("nan"), float("nan"), float("nan"))
-    peak = float(window.max())
-    background = float(np.median(window))
+    offsets = np.arange(-radius, radius + 1)
+    xs = np.clip(pts[:, 0, None] + offsets, 0, w - 1)
+    ys = np.clip(pts[:, 1, None] + offsets, 0, h - 1)
+    windows = grey[ys[:, :, None], xs[:, None, :]].reshape(len(pts), -1).astype(float)
+    peak = windows.max(axis=1)
+    background = np.median(windows, axis=1)
     half = (peak + background) / 2.0
-    area = float(np.count_nonzero(window > half)) if peak > background else 0.0
-    fwhm = 2.0 * math.sqrt(max(area, 1.0) / math.pi)
-    return GlintMeasure(peak, background, fwhm / FWHM_PER_SIGMA)
+    area = np.where(peak > background, np.count_nonzero(windows > half[:, None], axis=1), 0)
+    sigma = 2.0 * np.sqrt(np.maximum(area, 1.0) / math.pi) / FWHM_PER_SIGMA
+    return [GlintMeasure(float(p), float(b), float(s)) for p, b, s in zip(peak, background, sigma)]
 
 
 def frame_diagnostics(grey: np.ndarray, result: FrameResult, full_scale: float = 255.0) -> dict:
@@ -67,7 +73,7 @@ def frame_diagnostics(grey: np.ndarray, result: FrameResult, full_scale: float =
         np.fill_diagonal(gaps, np.inf)
         nearest = gaps.min(axis=1)
         radius = int(np.clip(0.45 * nearest.min(), 2, 6))
-        measures = [measure_glint(grey, tuple(p), radius) for p in pts]
+        measures = measure_glints(grey, pts, radius)
         i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
         sigma_pair = math.sqrt((measures[i].sigma_px ** 2 + measures[j].sigma_px ** 2) / 2.0)
         needed = RESOLVED_SIGMAS * sigma_pair

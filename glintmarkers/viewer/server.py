@@ -25,6 +25,8 @@ from __future__ import annotations
 import json
 import re
 import threading
+import time
+from collections import deque
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
@@ -32,6 +34,7 @@ from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
 import cv2
+import numpy as np
 
 from glintmarkers.errors import GlintError
 from glintmarkers.fileio import atomic_write_bytes
@@ -39,7 +42,7 @@ from glintmarkers.viewer.session import Published, ViewerSession
 
 _IMAGE = re.compile(r"^/(frame|crop)/(\d+)\.jpg$")
 #: The pupil inset is sent at most this many pixels wide.
-CROP_MAX_PX = 720
+CROP_MAX_PX = 480
 JPEG_QUALITY = 80
 
 
@@ -56,7 +59,7 @@ class ViewerServer(ThreadingHTTPServer):
     allow_reuse_address = True
 
     def __init__(
-        self, session: ViewerSession, host: str = "127.0.0.1", port: int = 8765, *, snapshots: Path, display_width: int = 960
+        self, session: ViewerSession, host: str = "127.0.0.1", port: int = 8765, *, snapshots: Path, display_width: int = 800
     ):
         self.session = session
         self.snapshots = snapshots
@@ -65,6 +68,7 @@ class ViewerServer(ThreadingHTTPServer):
         self.stopping = threading.Event()
         self.clients = 0
         self._clients_lock = threading.Lock()
+        self._encoding: deque[float] = deque(maxlen=60)
         try:
             super().__init__((host, port), ViewerHandler)
         except OSError as error:
@@ -83,12 +87,14 @@ class ViewerServer(ThreadingHTTPServer):
         super().shutdown()
 
     def counters(self) -> dict:
-        return {**self.session.stats(), "browsers": self.clients}
+        encode_ms = round(1000.0 * sum(self._encoding) / len(self._encoding), 2) if self._encoding else None
+        return {**self.session.stats(), "browsers": self.clients, "encode_ms": encode_ms}
 
     def image(self, frame: Published, kind: str) -> bytes | None:
         """The JPEG of ``frame`` (``frame``: scaled to the display width; ``crop``: the pupil region)."""
         with frame.lock:
             if kind not in frame.images:
+                start = time.perf_counter()
                 grey = frame.grey
                 if kind == "crop":
                     rect = frame.event["crop"]
@@ -99,11 +105,10 @@ class ViewerServer(ThreadingHTTPServer):
                     limit = CROP_MAX_PX
                 else:
                     limit = self.display_width
-                if grey.shape[1] > limit:
-                    scale = limit / grey.shape[1]
-                    grey = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+                grey = shrink(grey, limit)
                 ok, data = cv2.imencode(".jpg", grey, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
                 frame.images[kind] = data.tobytes() if ok else b""
+                self._encoding.append(time.perf_counter() - start)
             return frame.images[kind] or None
 
     def snapshot(self, frame: Published) -> dict:
@@ -116,6 +121,16 @@ class ViewerServer(ThreadingHTTPServer):
         png_path = atomic_write_bytes(stem.with_suffix(".png"), png.tobytes())
         json_path = atomic_write_bytes(stem.with_suffix(".json"), json.dumps(frame.event, indent=1).encode("utf-8"))
         return {"png": str(png_path), "json": str(json_path)}
+
+
+def shrink(grey: np.ndarray, width: int) -> np.ndarray:
+    """``grey`` at most ``width`` wide: box-filtered halvings (OpenCV's fast path), then one area resize."""
+    while grey.shape[1] >= 2 * width:
+        grey = cv2.resize(grey, (grey.shape[1] // 2, grey.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    if grey.shape[1] > width:
+        scale = width / grey.shape[1]
+        grey = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    return grey
 
 
 class ViewerHandler(BaseHTTPRequestHandler):

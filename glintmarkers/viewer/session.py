@@ -55,6 +55,8 @@ class ViewerSession:
         Start a file over at its end (the detector's state is reset).
     reopen : callable or None
         Makes a fresh source for ``loop``.
+    observe : callable or None
+        Called with each frame's detector time (s), in the detector's thread (benchmarks).
     """
 
     def __init__(
@@ -66,6 +68,7 @@ class ViewerSession:
         loop: bool = False,
         reopen: Callable[[], FrameSource] | None = None,
         warn: Callable[[str], None] = print,
+        observe: Callable[[float], None] | None = None,
     ):
         self.source = source
         self.detector = detector
@@ -73,6 +76,7 @@ class ViewerSession:
         self.loop = loop and reopen is not None
         self._reopen = reopen
         self._warn = warn
+        self._observe = observe
         self.live = bool(getattr(source, "live", False))
         self._frames: OrderedDict[int, Published] = OrderedDict()
         self._changed = threading.Condition()
@@ -82,6 +86,7 @@ class ViewerSession:
         self._running.set()
         self._steps = 0
         self._durations: deque[float] = deque(maxlen=30)
+        self._publishing: deque[float] = deque(maxlen=30)
         self._stamps: deque[float] = deque(maxlen=30)
         self.processed = 0
         self.skipped = 0
@@ -147,6 +152,7 @@ class ViewerSession:
             "skipped": self.skipped,
             "fps": round((len(self._stamps) - 1) / span, 2) if span > 0 else None,
             "detector_ms": None if mean_ms is None else round(mean_ms, 1),
+            "viewer_ms": round(1000.0 * float(np.mean(self._publishing)), 2) if self._publishing else None,
             "paused": self.paused,
             "ended": self.ended,
             "live": self.live,
@@ -190,6 +196,8 @@ class ViewerSession:
             grey = to_grey(item.image)
             result = self.detector.process(grey, item.t)
             took = time.perf_counter() - start
+            if self._observe is not None:
+                self._observe(took)
             self._publish(grey, result, took)
             if self._steps:
                 self._steps -= 1
@@ -200,6 +208,8 @@ class ViewerSession:
                 self._stop.wait(max(0.0, due - time.perf_counter()))
 
     def _publish(self, grey: np.ndarray, result: FrameResult, took: float) -> None:
+        """Make the frame the latest; what this costs the detector's thread is ``stats()['viewer_ms']``."""
+        start = time.perf_counter()
         self.processed += 1
         self._durations.append(took)
         self._stamps.append(time.perf_counter())
@@ -218,3 +228,4 @@ class ViewerSession:
             while len(self._frames) > KEEP_FRAMES:
                 self._frames.popitem(last=False)
             self._changed.notify_all()
+        self._publishing.append(time.perf_counter() - start)

@@ -28,6 +28,8 @@ TRUE_CAMERA = Camera(
     width=1280,
     height=720,
 )
+#: The same lens at a quarter of the pixels, for the tests that need many views but not 1 %.
+SMALL_CAMERA = TRUE_CAMERA.scaled(640, 360)
 BOARD = CalibrationBoard(squares=(7, 5), square_mm=4.0, marker_mm=3.0, dictionary="4x4_50")
 PX_PER_MM = 24
 MARGIN_PX = 2 * PX_PER_MM
@@ -55,7 +57,7 @@ def _poses(count: int, rng: np.random.Generator, board: CalibrationBoard):
         yaw, pitch, roll = rng.uniform(-35, 35), rng.uniform(-35, 35), rng.uniform(-25, 25)
         R = rotation_from_angles(yaw, pitch, roll) @ np.diag([1.0, -1.0, -1.0])  # board facing the camera
         z = rng.uniform(45.0, 60.0)
-        cx, cy = rng.uniform(-0.35, 0.35) * z * 1280 / 1100, rng.uniform(-0.3, 0.3) * z * 720 / 1100
+        cx, cy = rng.uniform(-0.35, 0.35) * z * 16 / 14, rng.uniform(-0.3, 0.3) * z * 9 / 14  # over a 16:9 frame, f/w = 1100/1280
         centre = R @ np.array([w / 2, h / 2, 0.0])
         yield R, np.array([cx, cy, z]) - centre
 
@@ -132,27 +134,25 @@ def test_charuco_video_calibrates_to_the_true_focal_length(charuco_video, tmp_pa
 
 def test_a_view_from_another_camera_is_listed_as_bad_and_dropped():
     board = CalibrationBoard(squares=(7, 5), square_mm=4.0, marker_mm=3.0)
-    frames = render_views(TRUE_CAMERA, board, 9, seed=2)
-    other = Camera(
-        K=((1250.0, 0.0, 600.0), (0.0, 1250.0, 380.0), (0.0, 0.0, 1.0)), dist=(0.2, 0, 0, 0, 0), width=1280, height=720
-    )
+    frames = render_views(SMALL_CAMERA, board, 9, seed=2)
+    other = Camera(K=((625.0, 0.0, 300.0), (0.0, 625.0, 190.0), (0.0, 0.0, 1.0)), dist=(0.2, 0, 0, 0, 0), width=640, height=360)
     frames.insert(4, render_views(other, board, 1, seed=3)[0])
     labelled = [(f"frame{i}", i / 10, f) for i, f in enumerate(frames)]
     views, examined, size = collect_views(labelled, board)
-    assert examined == 10 and size == (1280, 720) and len(views) == 10
+    assert examined == 10 and size == (640, 360) and len(views) == 10
     result = calibrate(views, size, board, model="radial2")
     assert [label for label, _ in result.bad_views] == ["frame4"]
     assert "frame4" in result.describe()
-    assert abs(result.camera.matrix[0, 0] / 1100.0 - 1) < 0.01
+    assert abs(result.camera.matrix[0, 0] / 550.0 - 1) < 0.01
 
 
 def test_chessboard_calibration():
     board = CalibrationBoard(kind="chessboard", squares=(7, 6), square_mm=3.5)
-    frames = render_views(TRUE_CAMERA, board, 10, seed=4)
+    frames = render_views(SMALL_CAMERA, board, 10, seed=4)
     views, _, size = collect_views([(str(i), 0.0, f) for i, f in enumerate(frames)], board)
     assert len(views) >= 8 and all(v.count == 30 for v in views)
     result = calibrate(views, size, board, model="radial2")
-    assert abs(result.camera.matrix[0, 0] / 1100.0 - 1) < 0.01
+    assert abs(result.camera.matrix[0, 0] / 550.0 - 1) < 0.01
 
 
 def test_too_few_views_is_one_clear_error():

@@ -21,7 +21,7 @@ from browser import Browser, browser_available, free_port
 
 from glintmarkers.cli import main
 from glintmarkers.errors import GlintError
-from glintmarkers.viewer.diagnostics import RESOLVED_SIGMAS, measure_glint
+from glintmarkers.viewer.diagnostics import RESOLVED_SIGMAS, measure_glints
 
 needs_browser = pytest.mark.skipif(not browser_available(), reason="Debian chromium and chromium-driver are not installed")
 
@@ -171,7 +171,7 @@ def test_glint_measures_and_resolvability_criterion():
     y, x = np.mgrid[0:41, 0:41]
     sigma = 1.5
     spot = 20 + 200 * np.exp(-((x - 20.2) ** 2 + (y - 19.7) ** 2) / (2 * sigma**2))
-    measure = measure_glint(spot.astype(np.uint8), (20.2, 19.7), 6)
+    (measure,) = measure_glints(spot.astype(np.uint8), [(20.2, 19.7)], 6)
     assert measure.peak == pytest.approx(214, abs=2) and measure.background == pytest.approx(20, abs=1)
     assert measure.sigma_px == pytest.approx(sigma, rel=0.15)
     # the criterion itself: two spots RESOLVED_SIGMAS·σ apart dip to half their peak midway
