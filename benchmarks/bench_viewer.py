@@ -1,7 +1,7 @@
 """Does the live viewer keep up, and what does it cost the detector? (``glint-markers view``)
 
-Renders a Study 2 stream at the paper camera's 3840×2160 (participant 0, six 3×3 markers at
-2 m), holds the frames in memory (no decoding in the measurement) and plays them in a loop at
+Renders the Study 2 stream of ``bench_pipeline.py speed`` at the paper camera's 3840×2160
+(participant 0, six 3×3 markers at 2 m; OpenCV on one thread, as there), holds the frames in memory (no decoding in the measurement) and plays them in a loop at
 15 fps through a :class:`~glintmarkers.viewer.session.ViewerSession` served by the real
 :class:`~glintmarkers.viewer.server.ViewerServer`. The run alternates blocks of ``--block``
 seconds with no browser and with a headless Chromium showing the page, and reports:
@@ -34,12 +34,12 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 
+from bench_pipeline import render_stream  # noqa: E402  (and OpenCV on one thread, as there)
 from browser import Browser, browser_available, free_port  # noqa: E402
 
 from glintmarkers.bundled import open_library  # noqa: E402
 from glintmarkers.pipeline.detector import Detector  # noqa: E402
 from glintmarkers.pipeline.sources import FrameSource, SourceFrame  # noqa: E402
-from glintmarkers.sim import render_frame, study2  # noqa: E402
 from glintmarkers.viewer.server import ViewerServer  # noqa: E402
 from glintmarkers.viewer.session import ViewerSession  # noqa: E402
 
@@ -59,17 +59,6 @@ class MemorySource(FrameSource):
             yield SourceFrame(index, index / self.fps, frame, f"#{index}")
 
 
-def render(frames: int, start_s: float) -> tuple[list[np.ndarray], object]:
-    scene, person = study2(participant=0, seed=0, sweeps=1)
-    rig = person.rig(0)
-    images = []
-    for i in range(frames):
-        t = start_s + i / scene.fps
-        image, _ = render_frame(scene, rig, t, np.random.default_rng([0, i]), appearance=person.appearance, frame=i)
-        images.append(image)
-    return images, rig.camera
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=60.0, help="total measured time (default 60)")
@@ -81,7 +70,7 @@ def main() -> int:
     if not browser_available():
         print("needs Debian's chromium and chromium-driver", file=sys.stderr)
         return 1
-    frames, camera = render(args.frames, args.start)
+    frames, camera = render_stream(args.frames, args.start)
     times: list[float] = []
     source = MemorySource(frames, 15.0)
     detector = Detector(open_library("paper-3x3"), camera)

@@ -214,8 +214,12 @@ class ViewerSession:
         self._durations.append(took)
         self._stamps.append(time.perf_counter())
         height, width = grey.shape
+        record = result.to_dict()
+        rejected = getattr(result, "rejected", None)  # clusters identification turned down, with a reason
+        if rejected is not None and "rejected" not in record:
+            record["rejected"] = [r.to_dict() if hasattr(r, "to_dict") else r for r in rejected]
         event = {
-            "result": result.to_dict(),
+            "result": record,
             "timings_ms": {k: round(v, 2) for k, v in result.timings_ms.items()},
             "diagnostics": frame_diagnostics(grey, result),
             "size": [width, height],

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 import pytest
 
+import glintmarkers as gm
 from glintmarkers.bundled import open_library
 from glintmarkers.cli import main
 from glintmarkers.errors import GlintError
@@ -71,7 +72,7 @@ def test_csv_and_jsonl_read_back_as_the_same_table(sim_clip, tmp_path):
     jsonl, csv = tmp_path / "r.jsonl", tmp_path / "r.csv"
     args = ["run", str(sim_clip / "eye.mp4"), "--library", "paper-3x3", "--camera", str(sim_clip / "rig.yaml")]
     assert main([*args, "--jsonl", str(jsonl), "--csv", str(csv)]) == 0
-    rows_j, rows_c = read_results(jsonl, as_frame=False), read_results(csv, as_frame=False)
+    rows_j, rows_c = read_results(jsonl, as_frame=False), gm.read_results(csv, as_frame=False)
     assert rows_j == rows_c and len(rows_j) >= FRAMES
     assert set(rows_j[0]) == set(COLUMNS)
     pd = pytest.importorskip("pandas")
