@@ -121,7 +121,7 @@ def keep_up(server: ViewerServer, browser: Browser, url: str, seconds: float) ->
     print(f"  frames behind the detector, sampled 1/s: max {max(behind)}; mean first third {statistics.mean(behind[:third]):.2f}, "
           f"last third {statistics.mean(behind[-third:]):.2f}")  # fmt: skip
     counters = server.counters()
-    print(f"  server-side viewer work per frame: {counters['viewer_ms']} ms in the detector's thread (results, figures), "
+    print(f"  viewer work per frame in the detector's thread: {counters['viewer_ms']} ms (publishing); "
           f"{counters['encode_ms']} ms per JPEG in the server's threads; detector {counters['detector_ms']} ms")  # fmt: skip
 
 

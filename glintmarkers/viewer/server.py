@@ -92,12 +92,12 @@ class ViewerServer(ThreadingHTTPServer):
 
     def image(self, frame: Published, kind: str) -> bytes | None:
         """The JPEG of ``frame`` (``frame``: scaled to the display width; ``crop``: the pupil region)."""
+        rect = frame.event["crop"]
         with frame.lock:
             if kind not in frame.images:
                 start = time.perf_counter()
                 grey = frame.grey
                 if kind == "crop":
-                    rect = frame.event["crop"]
                     if rect is None:
                         return None
                     x0, y0, x1, y1 = rect

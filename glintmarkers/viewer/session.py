@@ -30,14 +30,43 @@ KEEP_FRAMES = 8
 
 @dataclass
 class Published:
-    """One processed frame as the viewer holds it: pixels, result, the page's JSON, lazily encoded images."""
+    """One processed frame as the viewer holds it: pixels, result, and lazily made page JSON and images.
+
+    :attr:`event` (the result's JSON, the stage timings, the rig-setup figures) is built on first
+    use, in the server's thread that sends it, so frames no browser asks for cost the
+    detector's thread nothing but keeping a reference.
+    """
 
     seq: int
     grey: np.ndarray = field(repr=False)
     result: FrameResult
-    event: dict[str, Any]
     images: dict[str, bytes] = field(default_factory=dict, repr=False)
     lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _event: dict[str, Any] | None = field(default=None, repr=False)
+
+    @property
+    def event(self) -> dict[str, Any]:
+        with self.lock:
+            if self._event is None:
+                self._event = page_event(self.seq, self.grey, self.result)
+            return self._event
+
+
+def page_event(seq: int, grey: np.ndarray, result: FrameResult) -> dict[str, Any]:
+    """What the page gets of one frame (see ``glintmarkers.viewer.server``)."""
+    record = result.to_dict()
+    rejected = getattr(result, "rejected", None)  # clusters identification turned down, with a reason
+    if rejected is not None and "rejected" not in record:
+        record["rejected"] = [r.to_dict() if hasattr(r, "to_dict") else r for r in rejected]
+    height, width = grey.shape
+    return {
+        "seq": seq,
+        "result": record,
+        "timings_ms": {k: round(v, 2) for k, v in result.timings_ms.items()},
+        "diagnostics": frame_diagnostics(grey, result),
+        "size": [width, height],
+        "crop": pupil_crop(result, width, height),
+    }
 
 
 class ViewerSession:
@@ -213,22 +242,9 @@ class ViewerSession:
         self.processed += 1
         self._durations.append(took)
         self._stamps.append(time.perf_counter())
-        height, width = grey.shape
-        record = result.to_dict()
-        rejected = getattr(result, "rejected", None)  # clusters identification turned down, with a reason
-        if rejected is not None and "rejected" not in record:
-            record["rejected"] = [r.to_dict() if hasattr(r, "to_dict") else r for r in rejected]
-        event = {
-            "result": record,
-            "timings_ms": {k: round(v, 2) for k, v in result.timings_ms.items()},
-            "diagnostics": frame_diagnostics(grey, result),
-            "size": [width, height],
-            "crop": pupil_crop(result, width, height),
-        }
         with self._changed:
             self._seq += 1
-            event["seq"] = self._seq
-            self._frames[self._seq] = Published(self._seq, grey, result, event)
+            self._frames[self._seq] = Published(self._seq, grey, result)
             while len(self._frames) > KEEP_FRAMES:
                 self._frames.popitem(last=False)
             self._changed.notify_all()
