@@ -64,7 +64,9 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=60.0, help="total measured time (default 60)")
     parser.add_argument("--block", type=float, default=10.0, help="length of each with/without-browser block (default 10)")
     parser.add_argument("--frames", type=int, default=45, help="distinct rendered frames, looped (default 45)")
-    parser.add_argument("--start", type=float, default=4.0, help="scene time of the first frame, s (default 4)")
+    parser.add_argument(
+        "--start", type=float, default=8.0, help="scene time of the first frame, s (default 8, as bench_pipeline)"
+    )
     parser.add_argument("--screenshot", type=Path, help="only take a screenshot of the page into this PNG")
     args = parser.parse_args()
     if not browser_available():
