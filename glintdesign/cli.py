@@ -2,14 +2,16 @@
 
 Subcommands each live in a ``glintdesign.commands`` module exposing ``register(subparsers)``;
 heavy dependencies (reportlab, build123d, trimesh) are imported inside the handlers, so
-``--help`` and the light commands start fast.
+``--help`` and the light commands start fast. The library's errors name parameters
+(:mod:`glintdesign.errors`); every handler is wrapped so they reach the user naming the flag.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from glintmarkers import __version__
 from glintmarkers.cli_support import run_cli
@@ -28,7 +30,32 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND")
     for name in COMMANDS:
         importlib.import_module(f"glintdesign.commands.{name}").register(subparsers)
+    _add_flag_hints(parser)
     return parser
+
+
+def _add_flag_hints(parser: argparse.ArgumentParser) -> None:
+    """Wrap the handler of every (sub)command so parameter errors name their flag."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for command in action.choices.values():
+                handler = command.get_default("handler")
+                if handler is not None:
+                    command.set_defaults(handler=_flag_hints(handler))
+                _add_flag_hints(command)
+
+
+def _flag_hints(handler: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    from glintdesign.errors import ParameterError, ParameterLimit, flag_message
+
+    @functools.wraps(handler)
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return handler(args)
+        except (ParameterError, ParameterLimit) as error:
+            raise type(error)(error.parameter, flag_message(error)) from None
+
+    return run
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -3,14 +3,16 @@
 Each page has a title band at the top and, at the bottom, a 100 mm ruler with millimetre ticks,
 a 1-inch square and the words "print at 100 % / actual size": a 1 cm check only catches a 10 %
 scaling error, a 100 mm line catches 0.5 %. The content (a marker drawing or a packed sheet)
-goes in :func:`content_area`, the rectangle between the bands.
+goes in :func:`content_area`, the rectangle between the bands. An unframed page (a cutter mat,
+:mod:`glintdesign.export.profiles`) has neither band: its content area is the page inside its
+margin, and it carries no header or ruler (check the scale on the PDF).
 """
 
 from __future__ import annotations
 
+from glintdesign.errors import ParameterError
 from glintdesign.export.glyphs import printable
 from glintdesign.export.pages import Element, Line, Op, PageFormat, Polygon, Rect, Text
-from glintmarkers.errors import UsageError
 
 HEADER_MM = 14.0
 FOOTER_MM = 30.0
@@ -29,23 +31,39 @@ def content_area(page: PageFormat) -> Rect:
 
     Raises
     ------
-    UsageError
+    ParameterError
         When the page cannot hold its margins, the header, the footer with the 100 mm ruler and
-        the 1-inch square, and at least 20 mm of content.
+        the 1-inch square, and at least 20 mm of content (an unframed page: its margins and
+        20 mm of content).
     """
+    size = "" if page.label.endswith(" mm") else f" ({page.width:g}×{page.height:g} mm)"
+    if not page.framed:
+        need = 2 * page.margin + _MIN_CONTENT_MM
+        if page.width < need or page.height < need:
+            raise ParameterError(
+                "page",
+                f"page {page.label}{size} is too small for {page.margin:g} mm margins: it needs at least {need:g}×{need:g} mm",
+            )
+        return Rect(page.margin, page.margin, page.width - page.margin, page.height - page.margin)
     need_width = 2 * page.margin + max(RULER_MM + _RULER_GAP + INCH_MM, _MIN_CONTENT_MM)
     need_height = 2 * page.margin + HEADER_MM + FOOTER_MM + _MIN_CONTENT_MM
     if page.width < need_width or page.height < need_height:
-        size = "" if page.label.endswith(" mm") else f" ({page.width:g}×{page.height:g} mm)"
-        raise UsageError(
+        raise ParameterError(
+            "page",
             f"page {page.label}{size} is too small for {page.margin:g} mm margins, "
-            f"the 100 mm scale ruler and the content: it needs at least {need_width:g}×{need_height:g} mm"
+            f"the 100 mm scale ruler and the content: it needs at least {need_width:g}×{need_height:g} mm",
         )
     return Rect(page.margin, page.margin + FOOTER_MM, page.width - page.margin, page.height - page.margin - HEADER_MM)
 
 
 def frame_elements(page: PageFormat, title: str, subtitle: str, page_label: str) -> tuple[Element, ...]:
-    """The header (title, subtitle, page label) and the footer (note, ruler, inch square)."""
+    """The header (title, subtitle, page label), the footer (note, ruler, inch square) and any
+    print-then-cut marks; an unframed page carries only the marks."""
+    from glintdesign.export.profiles import registration_marks
+
+    marks = registration_marks(page)
+    if not page.framed:
+        return marks
     top = page.height - page.margin
     left, right = page.margin, page.width - page.margin
     header = (
@@ -60,7 +78,7 @@ def frame_elements(page: PageFormat, title: str, subtitle: str, page_label: str)
         *ruler(left, base),
         *inch_square(right - INCH_MM, page.margin + 1.0),
     )
-    return header + footer
+    return header + footer + marks
 
 
 def ruler(x0: float, y0: float) -> tuple[Element, ...]:

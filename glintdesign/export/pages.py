@@ -4,8 +4,11 @@ A template or sheet is built once as a :class:`Document`: pages of plain geometr
 (circles, lines, polygons, text) in millimetres, in the *page frame*: origin at the bottom-left
 corner of the page, +x right, +y up (the PDF and DXF convention; the SVG writer flips y). Each
 element carries an :class:`Op`, the operation a machine performs on it, so a writer can map
-operations to colours, layers or groups. Nothing here knows about PDF, SVG or DXF: adding an
-output format is adding a writer module over this model.
+operations to colours, layers or groups. An element may also name a ``layer`` (a named part of
+its operation that gets its own DXF layer and SVG sub-group: the placement jig's ``ANCHOR`` and
+``EMPTY`` cells) and a ``group`` (the marker it belongs to on a sheet: one SVG group and one DXF
+``GROUP`` per marker, described by :attr:`Page.groups`). Nothing here knows about PDF, SVG or
+DXF: adding an output format is adding a writer module over this model.
 
 Examples
 --------
@@ -21,6 +24,7 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 
+from glintdesign.errors import ParameterError
 from glintmarkers.errors import UsageError
 
 
@@ -28,11 +32,15 @@ class Op(enum.Enum):
     """What a machine does with an element.
 
     ``CUT``: a closed cut path (laser, vinyl cutter): red hairline, the ``CUT`` layer.
+    ``DRAW``: what the cutter itself draws or engraves on the cut material: a marker's ID and name
+    on a sheet, the registration crosses of a tiled cut. Its own SVG group and DXF layer, so it
+    can be set to Cricut's "Draw", Silhouette's "Sketch" or a LightBurn engrave layer.
     ``GUIDE``: printed or scored guides (patch outlines, crosshairs, overlap marks).
     ``INK``: printed or engraved artwork and text (labels, arrows, the scale ruler).
     """
 
     CUT = "cut"
+    DRAW = "draw"
     GUIDE = "guide"
     INK = "ink"
 
@@ -48,6 +56,8 @@ class Circle:
     width: float = 0.2
     fill: str | None = None
     stroke: bool = True
+    layer: str | None = None
+    group: str | None = None
 
 
 @dataclass(frozen=True)
@@ -61,6 +71,8 @@ class Line:
     op: Op
     width: float = 0.2
     dashed: bool = False
+    layer: str | None = None
+    group: str | None = None
 
 
 @dataclass(frozen=True)
@@ -71,6 +83,8 @@ class Polygon:
     op: Op
     width: float = 0.2
     filled: bool = False
+    layer: str | None = None
+    group: str | None = None
 
 
 @dataclass(frozen=True)
@@ -87,18 +101,40 @@ class Text:
     size: float
     op: Op = Op.INK
     align: str = "left"
+    layer: str | None = None
+    group: str | None = None
 
 
 Element = Circle | Line | Polygon | Text
 
 
 @dataclass(frozen=True)
+class MarkerGroup:
+    """The elements of one marker on a page (those whose ``group`` is ``key``) and how to name them.
+
+    ``label`` is the printed label (``ID 10 lamp``); ``attributes`` are written on the SVG group
+    as ``data-`` attributes (``marker-id``, ``marker-name``, ``code``), so software can tell the
+    markers of a sheet apart without reading glyphs.
+    """
+
+    key: str
+    label: str
+    attributes: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass(frozen=True)
 class Page:
-    """One page (or one cutter mat) of ``width`` × ``height`` mm holding ``elements``."""
+    """One page (or one cutter mat) of ``width`` × ``height`` mm holding ``elements``.
+
+    ``label`` names the page (``page 2 of 4, tile row 1/2, column 2/2``; SVG ``<desc>``, DXF
+    metadata) also where no header is printed; ``groups`` describe the markers on a sheet.
+    """
 
     width: float
     height: float
     elements: tuple[Element, ...]
+    label: str = ""
+    groups: tuple[MarkerGroup, ...] = ()
 
     def circles(self, op: Op | None = None) -> tuple[Circle, ...]:
         """The page's circles, optionally only those of one operation."""
@@ -117,12 +153,20 @@ class Document:
 
 @dataclass(frozen=True)
 class PageFormat:
-    """A page size and the blank margin kept on every side, mm."""
+    """A page size and the blank margin kept on every side, mm.
+
+    ``framed`` pages carry the header and the footer with the scale ruler (everything printed);
+    a cutter mat's page is unframed: its content area is the whole page inside the margin, the
+    machine's usable area. ``marks`` names the machine whose print-then-cut registration marks
+    every page carries (``silhouette``; :mod:`glintdesign.export.profiles`).
+    """
 
     name: str
     width: float
     height: float
     margin: float = 10.0
+    framed: bool = True
+    marks: str | None = None
 
     def landscape(self) -> PageFormat:
         """The same page turned by 90° (width and height swapped)."""
@@ -159,15 +203,15 @@ def page_format(text: str, *, margin: float = 10.0) -> PageFormat:
 
     key = text.strip().lower()
     if margin < 0 or not math.isfinite(margin):
-        raise UsageError(f"--margin must be zero or positive, got {margin!r}")
+        raise ParameterError("margin", f"margin must be zero or positive, got {margin!r}")
     if key in PAGE_SIZES:
         width, height = PAGE_SIZES[key]
         return PageFormat(key, width, height, margin)
     try:
-        width, height = parse_size(key, what="--page")
+        width, height = parse_size(key, what="page")
     except UsageError as error:
-        reason = str(error).removeprefix("--page: ")
-        raise UsageError(f"unknown page {text!r}: {reason} (named pages: {', '.join(PAGE_SIZES)})") from None
+        reason = str(error).removeprefix("page: ")
+        raise ParameterError("page", f"unknown page {text!r}: {reason} (named pages: {', '.join(PAGE_SIZES)})") from None
     return PageFormat(key, width, height, margin)
 
 

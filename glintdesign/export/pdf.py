@@ -3,7 +3,8 @@
 Conventions (``docs/fabrication.md``): ``invariant=1`` (no timestamps or random IDs, so the same
 input gives the same bytes), ``PrintScaling`` set to ``None`` so viewers default to "actual
 size", title and subject metadata, text in the embedded Vera font. Cut paths are red 0.1 mm
-lines (hairlines of width 0 vanish on some printers), guides dark grey, ink black. A printer
+lines (hairlines of width 0 vanish on some printers), the draw layer dark green, guides dark grey,
+ink black. A printer
 scale correction (measured X and Y errors of a printer) scales the whole page artwork.
 """
 
@@ -17,7 +18,7 @@ from glintdesign.export.writers import RenderOptions
 
 SUFFIX = ".pdf"
 FONT = "GlintVera"
-_STROKE = {Op.CUT: (1.0, 0.0, 0.0), Op.GUIDE: (0.25, 0.25, 0.25), Op.INK: (0.0, 0.0, 0.0)}
+_STROKE = {Op.CUT: (1.0, 0.0, 0.0), Op.DRAW: (0.0, 0.45, 0.0), Op.GUIDE: (0.25, 0.25, 0.25), Op.INK: (0.0, 0.0, 0.0)}
 CUT_WIDTH_MM = 0.1
 
 
@@ -70,8 +71,8 @@ def _draw(canvas, element: Element) -> None:
         for point in element.points[1:]:
             path.lineTo(*point)
         path.close()
-        canvas.setFillColorRGB(0, 0, 0)
-        canvas.drawPath(path, stroke=1, fill=int(element.filled))
+        canvas.setFillColorRGB(*_STROKE[element.op])
+        canvas.drawPath(path, stroke=int(element.width > 0), fill=int(element.filled))
     elif isinstance(element, Text):
         canvas.setFillColorRGB(*_STROKE[element.op])
         canvas.setFont(FONT, element.size)

@@ -3,13 +3,15 @@
 Written directly (no library), per ``docs/fabrication.md``: ``width``/``height`` in real units
 matching the ``viewBox``, y down, plain ``<circle>``/``<line>``/``<path>`` elements with
 coordinates written out, no ``transform``, no ``<text>`` (text becomes filled glyph outlines),
-one ``<g>`` per operation: ``cut`` pure red ``#FF0000`` hairline (0.01 mm), ``guide`` blue,
-``ink`` black, so LightBurn and similar map each to a layer.
+one ``<g>`` per operation: ``cut`` pure red ``#FF0000`` hairline (0.01 mm), ``draw`` green (the
+cutter's pen or engrave layer: labels, registration crosses of a tiled cut), ``guide`` blue,
+``ink`` black, so LightBurn and similar map each to a layer. Each marker of a sheet is a group of
+its own.
 
 Profiles: ``standard`` is 1 user unit = 1 mm with every operation; ``cricut`` writes the size in
-inches with 72 user units per inch (what Cricut Design Space assumes) and only the cut paths,
-since Design Space would cut every other shape too; a page with nothing to cut (a placement jig,
-for printing) keeps all its artwork.
+inches with 72 user units per inch (what Cricut Design Space assumes) and only the cut paths and
+the draw layer (set it to "Draw" in Design Space), since Design Space would cut every other shape
+too; a page with nothing to cut (a placement jig, for printing) keeps all its artwork.
 """
 
 from __future__ import annotations
@@ -20,18 +22,32 @@ from glintdesign.export.writers import RenderOptions
 
 SUFFIX = ".svg"
 CUT_STROKE_MM = 0.01
-_COLOUR = {Op.CUT: "#FF0000", Op.GUIDE: "#0000FF", Op.INK: "#000000"}
-_ORDER = (Op.INK, Op.GUIDE, Op.CUT)
-_PROFILE_OPS = {"standard": _ORDER, "cricut": (Op.CUT,)}
+#: Stroke colours per operation: LightBurn (and similar) map each colour to its own layer.
+COLOURS = {Op.CUT: "#FF0000", Op.DRAW: "#00E000", Op.GUIDE: "#0000FF", Op.INK: "#000000"}
+_COLOUR = COLOURS
+_ORDER = (Op.INK, Op.GUIDE, Op.DRAW, Op.CUT)
+#: What a cutter profile keeps of a page that has cut paths (a page without any is printed whole).
+_PROFILE_OPS = {"standard": _ORDER, "cricut": (Op.DRAW, Op.CUT)}
+_PRINTED = (Op.INK, Op.GUIDE)
 
 
 def render(document: Document, options: RenderOptions) -> tuple[bytes, ...]:
     """One SVG file per page of ``document``."""
-    return tuple(page_svg(page, document.title, options.svg_profile).encode("utf-8") for page in document.pages)
+    return tuple(
+        page_svg(page, document.title, options.svg_profile, print_then_cut=options.print_then_cut == "cricut").encode("utf-8")
+        for page in document.pages
+    )
 
 
-def page_svg(page: Page, title: str, profile: str = "standard") -> str:
-    """The SVG text of one page."""
+def page_svg(page: Page, title: str, profile: str = "standard", *, print_then_cut: bool = False) -> str:
+    """The SVG text of one page.
+
+    Elements outside any marker group are grouped by operation (``ink``, ``guide``, ``draw``,
+    ``cut``), a named ``layer`` in a sub-group of its operation (``guide-anchor``); each marker of
+    a sheet is one ``<g id="marker-…">`` with a ``<title>`` (its label), ``data-`` attributes
+    and a sub-group per operation. With ``print_then_cut`` (Cricut), the printed artwork of a
+    cricut page is kept in a ``print`` group for Design Space's Print Then Cut.
+    """
     scale = 72.0 / 25.4 if profile == "cricut" else 1.0
     writer = _Writer(page.height, scale)
     if profile == "cricut":
@@ -44,17 +60,42 @@ def page_svg(page: Page, title: str, profile: str = "standard") -> str:
         f'viewBox="0 0 {_num(page.width * scale)} {_num(page.height * scale)}">',
         f"<title>{_escape(title)}</title>",
     ]
+    if page.label:
+        lines.append(f"<desc>{_escape(page.label)}</desc>")
     has_cuts = any(e.op is Op.CUT for e in page.elements)
-    for op in _PROFILE_OPS[profile] if has_cuts else _ORDER:
-        elements = [e for e in page.elements if e.op is op]
-        if not elements:
-            continue
-        width = CUT_STROKE_MM if op is Op.CUT else 0.2
-        lines.append(f'<g id="{op.value}" fill="none" stroke="{_COLOUR[op]}" stroke-width="{_num(width * scale)}">')
-        lines.extend(writer.element(e) for e in elements)
+    kept = _PROFILE_OPS[profile] if has_cuts else _ORDER
+    if profile == "cricut" and has_cuts and print_then_cut:
+        printed = [e for e in page.elements if e.op in _PRINTED and e.group is None]
+        if printed:
+            lines.append('<g id="print">')
+            lines.extend(_op_group(writer, "print-" + op.value, op, [e for e in printed if e.op is op]) for op in _PRINTED)
+            lines.append("</g>")
+    for op in kept:
+        lines.append(_op_group(writer, op.value, op, [e for e in page.elements if e.op is op and e.group is None]))
+    for group in page.groups:
+        members = [e for e in page.elements if e.group == group.key and e.op in kept]
+        attributes = "".join(f' data-{name}="{_escape(value)}"' for name, value in group.attributes)
+        lines.append(f'<g id="marker-{_escape(group.key)}"{attributes}>')
+        lines.append(f"<title>{_escape(group.label)}</title>")
+        lines.extend(_op_group(writer, f"marker-{group.key}-{op.value}", op, [e for e in members if e.op is op]) for op in kept)
         lines.append("</g>")
     lines.append("</svg>")
-    return "\n".join(lines) + "\n"
+    return "\n".join(line for line in lines if line) + "\n"
+
+
+def _op_group(writer: _Writer, ident: str, op: Op, elements: list[Element]) -> str:
+    """A ``<g>`` of one operation's elements, each named layer in a sub-group; "" when empty."""
+    if not elements:
+        return ""
+    width = CUT_STROKE_MM if op is Op.CUT else 0.2
+    out = [f'<g id="{_escape(ident)}" fill="none" stroke="{_COLOUR[op]}" stroke-width="{_num(width * writer.scale)}">']
+    out.extend(writer.element(e) for e in elements if e.layer is None)
+    for layer in dict.fromkeys(e.layer for e in elements if e.layer is not None):
+        out.append(f'<g id="{_escape(ident)}-{_escape(layer.lower())}">')
+        out.extend(writer.element(e) for e in elements if e.layer == layer)
+        out.append("</g>")
+    out.append("</g>")
+    return "\n".join(out)
 
 
 class _Writer:

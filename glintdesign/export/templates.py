@@ -15,15 +15,16 @@ onto pages by :mod:`glintdesign.export.tiles`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from glintdesign.errors import ParameterError
 from glintdesign.export.frame import content_area, frame_elements
 from glintdesign.export.glyphs import printable
 from glintdesign.export.pages import Circle, Document, Element, Line, Op, Page, PageFormat, Polygon, Text
 from glintdesign.export.tiles import tile_drawing
 from glintdesign.naming import marker_label
-from glintmarkers.errors import UsageError
 from glintmarkers.layout import MarkerLayout, PatchRole, cell_centre
 
 #: Fill of a patch on the placement template, and of the orientation anchor (highlighted).
@@ -33,6 +34,9 @@ ANCHOR_FILL = "#F2A65A"
 OUTLINE_WIDTH_MM = 0.25
 #: How far crosshair arms reach beyond a patch's edge, mm.
 CROSSHAIR_ARM_MM = 4.0
+#: Layers of the jig's orientation anchor and empty bit cells (their own DXF layers and SVG sub-groups).
+ANCHOR_LAYER = "ANCHOR"
+EMPTY_LAYER = "EMPTY"
 
 
 @dataclass(frozen=True)
@@ -53,28 +57,41 @@ class TemplateOptions:
 
 def check_kerf(layouts: Sequence[MarkerLayout], kerf: float) -> None:
     """Reject a kerf that is negative or not smaller than the smallest patch radius."""
-    if kerf < 0:
-        raise UsageError(f"--kerf must be zero or positive, got {kerf:g} mm")
+    if not math.isfinite(kerf) or kerf < 0:
+        raise ParameterError("kerf", f"kerf must be zero or positive, got {kerf:g} mm")
     smallest = min(layout.patch_diameter for layout in layouts) / 2.0
     if kerf >= smallest:
-        raise UsageError(f"--kerf {kerf:g} mm is not smaller than the smallest patch radius ({smallest:g} mm)")
+        raise ParameterError("kerf", f"kerf {kerf:g} mm is not smaller than the smallest patch radius ({smallest:g} mm)")
 
 
 def cutting_template(layout: MarkerLayout, options: TemplateOptions) -> Document:
-    """The cutting template of ``layout``: one cut circle per patch, anchor marked, kerf applied."""
+    """The cutting template of ``layout``: one cut circle per patch, anchor marked, kerf applied.
+
+    On an unframed page (a cutter mat) the only text is the marker's label, in the draw layer,
+    so the cutter can pen it beside the pattern; a tiled cut carries its registration crosses in
+    the draw layer too.
+    """
     check_kerf([layout], options.kerf)
     drawing: list[Element] = []
+    mat = not options.page.framed
     for patch in layout.patches():
         drawing.append(Circle(patch.x, patch.y, patch.radius + options.kerf / 2.0, Op.CUT))
-        if patch.role is PatchRole.ANCHOR:
+        if patch.role is PatchRole.ANCHOR and not mat:
             drawing.append(Text(patch.x, patch.y - patch.radius - 4.5, "anchor", 3.0, align="centre"))
     bottom = -layout.span / 2 - max(layout.patch_diameter, layout.anchor_diameter) / 2 - 10.0
-    counts = f"{layout.dot_count} patches: 1× {layout.anchor_diameter:g} mm anchor, {layout.dot_count - 1}× {layout.patch_diameter:g} mm"
-    kerf = f", cut paths {options.kerf / 2:g} mm outside for a {options.kerf:g} mm kerf" if options.kerf else ""
-    drawing.append(Text(0.0, bottom, f"{marker_label(layout)}: {counts}{kerf}", 3.0, align="centre"))
+    if mat:
+        label = f"{marker_label(layout)}: anchor {layout.anchor_corner.value}, front view"
+        drawing.append(Text(0.0, bottom, printable(label), 3.0, Op.DRAW, align="centre"))
+    else:
+        counts = (
+            f"{layout.dot_count} patches: 1× {layout.anchor_diameter:g} mm anchor, "
+            f"{layout.dot_count - 1}× {layout.patch_diameter:g} mm"
+        )
+        kerf = f", cut paths {options.kerf / 2:g} mm outside for a {options.kerf:g} mm kerf" if options.kerf else ""
+        drawing.append(Text(0.0, bottom, f"{marker_label(layout)}: {counts}{kerf}", 3.0, align="centre"))
     title = f"GlintMarker {marker_label(layout)}: cutting template"
-    subtitle = f"{layout.grid}×{layout.grid}, span {layout.span:g} mm, code {layout.code}; front view, true scale"
-    return _document(tuple(drawing), layout, options, title, subtitle, kind="cutting")
+    subtitle = f"{layout.grid}×{layout.grid}, span {layout.span:g} mm, code {layout.code}; front view, true scale."
+    return _document(tuple(drawing), layout, options, title, subtitle, kind="cutting", mark_op=Op.DRAW)
 
 
 def placement_template(layout: MarkerLayout, options: TemplateOptions) -> Document:
@@ -83,18 +100,19 @@ def placement_template(layout: MarkerLayout, options: TemplateOptions) -> Docume
     filled = {(p.row, p.col) for p in layout.patches()}
     for patch in layout.patches():
         anchor = patch.role is PatchRole.ANCHOR
-        drawing.append(Circle(patch.x, patch.y, patch.radius, Op.INK, fill=ANCHOR_FILL if anchor else PATCH_FILL, stroke=False))
-        drawing.append(Circle(patch.x, patch.y, patch.radius, Op.GUIDE, width=OUTLINE_WIDTH_MM))
+        layer = ANCHOR_LAYER if anchor else None
+        fill = ANCHOR_FILL if anchor else PATCH_FILL
+        drawing.append(Circle(patch.x, patch.y, patch.radius, Op.INK, fill=fill, stroke=False, layer=layer))
+        drawing.append(Circle(patch.x, patch.y, patch.radius, Op.GUIDE, width=OUTLINE_WIDTH_MM, layer=layer))
         drawing.extend(_crosshair(patch.x, patch.y, patch.radius + CROSSHAIR_ARM_MM))
         if anchor:
-            drawing.append(
-                Text(patch.x, patch.y - patch.radius - CROSSHAIR_ARM_MM - 3.5, "orientation anchor", 2.8, align="centre")
-            )
+            y = patch.y - patch.radius - CROSSHAIR_ARM_MM - 3.5
+            drawing.append(Text(patch.x, y, "orientation anchor", 2.8, align="centre", layer=ANCHOR_LAYER))
     for row, col in layout.bit_cells:
         if (row, col) not in filled:
             x, y = cell_centre(layout.grid, layout.pitch, row, col)
-            drawing.append(Circle(x, y, layout.patch_diameter / 2, Op.GUIDE, width=0.15, fill=None))
-            drawing.append(Text(x, y - 1.0, "empty", 2.4, align="centre"))
+            drawing.append(Circle(x, y, layout.patch_diameter / 2, Op.GUIDE, width=0.15, fill=None, layer=EMPTY_LAYER))
+            drawing.append(Text(x, y - 1.0, "empty", 2.4, align="centre", layer=EMPTY_LAYER))
     drawing.extend(_span_dimension(layout))
     drawing.extend(_up_arrow(layout))
     drawing.extend(_definition(layout))
@@ -104,22 +122,30 @@ def placement_template(layout: MarkerLayout, options: TemplateOptions) -> Docume
 
 
 def _document(
-    drawing: tuple[Element, ...], layout: MarkerLayout, options: TemplateOptions, title: str, subtitle: str, *, kind: str
+    drawing: tuple[Element, ...],
+    layout: MarkerLayout,
+    options: TemplateOptions,
+    title: str,
+    subtitle: str,
+    *,
+    kind: str,
+    mark_op: Op = Op.GUIDE,
 ) -> Document:
     largest = max(layout.patch_diameter, layout.anchor_diameter)
     overlap = max(20.0, largest + 2 * CROSSHAIR_ARM_MM + 6.0)
     page = options.page
-    tiles = tile_drawing(drawing, content_area(page), overlap)
+    tiles = tile_drawing(drawing, content_area(page), overlap, mark_op=mark_op)
     if len(tiles) > 1:
         turned = page.landscape()
-        turned_tiles = tile_drawing(drawing, content_area(turned), overlap)
+        turned_tiles = tile_drawing(drawing, content_area(turned), overlap, mark_op=mark_op)
         if len(turned_tiles) < len(tiles):
             page, tiles = turned, turned_tiles
     pages = []
     for number, tile in enumerate(tiles, start=1):
         label = f"page {number} of {len(tiles)}" + (f", {tile.label}" if tile.label else "")
         note = subtitle + (" Tiles overlap: align the crosses." if tile.label else "")
-        pages.append(Page(page.width, page.height, frame_elements(page, title, note, label) + tile.elements))
+        frame = frame_elements(page, title, note, label)
+        pages.append(Page(page.width, page.height, frame + tile.elements, label=label))
     geometry = f"{layout.grid}x{layout.grid}, span {layout.span:g} mm, code {layout.code}"
     subject = f"{kind} template of GlintMarker {marker_label(layout)} ({geometry})"
     return Document(title=title, subject=subject, pages=tuple(pages), keywords=("GlintMarkers", kind))

@@ -8,8 +8,10 @@ circles appear on every tile that holds them whole; lines are clipped to each wi
 is drawn once and whole: on the first tile that holds it whole, or, when no window does (a wide
 line under a tiled marker), on the tile that needs the shortest slide to hold it, slid inside.
 Registration crosses sit in the middle of every overlap strip, at the same drawing position on
-both neighbouring tiles, and dashed lines mark where the neighbour's window begins: lay the
-tiles over each other until the crosses coincide, then tape.
+both neighbouring tiles (slid along the strip, when needed, to keep clear of the drawing), and
+dashed lines mark where the neighbour's window begins: lay the tiles over each other until the
+crosses coincide, then tape. The crosses are ``mark_op``: printed guides on paper, the cutter's
+draw layer on a cut (Cricut "Draw", Silhouette "Sketch"), so every profile keeps them.
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ from glintdesign.export.pages import Circle, Element, Line, Op, Rect, Text, boun
 from glintmarkers.errors import UsageError
 
 CROSS_MM = 5.0
+#: Clear space kept between a registration cross and the drawing, and the step it slides by.
+CROSS_CLEARANCE_MM = 1.5
+_SLIDE_STEP_MM = 0.5
 
 
 @dataclass(frozen=True)
@@ -41,10 +46,11 @@ class Tile:
         return f"tile row {self.row + 1}/{self.rows}, column {self.col + 1}/{self.cols}"
 
 
-def tile_drawing(drawing: tuple[Element, ...], area: Rect, overlap: float) -> tuple[Tile, ...]:
+def tile_drawing(drawing: tuple[Element, ...], area: Rect, overlap: float, *, mark_op: Op = Op.GUIDE) -> tuple[Tile, ...]:
     """Lay ``drawing`` (in any mm frame) onto pages whose content area is ``area``.
 
-    Tiles come row-major from the top-left of the drawing, as a person reads them.
+    Tiles come row-major from the top-left of the drawing, as a person reads them; registration
+    crosses (on tiled drawings) are drawn as ``mark_op``.
 
     Raises
     ------
@@ -55,7 +61,7 @@ def tile_drawing(drawing: tuple[Element, ...], area: Rect, overlap: float) -> tu
     xs = _windows(box.x0, box.x1, area.width, overlap)
     ys = _windows(box.y0, box.y1, area.height, overlap)[::-1]
     windows = [(r, c, Rect(x, y, x + area.width, y + area.height)) for r, y in enumerate(ys) for c, x in enumerate(xs)]
-    marks = _registration_marks(xs, ys, area, overlap) if len(windows) > 1 else ()
+    marks = _registration_marks(xs, ys, area, overlap, drawing, mark_op) if len(windows) > 1 else ()
     elements = (*drawing, *marks)
     texts = {
         index: _text_placement(element, [window for *_, window in windows])
@@ -127,28 +133,53 @@ def _piece(element: Element, window: Rect, index: int, placed_cuts: set[int], *,
     return element if inside_centre and not is_mark and not isinstance(element, Circle) else None
 
 
-def _registration_marks(xs: list[float], ys: list[float], area: Rect, overlap: float) -> tuple[Element, ...]:
+def _registration_marks(
+    xs: list[float], ys: list[float], area: Rect, overlap: float, drawing: tuple[Element, ...], op: Op
+) -> tuple[Element, ...]:
     """Crosses in the middle of every overlap strip and dashed lines at the strip edges."""
     out: list[Element] = []
-    y_centres = [y + area.height / 2 for y in ys]
-    x_centres = [x + area.width / 2 for x in xs]
+    obstacles = [element_bounds(e) for e in drawing]
     low_y, high_y = min(ys), max(ys) + area.height
     low_x, high_x = min(xs), max(xs) + area.width
     for x in xs[1:]:
         out += [Line(x, low_y, x, high_y, Op.GUIDE, 0.15, dashed=True)]
         out += [Line(x + overlap, low_y, x + overlap, high_y, Op.GUIDE, 0.15, dashed=True)]
-        out += [mark for y in y_centres for mark in _cross(x + overlap / 2, y)]
+        for y in ys:
+            spot = _clear_spot(x + overlap / 2, (y, y + area.height), obstacles, along_y=True)
+            out += _cross(*spot, op)
     for y in sorted(ys)[1:]:
         out += [Line(low_x, y, high_x, y, Op.GUIDE, 0.15, dashed=True)]
         out += [Line(low_x, y + overlap, high_x, y + overlap, Op.GUIDE, 0.15, dashed=True)]
-        out += [mark for x in x_centres for mark in _cross(x, y + overlap / 2)]
+        for x in xs:
+            spot = _clear_spot(y + overlap / 2, (x, x + area.width), obstacles, along_y=False)
+            out += _cross(*spot, op)
     return tuple(out)
 
 
-def _cross(x: float, y: float) -> tuple[Element, ...]:
+def _clear_spot(fixed: float, window: tuple[float, float], obstacles: list[Rect], *, along_y: bool) -> tuple[float, float]:
+    """The point nearest the middle of ``window`` (on the strip's centre line at ``fixed``) where a
+    cross keeps clear of every obstacle; the middle itself when the strip has no clear point."""
+    reach = CROSS_MM / 2 + CROSS_CLEARANCE_MM
+    low, high = window[0] + reach, window[1] - reach
+    middle = (window[0] + window[1]) / 2
+    steps = int((high - low) / 2 / _SLIDE_STEP_MM)
+    for k in range(2 * steps + 1):
+        offset = (k + 1) // 2 * _SLIDE_STEP_MM * (1 if k % 2 else -1)
+        point = (fixed, middle + offset) if along_y else (middle + offset, fixed)
+        box = Rect(point[0] - reach, point[1] - reach, point[0] + reach, point[1] + reach)
+        if not any(_overlaps(box, other) for other in obstacles):
+            return point
+    return (fixed, middle) if along_y else (middle, fixed)
+
+
+def _overlaps(a: Rect, b: Rect) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def _cross(x: float, y: float, op: Op = Op.GUIDE) -> tuple[Element, ...]:
     half = CROSS_MM / 2
     return (
-        Line(x - half, y, x + half, y, Op.GUIDE, 0.15),
-        Line(x, y - half, x, y + half, Op.GUIDE, 0.15),
-        Circle(x, y, half * 0.6, Op.GUIDE, 0.15),
+        Line(x - half, y, x + half, y, op, 0.15),
+        Line(x, y - half, x, y + half, op, 0.15),
+        Circle(x, y, half * 0.6, op, 0.15),
     )

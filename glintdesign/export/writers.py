@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
+from glintdesign.errors import ParameterError
 from glintmarkers.errors import UsageError
 
 #: Output formats by name; each is the module of the same name in this package.
@@ -37,16 +38,27 @@ class RenderOptions:
     printer_scale : tuple of float
         PDF only: X and Y factors that correct a printer measured off (print the ruler, measure
         it: 99.5 mm → 1.005).
+    print_then_cut : str or None
+        ``cricut``: cricut SVG pages keep their printed artwork in a ``print`` group for Design
+        Space's Print Then Cut (the pages themselves come from
+        :func:`glintdesign.export.profiles.print_then_cut_page`).
     """
 
     svg_profile: str = "standard"
     printer_scale: tuple[float, float] = (1.0, 1.0)
+    print_then_cut: str | None = None
 
     def __post_init__(self) -> None:
+        from glintdesign.export.profiles import PRINT_THEN_CUT
+
         if self.svg_profile not in SVG_PROFILES:
-            raise UsageError(f"unknown SVG profile {self.svg_profile!r} (known: {', '.join(SVG_PROFILES)})")
+            raise ParameterError("svg_profile", f"unknown SVG profile {self.svg_profile!r} (known: {', '.join(SVG_PROFILES)})")
         if len(self.printer_scale) != 2 or not all(0.5 <= s <= 2.0 for s in self.printer_scale):
-            raise UsageError(f"--printer-scale factors must be between 0.5 and 2, got {self.printer_scale!r}")
+            raise ParameterError("printer_scale", f"printer scale factors must be between 0.5 and 2, got {self.printer_scale!r}")
+        if self.print_then_cut is not None and self.print_then_cut not in PRINT_THEN_CUT:
+            raise ParameterError(
+                "print_then_cut", f"print then cut is for {' or '.join(PRINT_THEN_CUT)}, got {self.print_then_cut!r}"
+            )
 
 
 def check_formats(names: Iterable[str]) -> tuple[str, ...]:
@@ -81,10 +93,12 @@ def parse_printer_scale(text: str) -> tuple[float, float]:
     try:
         values = tuple(float(p) for p in parts)
     except ValueError:
-        raise UsageError(f"--printer-scale: cannot read {text!r}; give X,Y factors such as 1.0,1.005") from None
+        raise ParameterError(
+            "printer_scale", f"printer scale {text!r} cannot be read; give X,Y factors such as 1.0,1.005"
+        ) from None
     if len(values) == 1:
         values = values * 2
     if len(values) != 2:
-        raise UsageError(f"--printer-scale: give one factor or two (X,Y), got {text!r}")
+        raise ParameterError("printer_scale", f"printer scale takes one factor or two (X,Y), got {text!r}")
     RenderOptions(printer_scale=values)
     return values
