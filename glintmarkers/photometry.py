@@ -63,6 +63,17 @@ SHEETINGS = {
     "long-distance": Sheeting("long-distance", 800.0, 200.0, 0.60),
 }
 
+#: Sheeting products (the designer's ``--material`` presets, ``glintdesign.materials``) → the
+#: photometry class above that models them. Product photometry is not in this table: each maps
+#: to the ASTM D4956 class of its construction (glass-bead films to the engineer-grade class, a
+#: conservative floor).
+MATERIAL_SHEETINGS = {
+    "3m-983": "diamond-grade",
+    "3m-7610": "engineer",
+    "oralite-5900": "high-intensity",
+    "glass-bead": "engineer",
+}
+
 
 def fresnel_reflectance(incidence_deg, index: float = TEAR_FILM_INDEX) -> np.ndarray:
     """Unpolarised Fresnel reflectance of the tear film (≈ 2.1 % at normal incidence)."""

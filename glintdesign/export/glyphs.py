@@ -16,6 +16,7 @@ from __future__ import annotations
 from functools import cache
 from pathlib import Path
 
+import numpy as np
 from fontTools.pens.basePen import BasePen
 from fontTools.ttLib import TTFont
 
@@ -93,6 +94,27 @@ def outlines(text: Text) -> tuple[Contour, ...]:
         contours.extend(pen.contours)
         x += metrics[name][0] * scale
     return tuple(contours)
+
+
+def flatten_contour(contour: Contour, steps: int) -> np.ndarray:
+    """One glyph contour as a polygon (n, 2): each Bézier segment split in ``steps`` chords, the
+    closing point and repeated points dropped."""
+    points = [np.asarray(contour[0][1], float)]
+    t = np.linspace(0.0, 1.0, steps + 1)[1:, None]
+    for kind, *controls in contour[1:]:
+        p0 = points[-1]
+        c = [np.asarray(v, float) for v in controls]
+        if kind == "L":
+            points.append(c[0])
+        elif kind == "Q":
+            points.extend((1 - t) ** 2 * p0 + 2 * (1 - t) * t * c[0] + t**2 * c[1])
+        else:  # "C"
+            points.extend((1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * c[0] + 3 * (1 - t) * t**2 * c[1] + t**3 * c[2])
+    polygon = np.array(points)
+    if np.allclose(polygon[0], polygon[-1]):
+        polygon = polygon[:-1]
+    keep = np.any(np.abs(np.diff(polygon, axis=0, append=polygon[:1])) > 1e-9, axis=1)
+    return polygon[keep]
 
 
 class _OutlinePen(BasePen):

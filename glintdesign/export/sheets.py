@@ -1,11 +1,20 @@
-"""Sticker sheets: the patches of many markers packed onto sheets of retroreflective sheeting.
+"""Sticker sheets: many markers' patches cut from sheets of retroreflective sheeting.
 
-Each marker becomes a *block*: its orientation anchor on the left, its other patches in a small
-grid beside it (the number of rows that makes the block most compact), and its label in a band
-below, outside every cut path. Blocks are packed onto sheets first-fit by decreasing height on
-shelves (rows of blocks), across every open sheet before a new one is started. Any two cut
-circles, within a block or between blocks, are at least ``gap`` apart edge to edge (cut path to
-cut path, after kerf compensation).
+Two modes (:attr:`SheetOptions.mode`):
+
+* ``patches`` packs dots: each marker becomes a *block* of its orientation anchor on the left and
+  its other patches in a small grid beside it (the number of rows that makes the block most
+  compact), to be placed one by one on the placement jig.
+* ``markers`` keeps each marker's geometry: its patches at their places in the layout (front
+  view), cut as one piece of sheeting, weeded and lifted with transfer tape in one go, inside a
+  cut weeding box that separates it from its neighbours.
+
+Either way each block carries its label (ID and name) in the draw layer, in a band below the
+patches, outside every cut path, and is one group of its own in the SVG (``data-marker-id``…)
+and the DXF, so the markers of a sheet can be told apart after import. Blocks are packed onto
+sheets first-fit by decreasing height on shelves (rows of blocks), across every open sheet
+before a new one is started. Any two cut paths, within a block or between blocks, are at least
+``gap`` apart edge to edge (after kerf compensation).
 
 Examples
 --------
@@ -20,18 +29,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+from glintdesign.errors import ParameterError
 from glintdesign.export.frame import content_area, frame_elements
-from glintdesign.export.glyphs import ASCENT, DESCENT, text_width
-from glintdesign.export.pages import Circle, Document, Element, Op, Page, PageFormat, Rect, Text
+from glintdesign.export.glyphs import ASCENT, DESCENT, printable, text_width
+from glintdesign.export.pages import Circle, Document, Element, MarkerGroup, Op, Page, PageFormat, Polygon, Rect, Text
 from glintdesign.export.templates import check_kerf
-from glintdesign.naming import marker_label
-from glintmarkers.errors import GlintError, UsageError
+from glintdesign.naming import marker_label, marker_stem
+from glintmarkers.errors import GlintError
 from glintmarkers.layout import MarkerLayout, PatchRole
 
 LABEL_SIZE_MM = 2.5
 MAX_BLOCK_ROWS = 4
+SHEET_MODES = ("patches", "markers")
 
 
 @dataclass(frozen=True)
@@ -48,25 +59,34 @@ class SheetOptions:
         Cut width, mm; cut paths run ``kerf / 2`` outside each patch.
     copies : int
         How many copies of each marker's patches.
+    mode : str
+        ``patches`` (dots packed per marker) or ``markers`` (each marker's geometry kept).
+    weed_box : bool
+        ``markers`` mode: cut a weeding box around each marker (its border is ``gap`` wide).
     """
 
     page: PageFormat
     gap: float = 2.0
     kerf: float = 0.0
     copies: int = 1
+    mode: str = "patches"
+    weed_box: bool = True
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.gap) or self.gap < 0:
-            raise UsageError(f"--gap must be zero or positive, got {self.gap!r}")
+            raise ParameterError("gap", f"gap must be zero or positive, got {self.gap!r}")
         if not isinstance(self.copies, int) or self.copies < 1:
-            raise UsageError(f"--copies must be a whole number ≥ 1, got {self.copies!r}")
+            raise ParameterError("copies", f"copies must be a whole number ≥ 1, got {self.copies!r}")
+        if self.mode not in SHEET_MODES:
+            raise ParameterError("mode", f"unknown sheet mode {self.mode!r} (known: {', '.join(SHEET_MODES)})")
 
 
 @dataclass(frozen=True)
 class Block:
     """One marker's patches and label, relative to the block's lower-left corner (mm).
 
-    ``circles`` holds (x, y, cut radius, is_anchor) per patch.
+    ``circles`` holds (x, y, cut radius, is_anchor) per patch; ``box`` says whether the block's
+    outline (``width`` × ``height``) is cut as a weeding box; ``key`` names its group.
     """
 
     layout: MarkerLayout
@@ -74,6 +94,10 @@ class Block:
     width: float
     height: float
     label: str
+    box: bool = False
+    key: str = ""
+    label_x: float = 0.0
+    label_y: float = DESCENT * LABEL_SIZE_MM
 
 
 @dataclass(frozen=True)
@@ -85,10 +109,26 @@ class PlacedBlock:
     y: float
 
     def elements(self) -> tuple[Element, ...]:
-        """The block's cut circles and label, in page mm."""
-        cuts = tuple(Circle(self.x + cx, self.y + cy, r, Op.CUT) for cx, cy, r, _ in self.block.circles)
-        label = Text(self.x, self.y + DESCENT * LABEL_SIZE_MM, self.block.label, LABEL_SIZE_MM)
-        return (*cuts, label)
+        """The block's cut circles, weeding box and label (draw layer), in page mm, in its group."""
+        block, group = self.block, self.block.key or None
+        cuts = tuple(Circle(self.x + cx, self.y + cy, r, Op.CUT, group=group) for cx, cy, r, _ in block.circles)
+        label = Text(self.x + block.label_x, self.y + block.label_y, block.label, LABEL_SIZE_MM, Op.DRAW, group=group)
+        if not block.box:
+            return (*cuts, label)
+        x0, y0, x1, y1 = self.x, self.y, self.x + block.width, self.y + block.height
+        box = Polygon(((x0, y0), (x1, y0), (x1, y1), (x0, y1)), Op.CUT, group=group)
+        return (*cuts, box, label)
+
+    def group(self) -> MarkerGroup:
+        """How the block's group is named: its label and the marker's ID, name, code and grid."""
+        layout = self.block.layout
+        attributes = (
+            ("marker-id", "" if layout.id is None else str(layout.id)),
+            ("marker-name", layout.name),
+            ("code", str(layout.code)),
+            ("grid", str(layout.grid)),
+        )
+        return MarkerGroup(self.block.key, self.block.label, attributes)
 
 
 @dataclass(frozen=True)
@@ -137,14 +177,38 @@ def make_block(layout: MarkerLayout, gap: float, kerf: float, label: str) -> Blo
     return Block(layout, tuple(circles), width, height, label)
 
 
+def make_marker_block(layout: MarkerLayout, gap: float, kerf: float, label: str, *, box: bool = True) -> Block:
+    """One marker with its geometry kept (front view), its label below, inside an optional weeding box.
+
+    The box's border is ``gap`` (at least 1 mm) wide on every side, so the box keeps the gap to
+    the patches and the label; without a box the block is the patches' and label's extent.
+    """
+    patches = layout.patches()
+    grow = kerf / 2
+    border = max(gap, 1.0) if box else 0.0
+    band = LABEL_SIZE_MM * (ASCENT + DESCENT) + max(gap, 1.0)
+    x0 = min(p.x - p.radius - grow for p in patches)
+    x1 = max(p.x + p.radius + grow for p in patches)
+    y0 = min(p.y - p.radius - grow for p in patches)
+    y1 = max(p.y + p.radius + grow for p in patches)
+    label_width = text_width(label, LABEL_SIZE_MM)
+    width = max(x1 - x0, label_width) + 2 * border
+    height = (y1 - y0) + band + 2 * border
+    dx = border + (width - 2 * border - (x1 - x0)) / 2 - x0
+    dy = border + band - y0
+    circles = tuple((p.x + dx, p.y + dy, p.radius + grow, p.role is PatchRole.ANCHOR) for p in patches)
+    label_x = border + (width - 2 * border - label_width) / 2
+    return Block(layout, circles, width, height, label, box=box, label_x=label_x, label_y=border + DESCENT * LABEL_SIZE_MM)
+
+
 def pack_sheets(layouts: Sequence[MarkerLayout], options: SheetOptions) -> SheetPlan:
-    """Pack ``options.copies`` of every layout's patches onto as few sheets as the shelves allow.
+    """Pack ``options.copies`` of every layout onto as few sheets as the shelves allow.
 
     Raises
     ------
     GlintError
         When there is nothing to pack, or one marker's block is larger than a sheet's content area.
-    UsageError
+    ParameterError
         For a kerf not smaller than the smallest patch radius, or a page too small for its margins.
     """
     if not layouts:
@@ -154,12 +218,19 @@ def pack_sheets(layouts: Sequence[MarkerLayout], options: SheetOptions) -> Sheet
     blocks = []
     for layout in layouts:
         for copy in range(options.copies):
-            label = marker_label(layout) + (f" ({copy + 1}/{options.copies})" if options.copies > 1 else "")
-            blocks.append(make_block(layout, options.gap, options.kerf, label))
+            suffix = f" ({copy + 1}/{options.copies})" if options.copies > 1 else ""
+            label = marker_label(layout) + suffix
+            key = marker_stem(layout).removeprefix("marker-") + (f"-{copy + 1}" if options.copies > 1 else "")
+            if options.mode == "markers":
+                block = make_marker_block(layout, options.gap, options.kerf, label, box=options.weed_box)
+            else:
+                block = make_block(layout, options.gap, options.kerf, label)
+            blocks.append(replace(block, key=key))
+    what = "marker" if options.mode == "markers" else "patches"
     for block in blocks:
         if block.width > area.width + 1e-9 or block.height > area.height + 1e-9:
             raise GlintError(
-                f"the patches of {block.label} ({block.width:.0f}×{block.height:.0f} mm) do not fit the "
+                f"the {what} of {block.label} ({block.width:.0f}×{block.height:.0f} mm) do not fit the "
                 f"{area.width:.0f}×{area.height:.0f} mm content area of a {options.page.label} sheet"
             )
     order = sorted(range(len(blocks)), key=lambda i: (-blocks[i].height, -blocks[i].width, i))
@@ -195,14 +266,17 @@ def sheet_document(plan: SheetPlan, name: str) -> Document:
     for number, blocks in enumerate(plan.sheets, start=1):
         count = sum(len(placed.block.circles) for placed in blocks)
         title = f"GlintMarkers sticker sheet {number} of {plan.sheet_count}: {name}"
-        subtitle = (
-            f"{len(blocks)} markers, {count} patches; cut paths at least {plan.options.gap:g} mm apart{kerf}. "
-            "Each group: the largest circle is the orientation anchor."
-        )
-        elements: list[Element] = list(frame_elements(page, title, subtitle, f"sheet {number} of {plan.sheet_count}"))
+        if plan.options.mode == "markers":
+            how = "each marker whole, front view: weed, lift with transfer tape, place by the anchor."
+        else:
+            how = "each group: the largest circle is the orientation anchor."
+        subtitle = f"{len(blocks)} markers, {count} patches; cut paths at least {plan.options.gap:g} mm apart{kerf}; {how}"
+        label = f"sheet {number} of {plan.sheet_count}"
+        elements: list[Element] = list(frame_elements(page, title, printable(subtitle), label))
         for placed in blocks:
             elements.extend(placed.elements())
-        pages.append(Page(page.width, page.height, tuple(elements)))
+        groups = tuple(placed.group() for placed in blocks)
+        pages.append(Page(page.width, page.height, tuple(elements), label=label, groups=groups))
     subject = (
         f"sticker sheet of {plan.marker_count} GlintMarkers ({name}), "
         f"{plan.patch_count} patches on {plan.sheet_count} {page.label} sheets"

@@ -57,11 +57,15 @@ class TemplateOptions:
 
 def check_kerf(layouts: Sequence[MarkerLayout], kerf: float) -> None:
     """Reject a kerf that is negative or not smaller than the smallest patch radius."""
+    check_kerf_value(kerf, min(layout.patch_diameter for layout in layouts) / 2.0, "patch radius")
+
+
+def check_kerf_value(kerf: float, smallest_radius: float, what: str = "radius") -> None:
+    """Reject a kerf that is negative or not smaller than ``smallest_radius`` (mm)."""
     if not math.isfinite(kerf) or kerf < 0:
         raise ParameterError("kerf", f"kerf must be zero or positive, got {kerf:g} mm")
-    smallest = min(layout.patch_diameter for layout in layouts) / 2.0
-    if kerf >= smallest:
-        raise ParameterError("kerf", f"kerf {kerf:g} mm is not smaller than the smallest patch radius ({smallest:g} mm)")
+    if kerf >= smallest_radius:
+        raise ParameterError("kerf", f"kerf {kerf:g} mm is not smaller than the smallest {what} ({smallest_radius:g} mm)")
 
 
 def cutting_template(layout: MarkerLayout, options: TemplateOptions) -> Document:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from glintmarkers.errors import UsageError
+from glintdesign.errors import ParameterError
 
 #: Chord and angular tolerance of the tessellation (mm, radians).
 LINEAR_TOLERANCE_MM = 0.005
@@ -47,7 +47,7 @@ def parse_formats(text: str) -> tuple[MeshFormat, ...]:
     names = [name.strip().lower() for name in text.split(",") if name.strip()]
     unknown = [name for name in names if name not in known]
     if not names or unknown:
-        raise UsageError(f"--format takes a comma-separated list of {', '.join(known)}; got {text!r}")
+        raise ParameterError("format", f"formats are a comma-separated list of {', '.join(known)}; got {text!r}")
     return tuple(dict.fromkeys(known[name] for name in names))
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 
 from glintdesign.housing.options import MIN_FLOOR_MM, MIN_WALL_MM, HousingOptions, Mounting
 from glintdesign.naming import marker_label
-from glintmarkers.errors import GlintError
+from glintdesign.errors import ParameterError, ParameterLimit
 from glintmarkers.layout import MarkerLayout, PatchRole, cell_centre
 
 #: ISO 10642 M3 countersunk screw: clearance hole, head diameter (90° countersink).
@@ -263,7 +263,7 @@ def window_frame(plate: PlateGeometry) -> WindowFrame:
     """
     window_t = plate.options.window_thickness
     if window_t is None:
-        raise GlintError("a window frame needs the window's thickness (--window 3mm)")
+        raise ParameterError("window_thickness", "a window frame needs the window's thickness (window_thickness)")
     largest = max(p.radius for p in plate.pockets)
     half_span = (plate.layout.grid - 1) * plate.model_pitch / 2.0
     opening_half = half_span + largest + WINDOW_BORDER_MM
@@ -271,8 +271,8 @@ def window_frame(plate: PlateGeometry) -> WindowFrame:
     wall = plate.half_size - rebate_half
     if wall < MIN_WALL_MM - 1e-9:
         need = plate.options.margin + MIN_WALL_MM - wall
-        raise GlintError(
-            f"a window frame needs --margin {need:.3g}mm or more (the wall around the window would be {wall:.2g} mm)"
+        raise ParameterLimit(
+            "margin", f"a window frame needs a margin of {need:.3g} mm or more (the wall around the window would be {wall:.2g} mm)"
         )
     clearance = plate.options.clearance
     return WindowFrame(
@@ -302,15 +302,16 @@ def magnet_pocket_below(pocket: Pocket, options: HousingOptions) -> Pocket:
     magnet = options.magnet
     diameter = magnet.diameter + options.clearance
     if diameter > pocket.diameter + 1e-9:
-        raise GlintError(
+        raise ParameterLimit(
+            "magnet",
             f"{magnet.diameter:g} mm magnets (+{options.clearance:g} mm clearance) do not fit under "
-            f"the {pocket.diameter:g} mm corner pockets; use --magnet with a diameter ≤ {pocket.diameter - options.clearance:g} mm"
+            f"the {pocket.diameter:g} mm corner pockets; use magnets of diameter ≤ {pocket.diameter - options.clearance:g} mm",
         )
     depth = magnet.thickness + MAGNET_DEPTH_ALLOWANCE_MM
     bottom = pocket.z_bottom - depth
     if bottom < MIN_FLOOR_MM - 1e-9:
         need = options.thickness + MIN_FLOOR_MM - bottom
-        raise GlintError(f"{magnet.thickness:g} mm thick magnets need --thickness {need:.3g}mm or more")
+        raise ParameterLimit("thickness", f"{magnet.thickness:g} mm thick magnets need a plate thickness of {need:.3g} mm or more")
     return Pocket(pocket.x, pocket.y, diameter, bottom, pocket.z_bottom, pocket.role, pocket.row, pocket.col)
 
 
@@ -322,9 +323,8 @@ def _screw_positions(
     half_size: float, half_span: float, largest: float, corners: tuple[Pocket, ...], options: HousingOptions
 ) -> tuple[tuple[float, float], ...]:
     if options.thickness < (SCREW_HEAD_MM - SCREW_HOLE_MM) / 2.0 + MIN_FLOOR_MM:
-        raise GlintError(
-            f"countersunk M3 screws need --thickness {(SCREW_HEAD_MM - SCREW_HOLE_MM) / 2.0 + MIN_FLOOR_MM:.3g}mm or more"
-        )
+        need = (SCREW_HEAD_MM - SCREW_HOLE_MM) / 2.0 + MIN_FLOOR_MM
+        raise ParameterLimit("thickness", f"countersunk M3 screws need a plate thickness of {need:.3g} mm or more")
     offset = half_size - SCREW_EDGE_MM
     positions = tuple((sx * offset, sy * offset) for sy in (1.0, -1.0) for sx in (-1.0, 1.0))
     for pocket in corners:
@@ -333,7 +333,7 @@ def _screw_positions(
         needed = pocket.radius + SCREW_HEAD_MM / 2.0 + MIN_WALL_MM
         if distance < needed - 1e-9:
             margin = needed / math.sqrt(2.0) + SCREW_EDGE_MM - largest
-            raise GlintError(f"M3 screws at the corners need --margin {margin:.3g}mm or more to clear the corner pockets")
+            raise ParameterLimit("margin", f"M3 screws at the corners need a margin of {margin:.3g} mm or more to clear the corner pockets")
     return positions
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from glintdesign.export.glyphs import outlines
+from glintdesign.export.glyphs import flatten_contour, outlines
 from glintdesign.export.pages import Text
 from glintdesign.housing.geometry import Label
 
@@ -34,7 +34,7 @@ Shape = tuple[np.ndarray, tuple[np.ndarray, ...]]
 
 def label_shapes(label: Label) -> tuple[Shape, ...]:
     """The glyph regions of ``label`` scaled to fit its box (never enlarged past its height) and centred on it."""
-    polygons = [_flatten(contour) for contour in outlines(Text(0.0, 0.0, label.text, label.max_height))]
+    polygons = [flatten_contour(contour, CURVE_STEPS) for contour in outlines(Text(0.0, 0.0, label.text, label.max_height))]
     if not polygons:
         return ()
     points = np.concatenate(polygons)
@@ -50,25 +50,6 @@ def label_shapes(label: Label) -> tuple[Shape, ...]:
 def shapes_area(shapes: tuple[Shape, ...]) -> float:
     """Total filled area of ``shapes`` (mm²)."""
     return sum(abs(_signed_area(outer)) - sum(abs(_signed_area(h)) for h in holes) for outer, holes in shapes)
-
-
-def _flatten(contour: tuple) -> np.ndarray:
-    points = [np.asarray(contour[0][1], float)]
-    t = np.linspace(0.0, 1.0, CURVE_STEPS + 1)[1:, None]
-    for kind, *controls in contour[1:]:
-        p0 = points[-1]
-        c = [np.asarray(v, float) for v in controls]
-        if kind == "L":
-            points.append(c[0])
-        elif kind == "Q":
-            points.extend((1 - t) ** 2 * p0 + 2 * (1 - t) * t * c[0] + t**2 * c[1])
-        else:  # "C"
-            points.extend((1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * c[0] + 3 * (1 - t) * t**2 * c[1] + t**3 * c[2])
-    polygon = np.array(points)
-    if np.allclose(polygon[0], polygon[-1]):
-        polygon = polygon[:-1]
-    keep = np.any(np.abs(np.diff(polygon, axis=0, append=polygon[:1])) > 1e-9, axis=1)
-    return polygon[keep]
 
 
 def _regions(polygons: list[np.ndarray]) -> tuple[Shape, ...]:

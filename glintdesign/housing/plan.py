@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from glintdesign.housing.geometry import PlateGeometry, Pocket, WindowFrame, plate_geometry, window_frame
 from glintdesign.housing.options import HousingOptions, Style
 from glintdesign.housing.tiling import Bed, Puck, Tile, fits_bed, plan_pucks, plan_tiles
-from glintmarkers.errors import GlintError, UsageError
+from glintdesign.errors import ParameterError, ParameterLimit
 from glintmarkers.layout import MarkerLayout
 
 Bounds = tuple[tuple[float, float, float], tuple[float, float, float]]
@@ -101,7 +101,7 @@ def plan_housing(
     plate = plate_geometry(layout, options)
     if style is Style.PUCKS:
         if options.window_thickness is not None:
-            raise UsageError("a window frame goes over a plate; drop --window or use --style plate")
+            raise ParameterError("window_thickness", "a window frame goes over a plate, not pucks; drop the window or use the plate style")
         return _pucks_plan(layout, plate, bed or Bed(float("inf"), float("inf")))
     notes: list[str] = []
     tiles: tuple[Tile, ...] = ()
@@ -109,9 +109,10 @@ def plan_housing(
         parts = [PartPlan(PartKind.PLATE, "plate", plate.bounds, plate.pockets)]
     else:
         if options.window_thickness is not None:
-            raise GlintError(
+            raise ParameterLimit(
+                "window_thickness",
                 f"the {plate.side:.1f} mm plate needs tiles on the {bed.width:g}×{bed.depth:g} mm bed, and a window frame "
-                f"must be one piece; drop --window or use a larger bed"
+                f"must be one piece; drop the window or use a larger bed",
             )
         tiles = plan_tiles(plate, bed)
         first = min(tiles, key=lambda t: (t.row, t.col))

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 from glintdesign.housing.geometry import PlateGeometry, Pocket, magnet_pocket_below
 from glintdesign.housing.options import MIN_WALL_MM, HousingOptions, Mounting
-from glintmarkers.errors import GlintError, UsageError
+from glintdesign.errors import ParameterError, ParameterLimit
 
 #: Alignment pin: protrusion past the seam, width; its height is half the floor under the pockets.
 PIN_LENGTH_MM = 5.0
@@ -49,7 +49,7 @@ class Bed:
     def __post_init__(self) -> None:
         # Infinite is allowed (no size limit); NaN fails both comparisons.
         if not (self.width > 0 and self.depth > 0):
-            raise UsageError(f"the bed must have a positive size, got {self.width!r}×{self.depth!r} mm")
+            raise ParameterError("bed", f"the bed must have a positive size, got {self.width!r}×{self.depth!r} mm")
 
     def fits(self, size: tuple[float, float]) -> bool:
         """Whether a part of footprint ``(width, depth)`` fits, as placed or turned by 90°."""
@@ -141,9 +141,15 @@ def plan_tiles(plate: PlateGeometry, bed: Bed) -> tuple[Tile, ...]:
     xs = _partition(-h, h, lines, bed.width, "column")
     ys = _partition(-h, h, lines, bed.depth, "row")
     n_cols, n_rows = len(xs) - 1, len(ys) - 1
-    thickness = plate.options.thickness
-    pin_height = (thickness - plate.options.pocket_depth) / 2.0
-    fit = plate.options.clearance
+    options = plate.options
+    pin_height = (options.thickness - options.pocket_depth) / 2.0
+    fit, lift = options.clearance, options.z_clearance
+    if pin_height + lift + 2 * options.layer_height > options.thickness - options.pocket_depth + 1e-9:
+        raise ParameterLimit(
+            "thickness",
+            f"a {options.thickness:g} mm plate leaves no roof over the alignment sockets at {options.layer_height:g} mm "
+            f"layers; use a thicker plate or thinner layers",
+        )
     tiles = []
     for row in range(n_rows):
         y_min, y_max = ys[n_rows - row - 1], ys[n_rows - row]
@@ -153,11 +159,11 @@ def plan_tiles(plate: PlateGeometry, bed: Bed) -> tuple[Tile, ...]:
             if col < n_cols - 1:
                 pins += [_pin_x(x_max, y, pin_height) for y in _quarters(y_min, y_max)]
             if col > 0:
-                sockets += [_socket_x(x_min, y, pin_height, fit) for y in _quarters(y_min, y_max)]
+                sockets += [_socket_x(x_min, y, pin_height, fit, lift) for y in _quarters(y_min, y_max)]
             if row > 0:
                 pins += [_pin_y(y_max, x, pin_height) for x in _quarters(x_min, x_max)]
             if row < n_rows - 1:
-                sockets += [_socket_y(y_min, x, pin_height, fit) for x in _quarters(x_min, x_max)]
+                sockets += [_socket_y(y_min, x, pin_height, fit, lift) for x in _quarters(x_min, x_max)]
             tiles.append(Tile(row, col, x_min, x_max, y_min, y_max, tuple(pins), tuple(sockets)))
     _check_clear(plate, tiles)
     return tuple(tiles)
@@ -178,11 +184,11 @@ def plan_pucks(plate: PlateGeometry, bed: Bed) -> tuple[Puck, ...]:
     """
     options = plate.options
     if options.mounting is Mounting.SCREWS:
-        raise UsageError("pucks are stuck on with adhesive or magnets; screws need a plate (--style plate)")
+        raise ParameterError("mounting", "pucks are stuck on with adhesive or magnets; screws need the plate style")
     diameters = [p.diameter + 2.0 * options.margin for p in plate.pockets]
     order = sorted(range(len(plate.pockets)), key=lambda i: (-diameters[i], i))
     if not bed.fits((diameters[order[0]], diameters[order[0]])):
-        raise GlintError(f"a {diameters[order[0]]:g} mm puck does not fit the {bed.width:g}×{bed.depth:g} mm bed")
+        raise ParameterLimit("bed", f"a {diameters[order[0]]:g} mm puck does not fit the {bed.width:g}×{bed.depth:g} mm bed")
     sheets: list[list[tuple[int, float, float]]] = [[]]
     x = y = 0.0
     shelf = 0.0
@@ -222,9 +228,10 @@ def _partition(start: float, stop: float, lines: tuple[float, ...], capacity: fl
     while stop - cuts[-1] > capacity + 1e-9:
         fitting = [c for c in lines if c > cuts[-1] + 1e-9 and c - cuts[-1] + PIN_LENGTH_MM <= capacity + 1e-9]
         if not fitting:
-            raise GlintError(
+            raise ParameterLimit(
+                "bed",
                 f"one cell {what} of the plate does not fit the bed ({capacity:g} mm) with its alignment pins; "
-                f"use --style pucks or a larger bed"
+                f"use pucks or a larger bed",
             )
         cuts.append(max(fitting))
     cuts.append(stop)
@@ -246,14 +253,14 @@ def _pin_y(seam: float, x: float, height: float) -> Block:
     return Block(x - w, x + w, seam - PIN_ROOT_MM, seam + PIN_LENGTH_MM, 0.0, height)
 
 
-def _socket_x(seam: float, y: float, height: float, fit: float) -> Block:
+def _socket_x(seam: float, y: float, height: float, fit: float, lift: float) -> Block:
     w = (PIN_WIDTH_MM + fit) / 2.0
-    return Block(seam - PIN_ROOT_MM, seam + PIN_LENGTH_MM + fit, y - w, y + w, -1.0, height + fit / 2.0)
+    return Block(seam - PIN_ROOT_MM, seam + PIN_LENGTH_MM + fit, y - w, y + w, -1.0, height + lift)
 
 
-def _socket_y(seam: float, x: float, height: float, fit: float) -> Block:
+def _socket_y(seam: float, x: float, height: float, fit: float, lift: float) -> Block:
     w = (PIN_WIDTH_MM + fit) / 2.0
-    return Block(x - w, x + w, seam - PIN_ROOT_MM, seam + PIN_LENGTH_MM + fit, -1.0, height + fit / 2.0)
+    return Block(x - w, x + w, seam - PIN_ROOT_MM, seam + PIN_LENGTH_MM + fit, -1.0, height + lift)
 
 
 def _check_clear(plate: PlateGeometry, tiles: list[Tile]) -> None:
@@ -261,7 +268,8 @@ def _check_clear(plate: PlateGeometry, tiles: list[Tile]) -> None:
         for block in tile.pins + tile.sockets:
             for x, y, r in plate.deep_features():
                 if block.distance_to(x, y) < r + MIN_WALL_MM:
-                    raise GlintError(
+                    raise ParameterLimit(
+                        "bed",
                         f"an alignment pin of tile r{tile.row}c{tile.col} would cut into a magnet pocket or screw hole at "
-                        f"({x:.1f}, {y:.1f}) mm; try another --bed or --style pucks"
+                        f"({x:.1f}, {y:.1f}) mm; try another bed size or pucks",
                     )

@@ -97,8 +97,9 @@ def test_screws_sit_at_the_corners_clear_of_the_corner_pockets(marker):
 
 def test_screws_need_margin():
     small = MarkerLayout(grid=3, pitch=30.0, patch_diameter=8.0, anchor_diameter=10.0, code=0, id=1)
-    with pytest.raises(GlintError, match="--margin"):
+    with pytest.raises(GlintError, match="need a margin of") as error:
         plate_geometry(small, HousingOptions(mounting=Mounting.SCREWS, margin=3.0))
+    assert error.value.parameter == "margin"
 
 
 def test_magnets_go_under_the_four_corner_pockets(marker):
@@ -108,25 +109,31 @@ def test_magnets_go_under_the_four_corner_pockets(marker):
     for magnet in plate.magnet_pockets:
         assert magnet.diameter == pytest.approx(10.4)
         assert (magnet.z_bottom, magnet.z_top) == pytest.approx((3.4 - 2.2, 3.4))
-    with pytest.raises(GlintError, match="--magnet"):
+    with pytest.raises(GlintError, match="use magnets of diameter") as error:
         plate_geometry(marker, HousingOptions(mounting=Mounting.MAGNETS, magnet=MagnetSize(13.0, 2.0)))
-    with pytest.raises(GlintError, match="--thickness"):
+    assert error.value.parameter == "magnet"
+    with pytest.raises(GlintError, match="need a plate thickness of") as error:
         plate_geometry(marker, HousingOptions(mounting=Mounting.MAGNETS, magnet=MagnetSize(8.0, 3.0)))
+    assert error.value.parameter == "thickness"
 
 
 @pytest.mark.parametrize(
     "kwargs, message",
     [
         ({"thickness": 0.9}, "floor"),
-        ({"pocket_depth": 0.0}, "--pocket-depth"),
-        ({"clearance": -0.1}, "--clearance"),
-        ({"margin": 1.0}, "--margin"),
-        ({"as_printed_pitch": float("nan")}, "--as-printed-pitch"),
+        ({"pocket_depth": 0.0}, "pocket depth must be"),
+        ({"clearance": -0.1}, "clearance must be"),
+        ({"margin": 1.0}, "margin 1 mm is too small"),
+        ({"as_printed_pitch": float("nan")}, "as printed pitch must be"),
+        ({"layer_height": 0.6}, "layer height 0.6 mm is outside"),
     ],
 )
 def test_options_are_validated(kwargs, message):
-    with pytest.raises(UsageError, match=message):
+    """Library errors speak in parameters (a Python caller has no flags) and name the one at fault."""
+    with pytest.raises(UsageError, match=message) as error:
         HousingOptions(**kwargs)
+    assert error.value.parameter == next(iter(kwargs))
+    assert "--" not in str(error.value)
 
 
 def test_paper_board_on_a_220_bed_becomes_tiles_that_each_fit(board):
@@ -159,7 +166,8 @@ def test_every_pin_has_a_matching_socket_with_clearance(board):
         assert socket.y_max - socket.y_min == pytest.approx(pin.y_max - pin.y_min + fit)
         assert socket.x_min <= pin.x_min and pin.x_max <= socket.x_max
         assert socket.y_min <= pin.y_min and pin.y_max <= socket.y_max
-        assert socket.z_min < 0 and pin.z_max + fit / 2 == pytest.approx(socket.z_max)
+        # One and a half layers of vertical clearance: at least one whole layer once sliced.
+        assert socket.z_min < 0 and pin.z_max + 1.5 * plate.options.layer_height == pytest.approx(socket.z_max)
         # Pins stay in the floor, below the pockets.
         assert socket.z_max < plate.thickness - plate.options.pocket_depth
 
@@ -223,8 +231,9 @@ def test_window_frame_covers_the_pattern_and_keeps_a_wall(marker):
     assert frame.half_size - frame.rebate_half >= 1.2
     assert frame.thickness == pytest.approx(1.2 + 3.0 + 0.1)
     assert frame.sheet_side == pytest.approx(2 * frame.rebate_half - 0.4)
-    with pytest.raises(GlintError, match="--margin"):
+    with pytest.raises(GlintError, match="needs a margin of") as error:
         window_frame(plate_geometry(marker, HousingOptions(window_thickness=3.0, margin=4.0)))
+    assert error.value.parameter == "margin"
 
 
 def test_pin_protrusion_counts_against_the_bed(board):

@@ -291,6 +291,6 @@ def test_tiles_add_up_to_the_plate_plus_pins_minus_sockets(board_tiles):
     fit = options.clearance
     pins = sum(len(t.pins) for t in housing.tiles)
     pin = PIN_LENGTH_MM * PIN_WIDTH_MM * pin_h
-    socket = (PIN_LENGTH_MM + fit) * (PIN_WIDTH_MM + fit) * (pin_h + fit / 2)
+    socket = (PIN_LENGTH_MM + fit) * (PIN_WIDTH_MM + fit) * (pin_h + 1.5 * options.layer_height)
     total = sum(part.solid.volume for part, _ in exported.values())
     assert total == pytest.approx(plate_volume + pins * (pin - socket), rel=1e-7)

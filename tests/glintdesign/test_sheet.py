@@ -137,8 +137,9 @@ def test_sheet_errors(tmp_path, capsys):
     assert main(["sheet", "paper-3x3", "--kerf", "7mm", "-o", str(tmp_path / "s.pdf")]) == 2
     assert "smallest patch radius" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
-    with pytest.raises(UsageError, match="--gap"):
+    with pytest.raises(UsageError, match="gap must be zero or positive") as error:
         SheetOptions(page_format("a4"), gap=-1.0)
+    assert error.value.parameter == "gap"
 
 
 def test_block_picks_the_most_compact_arrangement():
