@@ -17,7 +17,7 @@ from glintmarkers import __version__
 from glintmarkers.cli_support import run_cli
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ("new", "show", "library", "codes", "check", "export", "sheet", "housing", "board")
+COMMANDS = ("new", "show", "library", "codes", "check", "export", "sheet", "kerf_test", "housing", "board")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -21,6 +21,8 @@ Examples
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from glintdesign.checks.anchor import check_anchor
 from glintdesign.checks.code_distance import check_code_distance
 from glintdesign.checks.farthest import farthest_passing_distance
@@ -37,8 +39,16 @@ from glintmarkers.library import LayoutLibrary
 __all__ = ["CheckReport", "CheckResult", "CheckSettings", "Status", "run_checks"]
 
 
-def run_checks(library: LayoutLibrary | Markers, settings: CheckSettings | None = None, *, subject: str = "") -> CheckReport:
+def run_checks(
+    library: LayoutLibrary | Markers,
+    settings: CheckSettings | None = None,
+    *,
+    subject: str = "",
+    progress: Callable[[int, int, str], None] | None = None,
+) -> CheckReport:
     """Run every check on ``library``: a library, or the layouts of a command's input (:class:`Markers`).
+
+    ``progress(done, total, what)`` is called after each check (a large library takes seconds).
 
     Raises
     ------
@@ -49,16 +59,22 @@ def run_checks(library: LayoutLibrary | Markers, settings: CheckSettings | None 
         raise GlintError(f"{subject or library.name or '(unnamed)'}: the library has no layouts")
     settings = settings or CheckSettings()
     model = GlintModel(settings)
-    results = (
-        check_code_distance(library),
-        check_geometry(library),
-        check_anchor(library, settings, model),
-        check_resolvability(library, settings, model),
-        check_pose(library, settings),
+    steps = (
+        ("code distance", lambda: check_code_distance(library)),
+        ("geometry", lambda: check_geometry(library)),
+        ("anchor", lambda: check_anchor(library, settings, model)),
+        ("resolvability", lambda: check_resolvability(library, settings, model)),
+        ("pose", lambda: check_pose(library, settings)),
+        ("farthest distance", lambda: farthest_passing_distance(library, settings, model)),
     )
+    outcomes = []
+    for done, (what, step) in enumerate(steps, start=1):
+        outcomes.append(step())
+        if progress is not None:
+            progress(done, len(steps), what)
     return CheckReport(
         subject=subject or library.name or "(unnamed)",
-        results=results,
-        farthest_pass_m=farthest_passing_distance(library, settings, model),
+        results=tuple(outcomes[:-1]),
+        farthest_pass_m=outcomes[-1],
         settings=settings.describe(),
     )

@@ -6,6 +6,8 @@ import argparse
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from glintdesign.commands.fabrication import add_material_argument, add_progress_arguments
+
     parser = subparsers.add_parser(
         "check",
         help="check a marker or library: code distance, geometry, anchor, resolvability at range, pose quality",
@@ -29,11 +31,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="PX",
         help="glint localisation noise for the pose bounds (default 0.2 px)",
     )
-    parser.add_argument(
+    sheeting = parser.add_mutually_exclusive_group()
+    sheeting.add_argument(
         "--sheeting",
         default="diamond-grade",
         help="retroreflective sheeting: engineer, high-intensity, diamond-grade (default) or long-distance",
     )
+    add_material_argument(sheeting)
+    add_progress_arguments(parser)
     parser.add_argument("--json", action="store_true", help="print the report as JSON instead of Markdown")
     parser.add_argument("-o", "--output", metavar="FILE", help="also write the report (Markdown, or JSON with --json)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing report file")
@@ -42,6 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from glintdesign.checks import CheckSettings, run_checks
+    from glintdesign.commands.fabrication import progress_printer
+    from glintdesign.materials import material
     from glintdesign.selection import layouts_of
     from glintmarkers.errors import CheckFailed
     from glintmarkers.fileio import atomic_write_text
@@ -51,10 +58,16 @@ def run(args: argparse.Namespace) -> int:
     near_mm, far_mm = parse_length_range(args.range, what="--range")
     markers = layouts_of(args.target)
     rig = Rig.from_yaml(args.rig) if args.rig else Rig.paper_prototype()
+    sheeting = material(args.material).sheeting if args.material else args.sheeting
     settings = CheckSettings(
-        rig=rig, near_m=near_mm / 1000.0, far_m=far_mm / 1000.0, glint_noise_px=args.glint_noise, sheeting=args.sheeting
+        rig=rig, near_m=near_mm / 1000.0, far_m=far_mm / 1000.0, glint_noise_px=args.glint_noise, sheeting=sheeting
     )
-    report = run_checks(markers, settings, subject=str(args.target))
+    progress = progress_printer(args, "check")
+    try:
+        report = run_checks(markers, settings, subject=str(args.target), progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
     text = report.to_json() if args.json else report.to_markdown()
     if args.output:
         atomic_write_text(args.output, text if text.endswith("\n") else text + "\n", overwrite=args.force)

@@ -1,4 +1,4 @@
-"""``glint-design sheet``: pack the patches of many markers onto sheets of retroreflective sheeting."""
+"""``glint-design sheet``: many markers on sheets of retroreflective sheeting, whole or as packed dots."""
 
 from __future__ import annotations
 
@@ -8,39 +8,34 @@ from glintmarkers.cli_support import length_arg, print_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from glintdesign.commands.fabrication import add_page_arguments, add_progress_arguments
+
     parser = subparsers.add_parser(
         "sheet",
-        help="pack many markers' patches onto sticker sheets (PDF, SVG, DXF)",
+        help="put many markers on sheets of sheeting: whole markers or packed dots (PDF, SVG, DXF)",
         description=(
-            "Pack the patches of every marker of a library (or a bundled library such as paper-3x3) onto sheets, "
-            "each marker's patches grouped with a label outside the cut paths, every two cut circles at least "
-            "--gap apart. The format follows the output's suffix; SVG and DXF write one file per sheet "
-            "(sheet-1.svg, sheet-2.svg...). Reports how many sheets it used."
+            "Lay the markers of a library (or a bundled library such as paper-3x3) out on sheets. --mode markers "
+            "keeps each marker's geometry (cut as one piece, weeded, lifted with transfer tape) inside a weeding "
+            "box; --mode patches (the default) packs each marker's dots in a compact group to place on the jig. "
+            "Every marker is labelled with its ID and name in the draw layer and is one SVG/DXF group; any two cut "
+            "paths are at least --gap apart. The format follows the output's suffix; SVG and DXF write one file "
+            "per sheet (sheet-1.svg, sheet-2.svg...). Reports how many sheets it used."
         ),
     )
     parser.add_argument("input", help="library.json, marker.json or a bundled library name")
     parser.add_argument("-o", "--output", required=True, help="sheet.pdf, sheet.svg or sheet.dxf")
-    parser.add_argument("--page", default="a4", help="a4, a3, letter, legal, 12x12in or WxH<unit> (default a4)")
     parser.add_argument(
-        "--margin", type=length_arg("--margin", allow_zero=True), default=10.0, help="blank margin on every side (default 10mm)"
+        "--mode", choices=["patches", "markers"], default="patches", help="packed dots (default) or whole markers"
     )
-    parser.add_argument("--copies", type=int, default=1, help="copies of each marker's patches (default 1)")
+    parser.add_argument("--no-weed-box", action="store_true", help="--mode markers: no weeding box around each marker")
+    add_page_arguments(parser)
+    parser.add_argument("--copies", type=int, default=1, help="copies of each marker (default 1)")
     parser.add_argument("--ids", help="only these layout IDs, e.g. 0-5,9")
     parser.add_argument(
-        "--gap", type=length_arg("--gap", allow_zero=True), default=2.0, help="minimum gap between cut circles (default 2mm)"
+        "--gap", type=length_arg("--gap", allow_zero=True), default=2.0, help="minimum gap between cut paths (default 2mm)"
     )
-    parser.add_argument(
-        "--kerf",
-        type=length_arg("--kerf", allow_zero=True),
-        default=0.0,
-        help="cut width to compensate, e.g. 0.1mm (default none)",
-    )
-    parser.add_argument(
-        "--svg-profile", choices=["standard", "cricut"], default="standard", help="SVG flavour (default standard)"
-    )
-    parser.add_argument(
-        "--printer-scale", default="1.0,1.0", metavar="X,Y", help="PDF scale correction for a printer that measured off"
-    )
+    parser.add_argument("--preview", action="store_true", help="also a PNG preview of every sheet")
+    add_progress_arguments(parser)
     parser.add_argument("--force", action="store_true", help="overwrite existing files")
     parser.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
     parser.set_defaults(handler=run)
@@ -49,10 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from glintdesign.export import RenderOptions, check_formats, page_format
-    from glintdesign.export.output import render_document, write_files
-    from glintdesign.export.sheets import SheetOptions, pack_sheets, sheet_document
-    from glintdesign.export.writers import parse_printer_scale
+    from glintdesign.commands.fabrication import material_and_kerf, pages
+    from glintdesign.export import check_formats
+    from glintdesign.export.output import check_targets, write_files
+    from glintdesign.export.sheets import SheetOptions, pack_sheets, sheet_files
     from glintdesign.selection import layouts_of, select_layouts
     from glintmarkers.errors import UsageError
 
@@ -60,18 +55,22 @@ def run(args: argparse.Namespace) -> int:
     if not target.suffix:
         raise UsageError(f"-o {args.output}: give a file name ending in .pdf, .svg or .dxf")
     fmt = check_formats([target.suffix])[0]
-    render = RenderOptions(svg_profile=args.svg_profile, printer_scale=parse_printer_scale(args.printer_scale))
-    options = SheetOptions(page_format(args.page, margin=args.margin), gap=args.gap, kerf=args.kerf, copies=args.copies)
+    printed, svg_page, render = pages(args, svg=fmt == "svg")
+    _, kerf = material_and_kerf(args)
+    page = svg_page if fmt == "svg" else printed
+    options = SheetOptions(page, gap=args.gap, kerf=kerf, copies=args.copies, mode=args.mode, weed_box=not args.no_weed_box)
     markers = layouts_of(args.input)
     layouts = select_layouts(markers, args.ids, args.input)
     plan = pack_sheets(layouts, options)
     name = markers.name or Path(args.input).stem
-    files = render_document(sheet_document(plan, name), target.with_suffix(""), fmt, render)
+    files = sheet_files(plan, name, target, fmt, render, preview=args.preview)
+    check_targets([planned.path for planned in files], overwrite=args.force)
     written = write_files(files, overwrite=args.force)
     summary = {
         "sheets": plan.sheet_count,
         "markers": plan.marker_count,
         "patches": plan.patch_count,
+        "mode": options.mode,
         "page": options.page.label,
         "gap_mm": options.gap,
         "files": [str(p) for p in written],
@@ -79,8 +78,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     else:
+        what = "whole markers" if options.mode == "markers" else "markers"
         print(
-            f"Packed {plan.marker_count} markers ({plan.patch_count} patches) on {plan.sheet_count} "
+            f"Packed {plan.marker_count} {what} ({plan.patch_count} patches) on {plan.sheet_count} "
             f"{options.page.label} sheet{'s' if plan.sheet_count != 1 else ''}, cut paths ≥ {options.gap:g} mm apart"
         )
         for path in written:

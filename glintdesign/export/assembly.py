@@ -61,7 +61,9 @@ def assembly_page(layout: MarkerLayout, options: AssemblyOptions) -> Document:
     area = content_area(page)
     label = marker_label(layout)
     title = f"GlintMarker {label}: assembly"
-    subtitle = f"{layout.grid}×{layout.grid}, span {layout.span:g} mm, code {layout.code}; steps, orientation and what to measure."
+    subtitle = (
+        f"{layout.grid}×{layout.grid}, span {layout.span:g} mm, code {layout.code}; steps, orientation and what to measure."
+    )
     elements: list[Element] = list(frame_elements(page, title, printable(subtitle), "assembly"))
     y = area.y1 - _TEXT_MM
     x = area.x0

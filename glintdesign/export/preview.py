@@ -81,7 +81,9 @@ class _Painter:
                 cv2.circle(self.image, centre, radius, colour, self.thickness(element.width), cv2.LINE_AA, _SHIFT)
         elif isinstance(element, Line):
             for x0, y0, x1, y1 in _dashes(element) if element.dashed else [(element.x0, element.y0, element.x1, element.y1)]:
-                cv2.line(self.image, self.point(x0, y0), self.point(x1, y1), colour, self.thickness(element.width), cv2.LINE_AA, _SHIFT)
+                cv2.line(
+                    self.image, self.point(x0, y0), self.point(x1, y1), colour, self.thickness(element.width), cv2.LINE_AA, _SHIFT
+                )
         elif isinstance(element, Polygon):
             points = np.array([self.point(x, y) for x, y in element.points], np.int32)
             if element.filled:

@@ -28,14 +28,18 @@ Examples
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 from glintdesign.errors import ParameterError
 from glintdesign.export.frame import content_area, frame_elements
 from glintdesign.export.glyphs import ASCENT, DESCENT, printable, text_width
+from glintdesign.export.output import PlannedFile, render_document, write_files
 from glintdesign.export.pages import Circle, Document, Element, MarkerGroup, Op, Page, PageFormat, Polygon, Rect, Text
 from glintdesign.export.templates import check_kerf
+from glintdesign.export.writers import RenderOptions, check_formats
 from glintdesign.naming import marker_label, marker_stem
 from glintmarkers.errors import GlintError
 from glintmarkers.layout import MarkerLayout, PatchRole
@@ -284,3 +288,34 @@ def sheet_document(plan: SheetPlan, name: str) -> Document:
     return Document(
         title=f"GlintMarkers sticker sheet: {name}", subject=subject, pages=tuple(pages), keywords=("GlintMarkers", "sheet")
     )
+
+
+def sheet_files(
+    plan: SheetPlan, name: str, target: Path, fmt: str, render: RenderOptions = RenderOptions(), *, preview: bool = False
+) -> tuple[PlannedFile, ...]:
+    """The sheets of ``plan`` rendered in memory as ``target`` (``sheet.pdf``; ``sheet-1.svg``… per sheet),
+    with ``preview`` also ``sheet-preview.png`` (``-preview-1.png``… per sheet)."""
+    document = sheet_document(plan, name)
+    stem = target.with_suffix("")
+    files = render_document(document, stem, fmt, render)
+    if preview:
+        from glintdesign.export.preview import preview_files
+
+        files += preview_files(document, stem)
+    return files
+
+
+def write_sheets(
+    layouts: Sequence[MarkerLayout],
+    target: str | os.PathLike[str],
+    options: SheetOptions,
+    render: RenderOptions = RenderOptions(),
+    *,
+    name: str = "",
+    overwrite: bool = False,
+) -> tuple[SheetPlan, tuple[Path, ...]]:
+    """Pack ``layouts`` and write the sheets to ``target`` (its suffix gives the format); returns the plan and the paths."""
+    path = Path(target)
+    fmt = check_formats([path.suffix or ".pdf"])[0]
+    plan = pack_sheets(layouts, options)
+    return plan, write_files(sheet_files(plan, name or path.stem, path, fmt, render), overwrite=overwrite)

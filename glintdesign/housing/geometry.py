@@ -23,9 +23,9 @@ import itertools
 import math
 from dataclasses import dataclass, replace
 
+from glintdesign.errors import ParameterError, ParameterLimit
 from glintdesign.housing.options import MIN_FLOOR_MM, MIN_WALL_MM, HousingOptions, Mounting
 from glintdesign.naming import marker_label
-from glintdesign.errors import ParameterError, ParameterLimit
 from glintmarkers.layout import MarkerLayout, PatchRole, cell_centre
 
 #: ISO 10642 M3 countersunk screw: clearance hole, head diameter (90° countersink).
@@ -272,7 +272,8 @@ def window_frame(plate: PlateGeometry) -> WindowFrame:
     if wall < MIN_WALL_MM - 1e-9:
         need = plate.options.margin + MIN_WALL_MM - wall
         raise ParameterLimit(
-            "margin", f"a window frame needs a margin of {need:.3g} mm or more (the wall around the window would be {wall:.2g} mm)"
+            "margin",
+            f"a window frame needs a margin of {need:.3g} mm or more (the wall around the window would be {wall:.2g} mm)",
         )
     clearance = plate.options.clearance
     return WindowFrame(
@@ -311,7 +312,9 @@ def magnet_pocket_below(pocket: Pocket, options: HousingOptions) -> Pocket:
     bottom = pocket.z_bottom - depth
     if bottom < MIN_FLOOR_MM - 1e-9:
         need = options.thickness + MIN_FLOOR_MM - bottom
-        raise ParameterLimit("thickness", f"{magnet.thickness:g} mm thick magnets need a plate thickness of {need:.3g} mm or more")
+        raise ParameterLimit(
+            "thickness", f"{magnet.thickness:g} mm thick magnets need a plate thickness of {need:.3g} mm or more"
+        )
     return Pocket(pocket.x, pocket.y, diameter, bottom, pocket.z_bottom, pocket.role, pocket.row, pocket.col)
 
 
@@ -333,7 +336,9 @@ def _screw_positions(
         needed = pocket.radius + SCREW_HEAD_MM / 2.0 + MIN_WALL_MM
         if distance < needed - 1e-9:
             margin = needed / math.sqrt(2.0) + SCREW_EDGE_MM - largest
-            raise ParameterLimit("margin", f"M3 screws at the corners need a margin of {margin:.3g} mm or more to clear the corner pockets")
+            raise ParameterLimit(
+                "margin", f"M3 screws at the corners need a margin of {margin:.3g} mm or more to clear the corner pockets"
+            )
     return positions
 
 

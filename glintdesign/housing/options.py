@@ -23,7 +23,6 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-
 from typing import TYPE_CHECKING
 
 from glintdesign.errors import ParameterError
@@ -148,14 +147,18 @@ class HousingOptions:
                 f"{self.pocket_depth:g} mm pockets; at least {MIN_FLOOR_MM:g} mm of floor is needed",
             )
         if self.label and self.label_depth > self.thickness - self.pocket_depth - MIN_FLOOR_MM + 1e-9:
-            raise ParameterError("label_depth", f"label depth {self.label_depth:g} mm is too deep for a {self.thickness:g} mm plate")
+            raise ParameterError(
+                "label_depth", f"label depth {self.label_depth:g} mm is too deep for a {self.thickness:g} mm plate"
+            )
         if self.margin < 2 * self.chamfer + 1.0:
             raise ParameterError(
                 "margin",
                 f"margin {self.margin:g} mm is too small for a {self.chamfer:g} mm chamfer (need ≥ {2 * self.chamfer + 1.0:g} mm)",
             )
         if self.chamfer >= self.thickness - self.pocket_depth:
-            raise ParameterError("chamfer", f"chamfer {self.chamfer:g} mm must be smaller than the plate's floor under the pockets")
+            raise ParameterError(
+                "chamfer", f"chamfer {self.chamfer:g} mm must be smaller than the plate's floor under the pockets"
+            )
 
     @classmethod
     def for_material(cls, material: str | Material, *, layer_height: float = 0.2, **overrides) -> HousingOptions:

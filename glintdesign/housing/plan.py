@@ -18,10 +18,10 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from glintdesign.errors import ParameterError, ParameterLimit
 from glintdesign.housing.geometry import PlateGeometry, Pocket, WindowFrame, plate_geometry, window_frame
 from glintdesign.housing.options import HousingOptions, Style
 from glintdesign.housing.tiling import Bed, Puck, Tile, fits_bed, plan_pucks, plan_tiles
-from glintdesign.errors import ParameterError, ParameterLimit
 from glintmarkers.layout import MarkerLayout
 
 Bounds = tuple[tuple[float, float, float], tuple[float, float, float]]
@@ -101,7 +101,9 @@ def plan_housing(
     plate = plate_geometry(layout, options)
     if style is Style.PUCKS:
         if options.window_thickness is not None:
-            raise ParameterError("window_thickness", "a window frame goes over a plate, not pucks; drop the window or use the plate style")
+            raise ParameterError(
+                "window_thickness", "a window frame goes over a plate, not pucks; drop the window or use the plate style"
+            )
         return _pucks_plan(layout, plate, bed or Bed(float("inf"), float("inf")))
     notes: list[str] = []
     tiles: tuple[Tile, ...] = ()

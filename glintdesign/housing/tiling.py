@@ -26,9 +26,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from glintdesign.errors import ParameterError, ParameterLimit
 from glintdesign.housing.geometry import PlateGeometry, Pocket, magnet_pocket_below
 from glintdesign.housing.options import MIN_WALL_MM, HousingOptions, Mounting
-from glintdesign.errors import ParameterError, ParameterLimit
 
 #: Alignment pin: protrusion past the seam, width; its height is half the floor under the pockets.
 PIN_LENGTH_MM = 5.0
