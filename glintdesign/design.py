@@ -17,7 +17,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from glintmarkers.errors import LayoutError, UsageError
+from glintdesign.errors import ParameterError
+from glintmarkers.errors import LayoutError
 from glintmarkers.layout import MAX_GRID, MIN_GRID, Corner, MarkerLayout, bits_to_code
 
 #: Pitches at or above this use the long-range variant (the paper's 10 cm spacing passes at 4 m).
@@ -74,10 +75,10 @@ def design_layout(
     pitch = _resolve_pitch(grid, span, pitch)
     variant = variant_for_pitch(pitch)
     if code is not None and bits is not None:
-        raise UsageError("give either --code or --bits, not both")
+        raise ParameterError("code", "give either {code} or {bits}, not both", also=("bits",))
     if bits is not None:
         if len(bits) != grid * grid - 4:
-            raise LayoutError(f"--bits needs {grid * grid - 4} digits for a {grid}×{grid} grid, got {len(bits)} ({bits!r})")
+            raise LayoutError(f"bits needs {grid * grid - 4} digits for a {grid}×{grid} grid, got {len(bits)} ({bits!r})")
         code = bits_to_code(bits) if bits else 0
     layout = MarkerLayout(
         grid=grid,
@@ -95,13 +96,15 @@ def design_layout(
 
 def _resolve_pitch(grid: int, span: float | None, pitch: float | None) -> float:
     if span is None and pitch is None:
-        raise UsageError("give --span (centre to centre of adjacent corners) or --pitch")
+        raise ParameterError("span", "give {span} (centre to centre of adjacent corners) or {pitch}", also=("pitch",))
     if span is None:
         return pitch  # type: ignore[return-value]
     from_span = span / (grid - 1)
     if pitch is not None and not math.isclose(pitch, from_span, rel_tol=1e-6, abs_tol=1e-6):
-        raise UsageError(
-            f"--span {span:g} mm and --pitch {pitch:g} mm disagree: a {grid}×{grid} grid with that span has "
-            f"a {from_span:g} mm pitch; give one of them"
+        raise ParameterError(
+            "span",
+            f"{{span}} {span:g} mm and {{pitch}} {pitch:g} mm disagree: a {grid}×{grid} grid with that span has "
+            f"a {from_span:g} mm pitch; give one of them",
+            also=("pitch",),
         )
     return from_span

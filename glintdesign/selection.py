@@ -23,7 +23,8 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from glintmarkers.errors import GlintError, UsageError
+from glintdesign.errors import ParameterError
+from glintmarkers.errors import GlintError
 from glintmarkers.layout import MarkerLayout
 from glintmarkers.library import LayoutLibrary
 
@@ -77,10 +78,10 @@ def parse_ids(text: str) -> list[int]:
     for item in text.split(","):
         match = re.fullmatch(r"\s*(\d+)(?:\s*-\s*(\d+))?\s*", item)
         if not match:
-            raise UsageError(f"--ids: cannot read {item.strip()!r}; give IDs and ranges such as 0-5,9")
+            raise ParameterError("ids", f"ids {item.strip()!r} cannot be read; give IDs and ranges such as 0-5,9")
         low, high = int(match[1]), int(match[2] or match[1])
         if high < low:
-            raise UsageError(f"--ids: range {item.strip()!r} runs backwards")
+            raise ParameterError("ids", f"ids range {item.strip()!r} runs backwards")
         ids.extend(range(low, high + 1))
     return list(dict.fromkeys(ids))
 
@@ -92,8 +93,8 @@ def select_layouts(markers: Markers | LayoutLibrary, ids: str | None, source: st
     ------
     GlintError
         When there are no layouts, or a requested ID is missing.
-    UsageError
-        For an unreadable ``--ids``.
+    ParameterError
+        For unreadable ``ids``.
     """
     if not len(markers):
         raise GlintError(f"{source}: the library has no layouts")

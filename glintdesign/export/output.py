@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from glintdesign.errors import ParameterLimit
 from glintdesign.export.pages import Document
 from glintdesign.export.writers import RenderOptions, file_names, writer
 from glintmarkers.errors import GlintError
@@ -44,7 +45,7 @@ def check_targets(paths: Sequence[Path], *, overwrite: bool = False) -> None:
             raise GlintError(f"{path}: two outputs would have this name (do two markers share an ID and name?)")
         seen.add(path)
         if not overwrite and path.exists():
-            raise GlintError(f"{path}: already exists; use --force to overwrite it")
+            raise ParameterLimit("overwrite", f"{path}: already exists; use {{overwrite}} to overwrite it")
 
 
 def write_files(files: Sequence[PlannedFile], *, overwrite: bool = False) -> tuple[Path, ...]:

@@ -45,6 +45,8 @@ VOLUME_TOLERANCE = 1e-3
 #: A measured pitch more than this fraction off the design is a measuring mistake, not a print error.
 AS_PRINTED_MAX_ERROR = 0.05
 
+#: The printer bed assumed unless one is given (a common 220 × 220 mm bed).
+DEFAULT_BED = Bed(220.0, 220.0)
 #: ``progress(done, total, what)``, called after each part is built.
 Progress = Callable[[int, int, str], None]
 
@@ -86,8 +88,8 @@ def write_housings(
     layouts: Sequence[MarkerLayout],
     folder: str | os.PathLike[str],
     *,
-    options: HousingOptions = HousingOptions(),
-    bed: Bed | None = Bed(220.0, 220.0),
+    options: HousingOptions | None = None,
+    bed: Bed | None = DEFAULT_BED,
     style: Style = Style.PLATE,
     formats: str | Sequence[MeshFormat] = "stl",
     page: str | PageFormat = "a4",
@@ -96,6 +98,8 @@ def write_housings(
     progress: Progress | None = None,
 ) -> tuple[HousingSummary, ...]:
     """Plan, build, verify and write the housing of every layout into ``folder`` (created when missing).
+
+    ``options`` default to :class:`HousingOptions`; ``bed=None`` means no size limit.
 
     Raises
     ------
@@ -109,6 +113,7 @@ def write_housings(
     """
     from glintdesign.export.frame import content_area
 
+    options = options or HousingOptions()
     mesh_formats = parse_formats(formats) if isinstance(formats, str) else tuple(formats)
     page_spec = page if isinstance(page, PageFormat) else page_format(page)
     content_area(page_spec)  # a page too small for the placement template fails here, not after the build
