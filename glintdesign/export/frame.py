@@ -53,7 +53,15 @@ def content_area(page: PageFormat) -> Rect:
             f"page {page.label}{size} is too small for {page.margin:g} mm margins, "
             f"the 100 mm scale ruler and the content: it needs at least {need_width:g}×{need_height:g} mm",
         )
-    return Rect(page.margin, page.margin + FOOTER_MM, page.width - page.margin, page.height - page.margin - HEADER_MM)
+    top = page.height - max(page.margin + HEADER_MM, _corner(page))
+    return Rect(page.margin, page.margin + FOOTER_MM, page.width - page.margin, top)
+
+
+def _corner(page: PageFormat) -> float:
+    """How far from the page's edges the corners of a page with print-then-cut marks are kept clear (0: none)."""
+    from glintdesign.export.profiles import mark_keepout
+
+    return mark_keepout(page)
 
 
 def frame_elements(page: PageFormat, title: str, subtitle: str, page_label: str) -> tuple[Element, ...]:
@@ -66,16 +74,19 @@ def frame_elements(page: PageFormat, title: str, subtitle: str, page_label: str)
         return marks
     top = page.height - page.margin
     left, right = page.margin, page.width - page.margin
+    corner = _corner(page)  # print-then-cut marks in the top-right and bottom-left corners
+    header_right = page.width - max(page.margin, corner)
     header = (
         Text(left, top - 4.5, printable(title), 4.2),
         Text(left, top - 10.0, printable(subtitle), 2.8),
-        Text(right, top - 4.5, printable(page_label), 3.0, align="right"),
-        Line(left, top - HEADER_MM + 1.5, right, top - HEADER_MM + 1.5, Op.GUIDE, width=0.15),
+        Text(header_right, top - 4.5, printable(page_label), 3.0, align="right"),
+        Line(left, top - HEADER_MM + 1.5, header_right, top - HEADER_MM + 1.5, Op.GUIDE, width=0.15),
     )
     base = page.margin + 8.0
+    footer_left = max(left, corner + 2.0 if corner else left)
     footer = (
-        Text(left, page.margin + FOOTER_MM - 4.0, PRINT_NOTE, 2.6),
-        *ruler(left, base),
+        Text(footer_left, page.margin + FOOTER_MM - 4.0, PRINT_NOTE, 2.6),
+        *ruler(footer_left, base),
         *inch_square(right - INCH_MM, page.margin + 1.0),
     )
     return header + footer + marks

@@ -72,6 +72,13 @@ def print_then_cut_page(page: PageFormat, machine: str) -> PageFormat:
     raise ParameterError("print_then_cut", f"print then cut is for {' or '.join(PRINT_THEN_CUT)}, got {machine!r}")
 
 
+def mark_keepout(page: PageFormat) -> float:
+    """How far from the edges the corners holding ``page``'s L-shaped marks are kept clear, mm (0: no marks)."""
+    if page.marks != "silhouette":
+        return 0.0
+    return SILHOUETTE_INSET_MM + SILHOUETTE_ARM_MM + SILHOUETTE_KEEPOUT_MM
+
+
 def registration_marks(page: PageFormat) -> tuple[Element, ...]:
     """The print-then-cut marks ``page`` asks for (none unless it names a machine)."""
     return silhouette_marks(page) if page.marks == "silhouette" else ()

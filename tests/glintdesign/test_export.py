@@ -58,11 +58,12 @@ def render_svg(path: Path, dpi: int = DPI) -> np.ndarray:
     return cv2.cvtColor(cv2.imread(str(out), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
-def red_rings(image: np.ndarray, dpi: int) -> list[tuple[float, float, float]]:
+def red_rings(image: np.ndarray, dpi: int, max_mm: float | None = None) -> list[tuple[float, float, float]]:
     """Circles drawn as red strokes: (x, y, diameter) in page mm, y up from the page bottom.
 
     Each ring's centre is the ink-weighted centroid of its pixels and its radius the ink-weighted
-    mean distance from it, both unbiased by the stroke width (pixel centres at +0.5).
+    mean distance from it, both unbiased by the stroke width (pixel centres at +0.5). Red shapes
+    wider than ``max_mm`` (a weeding box) are skipped.
     """
     redness = cv2.subtract(np.ascontiguousarray(image[..., 0]), np.ascontiguousarray(image[..., 1]))
     mask = (redness > 5).astype(np.uint8)
@@ -71,7 +72,7 @@ def red_rings(image: np.ndarray, dpi: int) -> list[tuple[float, float, float]]:
     height_mm = image.shape[0] / px_per_mm
     out = []
     for x0, y0, w, h, area in stats[1:]:
-        if area < 50:
+        if area < 50 or (max_mm is not None and max(w, h) > max_mm * px_per_mm):
             continue
         weight = redness[y0 : y0 + h, x0 : x0 + w].astype(np.float64) / 255.0
         rows, cols = np.mgrid[y0 : y0 + h, x0 : x0 + w] + 0.5

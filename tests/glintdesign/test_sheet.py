@@ -165,3 +165,148 @@ def test_cli_labels_a_layout_file_without_an_id_by_its_code(tmp_path):
     with pdfplumber.open(str(tmp_path / "sheet.pdf")) as pdf:
         text = pdf.pages[0].extract_text()
     assert "code 10 lamp" in text and "ID 0" not in text
+
+
+# ---- whole markers, labelled and grouped per marker ----------------------------------------------
+SVG_NS = "{http://www.w3.org/2000/svg}"
+CODE_TO_ID = {layout.code: layout.id for layout in LIBRARY}
+
+
+def decode_marker(circles: np.ndarray, grid: int) -> int:
+    """The code of a marker drawn front view, from its patch circles (x, y, r) in mm, y up."""
+    from test_export import decode_dots
+
+    code, _anchor = decode_dots([(x, y, 2 * r) for x, y, r in circles], grid)
+    return code
+
+
+def svg_marker_groups(path: Path) -> list[tuple[dict, np.ndarray, int]]:
+    """Each marker group of a sheet SVG: its attributes and title, its cut circles (mm, y up), its draw paths."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(path.read_text())
+    height = float(root.get("height").removesuffix("mm"))
+    out = []
+    for group in root.findall(f"{SVG_NS}g"):
+        if not (group.get("id") or "").startswith("marker-"):
+            continue
+        cut = group.find(f"{SVG_NS}g[@id='{group.get('id')}-cut']")
+        draw = group.find(f"{SVG_NS}g[@id='{group.get('id')}-draw']")
+        circles = np.array(
+            [(float(c.get("cx")), height - float(c.get("cy")), float(c.get("r"))) for c in cut.iter(f"{SVG_NS}circle")]
+        )
+        attributes = {**group.attrib, "title": group.find(f"{SVG_NS}title").text}
+        out.append((attributes, circles, len(draw.findall(f"{SVG_NS}path"))))
+    return out
+
+
+@pytest.fixture(scope="module")
+def whole_sheets(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("whole")
+    for suffix in ("svg", "pdf"):
+        assert (
+            main(["sheet", "paper-3x3", "--mode", "markers", "--page", "610x914mm", "-o", str(folder / f"sheet.{suffix}")]) == 0
+        )
+    return folder
+
+
+def test_whole_marker_sheet_decodes_back_to_the_32_ids_from_the_svg_alone(whole_sheets):
+    """Each marker is one group whose circles keep its geometry: read back, they give its code, and
+    its title and data attributes give the ID that code belongs to."""
+    seen = []
+    for path in sorted(whole_sheets.glob("sheet-*.svg")):
+        for attributes, circles, glyphs in svg_marker_groups(path):
+            marker_id = int(attributes["data-marker-id"])
+            assert attributes["title"].startswith(f"ID {marker_id} ")  # the label, also drawn in the draw layer
+            assert glyphs > 0
+            assert (
+                decode_marker(circles, int(attributes["data-grid"]))
+                == int(attributes["data-code"])
+                == LIBRARY.get(marker_id).code
+            )
+            seen.append(marker_id)
+    assert sorted(seen) == list(range(32))
+
+
+def test_whole_marker_sheet_decodes_back_to_the_32_ids_from_a_600_dpi_raster(whole_sheets):
+    """Found in a 50 dpi raster (red weeding boxes and the patches inside them), every patch is
+    rendered at 600 dpi, window by window (a whole 610 × 914 mm sheet would be 300 Mpx), and
+    measured; each box's patches decode to a code of the library, at true size: the 32 IDs, once each."""
+    import cv2
+    import pypdfium2 as pdfium
+    from test_export import red_rings
+
+    low_dpi, pt_per_px, mm_per_pt = 50, 72 / 50, 25.4 / 72
+    document = pdfium.PdfDocument(str(whole_sheets / "sheet.pdf"))
+    ids = []
+    for page in document:
+        width_pt, height_pt = page.get_size()
+        low = page.render(scale=low_dpi / 72).to_numpy()[..., ::-1]
+        redness = cv2.subtract(np.ascontiguousarray(low[..., 0]), np.ascontiguousarray(low[..., 1]))
+        _, _, stats, _ = cv2.connectedComponentsWithStats((redness > 40).astype(np.uint8))
+        big = 40.0 * low_dpi / 25.4
+        boxes = [s for s in stats[1:] if max(s[2], s[3]) > big]
+        patches = [s for s in stats[1:] if 3 < max(s[2], s[3]) <= big]
+        for bx, by, bw, bh, _ in boxes:
+            rings = []
+            for x, y, w, h, _ in (
+                p for p in patches if bx < p[0] and p[0] + p[2] < bx + bw and by < p[1] and p[1] + p[3] < by + bh
+            ):
+                left, top, right, bottom = (
+                    (x - 3) * pt_per_px,
+                    (y - 3) * pt_per_px,
+                    (x + w + 3) * pt_per_px,
+                    (y + h + 3) * pt_per_px,
+                )
+                window = page.render(scale=600 / 72, crop=(left, height_pt - bottom, width_pt - right, top)).to_numpy()[..., ::-1]
+                middle = np.array(window.shape[1::-1]) / 2 * 25.4 / 600
+                # The window may clip the weeding box's edge too: the patch is the ring at its middle.
+                cx, cy, d = min(red_rings(window, 600, max_mm=40.0), key=lambda ring: np.hypot(*(np.array(ring[:2]) - middle)))
+                rings.append((left * mm_per_pt + cx, (height_pt - bottom) * mm_per_pt + cy, d / 2))
+            code = decode_marker(np.array(rings), 3)
+            layout = LIBRARY.get(CODE_TO_ID[code])
+            assert sorted(2 * r for *_, r in rings) == pytest.approx(sorted(p.diameter for p in layout.patches()), abs=0.01)
+            ids.append(layout.id)
+    assert sorted(ids) == list(range(32))
+
+
+def test_whole_marker_blocks_keep_the_gap_and_their_label_inside_the_weeding_box():
+    plan = pack_sheets(LIBRARY.layouts, SheetOptions(page_format("a3"), mode="markers"))
+    document = sheet_document(plan, "paper-3x3")
+    for page in document.pages:
+        circles = np.array([(c.x, c.y, c.r) for c in page.circles(Op.CUT)])
+        assert min_gap(circles) >= 2.0 - 1e-9
+        groups = {g.key for g in page.groups}
+        assert groups == {e.group for e in page.elements if e.group is not None}
+        for key in groups:
+            members = [e for e in page.elements if e.group == key]
+            box = next(e for e in members if e.__class__.__name__ == "Polygon")
+            (x0, y0), (x1, y1) = box.points[0], box.points[2]
+            for circle in (e for e in members if e.__class__.__name__ == "Circle"):
+                assert x0 + 2.0 <= circle.x - circle.r and circle.x + circle.r <= x1 - 2.0 + 1e-9
+                assert y0 + 2.0 <= circle.y - circle.r + 1e-9 and circle.y + circle.r <= y1 - 2.0 + 1e-9
+            label = next(e for e in members if isinstance(e, Text))
+            assert label.op is Op.DRAW and x0 <= text_box(label).x0 and text_box(label).x1 <= x1
+
+
+def test_dot_sheets_have_one_group_per_marker_in_svg_and_dxf(tmp_path):
+    import ezdxf
+
+    assert main(["sheet", "paper-3x3", "--ids", "0-9", "-o", str(tmp_path / "s.svg"), "--svg-profile", "cricut"]) == 0
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring((tmp_path / "s.svg").read_text())
+    groups = [g for g in root.findall(f"{SVG_NS}g") if (g.get("id") or "").startswith("marker-")]
+    assert sorted(int(g.get("data-marker-id")) for g in groups) == list(range(10))
+    for group in groups:  # the cricut mat keeps each marker's cuts and its pen-drawn label
+        layout = LIBRARY.get(int(group.get("data-marker-id")))
+        assert len(list(group.iter(f"{SVG_NS}circle"))) == layout.dot_count
+        assert group.find(f"{SVG_NS}g[@id='{group.get('id')}-draw']") is not None
+    assert main(["sheet", "paper-3x3", "--ids", "0-9", "-o", str(tmp_path / "s.dxf")]) == 0
+    doc = ezdxf.readfile(str(tmp_path / "s.dxf"))
+    names = sorted(name for name, _ in doc.groups)
+    assert len(names) == 10 and all(name.startswith("MARKER-") for name in names)
+    for name, group in doc.groups:
+        layout = LIBRARY.get(int(name.split("-")[1]))
+        assert sum(e.dxftype() == "CIRCLE" for e in group) == layout.dot_count
+        assert [e.dxf.layer for e in group if e.dxftype() == "TEXT"] == ["DRAW"]
