@@ -17,9 +17,14 @@ Examples
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 from glintdesign.export.frame import content_area, frame_elements
-from glintdesign.export.pages import Circle, Document, Element, Op, Page, PageFormat, Polygon, Text
+from glintdesign.export.output import render_document, write_files
+from glintdesign.export.pages import Circle, Document, Element, Op, Page, PageFormat, Polygon, Text, page_format
 from glintdesign.export.templates import check_kerf_value
+from glintdesign.export.writers import RenderOptions, check_formats
 
 #: Nested circle sets (diameters, mm): the paper's patch and anchor sizes and their neighbours.
 KERF_CIRCLES_MM = ((6.0, 12.0, 20.0, 30.0), (10.0, 16.0, 24.0))
@@ -82,3 +87,18 @@ def _nested_squares(cx: float, cy: float, sides: tuple[float, ...], kerf: float)
         label_y = cy + (inner + side) / 4 - _LABEL_MM * 0.38
         out.append(Text(cx, label_y, f"{side:g}", _LABEL_MM, Op.DRAW, align="centre"))
     return out
+
+
+def write_kerf_test(
+    path: str | os.PathLike[str],
+    *,
+    page: str | PageFormat = "a4",
+    kerf: float = 0.0,
+    render: RenderOptions = RenderOptions(),
+    overwrite: bool = False,
+) -> tuple[Path, ...]:
+    """Write the kerf test page to ``path`` (its suffix gives the format); returns the paths written."""
+    target = Path(path)
+    fmt = check_formats([target.suffix or ".pdf"])[0]
+    page_spec = page if isinstance(page, PageFormat) else page_format(page)
+    return write_files(render_document(kerf_test_page(page_spec, kerf), target.with_suffix(""), fmt, render), overwrite=overwrite)

@@ -8,6 +8,7 @@ import re
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
 from glintdesign.cli import main
@@ -222,3 +223,145 @@ def test_a_layout_file_without_an_id_is_named_and_labelled_by_its_code(lamp, tmp
 
     (layout,) = layouts_of(str(lamp))
     assert layout.id is None and plate_geometry(layout, HousingOptions()).label.text == "code 10 lamp"
+
+
+# ---- pins and sockets, sliced ------------------------------------------------------------------------
+def gcode_layers(path):
+    """Extrusion segments per layer of a PrusaSlicer G-code file: {layer top z: (n, 4) x0, y0, x1, y1}.
+
+    Layers come from PrusaSlicer's ``;Z:`` comments; a G1 move with X/Y whose E grows (absolute
+    extrusion, reset by G92) is an extrusion.
+    """
+    layers, segments = {}, []
+    z, x, y, e = None, 0.0, 0.0, 0.0
+    for line in open(path):
+        if line.startswith(";Z:"):
+            if z is not None and segments:
+                layers[z] = np.array(segments)
+            z, segments = round(float(line[3:]), 4), list(layers.get(round(float(line[3:]), 4), []))
+        elif line.startswith("G92") and " E" in line:
+            e = float(re.search(r"E([-\d.]+)", line)[1])
+        elif line.startswith("G1 "):
+            words = dict((m[0], float(m[1:])) for m in line.split(";")[0].split()[1:])
+            nx, ny, ne = words.get("X", x), words.get("Y", y), words.get("E", e)
+            if ne > e + 1e-9 and ("X" in words or "Y" in words):
+                segments.append((x, y, nx, ny))
+            x, y, e = nx, ny, ne
+    if z is not None and segments:
+        layers[z] = np.array(segments)
+    return layers
+
+
+def layers_touching(layers, box, samples=40):
+    """The layer tops whose extrusions pass through the rectangle ``box`` = (x0, y0, x1, y1)."""
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    found = []
+    for z, seg in layers.items():
+        xs = seg[:, 0] + t * (seg[:, 2] - seg[:, 0])
+        ys = seg[:, 1] + t * (seg[:, 3] - seg[:, 1])
+        if np.any((xs > box[0]) & (xs < box[2]) & (ys > box[1]) & (ys < box[3])):
+            found.append(z)
+    return sorted(found)
+
+
+def slice_tiles(tmp_path, stls, layer_height):
+    """Slice each STL centred on a 220 × 220 bed at ``layer_height``; returns the G-code paths."""
+    command = [
+        SLICER,
+        "--export-gcode",
+        f"--layer-height={layer_height}",
+        "--center=110,110",
+        "--bed-shape=0x0,220x0,220x220,0x220",
+    ]
+    gcodes = [tmp_path / f"{stl.stem}-{layer_height}.gcode" for stl in stls]
+    for stl, gcode in zip(stls, gcodes):
+        result = subprocess.run([*command, str(stl), "--output", str(gcode)], capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stdout + result.stderr
+    return gcodes
+
+
+def sliced_pin_clearance(part, gcode, options):
+    """(highest pin layer top, lowest socket roof layer top) over a sliced tile's pins and sockets, mm."""
+    (x0, y0, _), (x1, y1, _) = part.bounds
+    shift = np.array([110.0 - (x0 + x1) / 2, 110.0 - (y0 + y1) / 2])
+    layers = gcode_layers(gcode)
+    tile, fit = part.tile, options.clearance
+    pin_tops, roofs = [], []
+    for pin in tile.pins:
+        along_x = pin.x_max - pin.x_min > pin.y_max - pin.y_min  # a pin on a right seam sticks out in +x
+        if along_x:
+            box = (tile.x_max + 0.8, (pin.y_min + pin.y_max) / 2 - 1.5, tile.x_max + 4.2, (pin.y_min + pin.y_max) / 2 + 1.5)
+        else:
+            box = ((pin.x_min + pin.x_max) / 2 - 1.5, tile.y_max + 0.8, (pin.x_min + pin.x_max) / 2 + 1.5, tile.y_max + 4.2)
+        box = (box[0] + shift[0], box[1] + shift[1], box[2] + shift[0], box[3] + shift[1])
+        pin_tops.append(max(layers_touching(layers, box)))
+    for socket in tile.sockets:
+        along_x = socket.x_max - socket.x_min > socket.y_max - socket.y_min
+        if along_x:
+            box = (
+                tile.x_min + 1.0,
+                (socket.y_min + socket.y_max) / 2 - 1.5,
+                tile.x_min + 4.0 + fit,
+                (socket.y_min + socket.y_max) / 2 + 1.5,
+            )
+        else:
+            box = (
+                (socket.x_min + socket.x_max) / 2 - 1.5,
+                tile.y_min + 1.0,
+                (socket.x_min + socket.x_max) / 2 + 1.5,
+                tile.y_min + 4.0 + fit,
+            )
+        box = (box[0] + shift[0], box[1] + shift[1], box[2] + shift[0], box[3] + shift[1])
+        roofs.append(min(layers_touching(layers, box)))
+    return (max(pin_tops) if pin_tops else None), (min(roofs) if roofs else None)
+
+
+@needs_slicer
+@pytest.mark.slow
+@pytest.mark.parametrize("layer_height", [0.1, 0.2, 0.3])
+def test_sliced_tiles_keep_a_whole_layer_of_clearance_over_every_pin(tmp_path, board, layer_height):
+    """Every tile of the board, designed for and sliced at ``layer_height`` (PrusaSlicer's 0.35 mm
+    first layer, so the layers do not start on the design's grid): between the top of the highest
+    pin layer and the bottom of the lowest socket roof layer there is at least one whole layer."""
+    from glintdesign.housing.files import write_housings
+    from glintdesign.housing.options import HousingOptions
+    from glintdesign.housing.plan import plan_housing
+    from glintdesign.housing.tiling import Bed
+
+    options = HousingOptions(layer_height=layer_height, label=False)
+    (summary,) = write_housings([board], tmp_path, options=options, bed=Bed(220.0, 220.0))
+    plan = plan_housing(board, options, Bed(220.0, 220.0))
+    stls = [next(f for p in summary.parts if p.name.endswith(part.name) for f in p.files) for part in plan.parts]
+    pin_tops, roofs = [], []
+    for part, gcode in zip(plan.parts, slice_tiles(tmp_path, stls, layer_height)):
+        top, roof = sliced_pin_clearance(part, gcode, options)
+        pin_tops += [top] if top is not None else []
+        roofs += [roof] if roof is not None else []
+    assert len(pin_tops) == 3 and len(roofs) == 3  # three tiles carry pins, three carry sockets
+    pin_height = (options.thickness - options.pocket_depth) / 2
+    assert max(pin_tops) >= pin_height - layer_height  # the pins are printed up to their height
+    gap = (min(roofs) - layer_height) - max(pin_tops)
+    print(
+        f"layers {layer_height} mm: pin tops at {max(pin_tops):.2f} mm, socket roofs from {min(roofs) - layer_height:.2f} mm, gap {gap:.2f} mm"
+    )
+    assert gap >= layer_height - 1e-6, f"{gap:.2f} mm of clearance at {layer_height} mm layers"
+
+
+@needs_slicer
+@pytest.mark.slow
+def test_the_slicing_check_catches_a_clearance_of_less_than_two_half_layers(tmp_path, board):
+    """The same measurement on a tile designed for 0.1 mm layers (0.2 mm nominal clearance, the old
+    fixed value) sliced at 0.3 mm: less than one layer survives slicing."""
+    from glintdesign.housing.files import write_housings
+    from glintdesign.housing.options import HousingOptions
+    from glintdesign.housing.plan import plan_housing
+    from glintdesign.housing.tiling import Bed
+
+    options = HousingOptions(layer_height=0.1, label=False)
+    assert options.z_clearance == pytest.approx(0.2)
+    (summary,) = write_housings([board], tmp_path, options=options, bed=Bed(220.0, 220.0))
+    part = plan_housing(board, options, Bed(220.0, 220.0)).parts[0]  # tile r0c0: right pins, bottom sockets
+    stl = next(f for p in summary.parts if p.name.endswith(part.name) for f in p.files)
+    top, roof = sliced_pin_clearance(part, slice_tiles(tmp_path, [stl], 0.3)[0], options)
+    print(f"designed for 0.1 mm, sliced at 0.3 mm: gap {(roof - 0.3) - top:.2f} mm")
+    assert (roof - 0.3) - top < 0.3 - 1e-6
