@@ -259,3 +259,66 @@ def test_cell_boundaries_lie_halfway_between_pocket_columns_and_rows(board):
     halfway = [(a + b) / 2 for a, b in itertools.pairwise(columns)]
     assert plate.cell_boundaries() == pytest.approx(halfway, abs=1e-9)
     assert plate.cell_boundaries() == pytest.approx([(a + b) / 2 for a, b in itertools.pairwise(rows)], abs=1e-9)
+
+
+# ---- materials and layer heights -------------------------------------------------------------------
+@pytest.mark.parametrize("layer_height", [0.1, 0.2, 0.3])
+@pytest.mark.parametrize("key", ["3m-983", "3m-7610", "oralite-5900", "glass-bead"])
+def test_material_pockets_are_the_sheeting_thickness_in_whole_layers(key, layer_height):
+    from glintdesign.materials import FLUSH_ALLOWANCE_MM, material
+
+    sheeting = material(key)
+    options = HousingOptions.for_material(key, layer_height=layer_height)
+    layers = options.pocket_depth / layer_height
+    assert layers == pytest.approx(round(layers), abs=1e-9) and round(layers) >= 1
+    # Flush: at most the allowance proud, and less than one layer below the rim.
+    assert sheeting.thickness + FLUSH_ALLOWANCE_MM <= options.pocket_depth + 1e-9
+    assert options.pocket_depth < sheeting.thickness + FLUSH_ALLOWANCE_MM + layer_height
+    assert options.clearance == pytest.approx(0.2 + sheeting.edge_allowance)
+    assert options.z_clearance >= 1.5 * layer_height - 1e-12
+
+
+def test_diamond_grade_keeps_the_default_pocket_and_thin_film_gets_a_shallow_one():
+    from glintdesign.materials import material, shadowed_fraction
+
+    assert HousingOptions.for_material("3m-983").pocket_depth == HousingOptions().pocket_depth == 0.6
+    assert HousingOptions.for_material("3m-983").clearance == pytest.approx(HousingOptions().clearance)
+    film = material("3m-7610")
+    shallow = HousingOptions.for_material(film, layer_height=0.2)
+    # The default 0.6 mm pocket leaves the 0.1 mm film 0.5 mm deep: its rim hides part of a 12 mm
+    # patch seen 45° off axis; the material's pocket hides none of it.
+    deep = shadowed_fraction(12.0, 12.0 + HousingOptions().clearance, 0.6 - film.thickness, 45.0)
+    assert deep > 0.02
+    assert shadowed_fraction(12.0, 12.0 + shallow.clearance, shallow.pocket_depth - film.thickness, 45.0) == 0.0
+    # Explicit values win over the preset.
+    assert HousingOptions.for_material(film, pocket_depth=0.4).pocket_depth == 0.4
+
+
+def test_shadowed_fraction_against_a_closed_form_case():
+    from glintdesign.materials import shadowed_fraction
+
+    # Equal circles shifted by d: overlap 2r² acos(d/2r) − (d/2)√(4r² − d²).
+    r, d = 6.0, 1.0
+    overlap = 2 * r * r * math.acos(d / (2 * r)) - d / 2 * math.sqrt(4 * r * r - d * d)
+    assert shadowed_fraction(12.0, 12.0, 1.0, 45.0) == pytest.approx(1 - overlap / (math.pi * r * r), rel=1e-12)
+    assert shadowed_fraction(12.0, 12.4, 0.0, 60.0) == 0.0
+
+
+def test_an_unknown_material_lists_the_known_ones():
+    with pytest.raises(UsageError, match="unknown material 'vinyl' \\(known: 3m-983, 3m-7610, oralite-5900, glass-bead\\)"):
+        HousingOptions.for_material("vinyl")
+
+
+def test_every_material_maps_to_a_photometry_class():
+    from glintdesign.materials import MATERIALS
+    from glintmarkers.photometry import MATERIAL_SHEETINGS, SHEETINGS
+
+    assert set(MATERIAL_SHEETINGS) == set(MATERIALS)
+    assert all(m.sheeting in SHEETINGS for m in MATERIALS.values())
+
+
+def test_a_plate_too_thin_for_a_roof_over_the_sockets_at_thick_layers_is_refused(board):
+    plate = plate_geometry(board, HousingOptions(thickness=2.0, pocket_depth=0.6, layer_height=0.4, label=False))
+    with pytest.raises(GlintError, match="no roof over the alignment sockets") as error:
+        plan_tiles(plate, BED)
+    assert error.value.parameter == "thickness"

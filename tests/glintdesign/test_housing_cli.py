@@ -365,3 +365,69 @@ def test_the_slicing_check_catches_a_clearance_of_less_than_two_half_layers(tmp_
     top, roof = sliced_pin_clearance(part, slice_tiles(tmp_path, [stl], 0.3)[0], options)
     print(f"designed for 0.1 mm, sliced at 0.3 mm: gap {(roof - 0.3) - top:.2f} mm")
     assert (roof - 0.3) - top < 0.3 - 1e-6
+
+
+# ---- materials, verification, progress ---------------------------------------------------------------
+def test_material_sets_the_pocket_floor_of_the_printed_mesh(tmp_path, capsys):
+    """3M 7610 film (0.1 mm) at 0.2 mm layers: the pocket floors of the STL lie 0.2 mm under the top."""
+    assert main(["housing", "paper-3x3", "--ids", "3", "--material", "3m-7610", "-o", str(tmp_path), "--json"]) == 0
+    mesh = trimesh.load(tmp_path / "marker-03-paper-3x3-03-plate.stl")
+    up = mesh.face_normals[:, 2] > 0.999
+    heights = np.round(mesh.triangles_center[up][:, 2], 6)
+    assert set(np.unique(heights)) <= {3.8, 4.0 - 0.4, 4.0}  # pocket floors, the label's floor, the top
+    assert np.count_nonzero(heights == 3.8) > 0 and np.count_nonzero(np.isclose(heights, 3.4)) == 0
+
+
+def test_a_mesh_that_is_not_closed_or_consistent_is_never_written():
+    from glintdesign.housing.files import verify_mesh
+    from glintmarkers.errors import CheckFailed
+
+    box = trimesh.creation.box((10.0, 20.0, 4.0))
+    verify_mesh(box.vertices, box.faces, 800.0, "box")
+    with pytest.raises(CheckFailed, match="box: the mesh is not watertight"):
+        verify_mesh(box.vertices, box.faces[1:], 800.0, "box")
+    flipped = box.faces.copy()
+    flipped[0] = flipped[0][::-1]
+    with pytest.raises(CheckFailed, match="not consistently wound"):
+        verify_mesh(box.vertices, flipped, 800.0, "box")
+    with pytest.raises(CheckFailed, match="volume is 1.2 % off"):
+        verify_mesh(box.vertices, box.faces, 810.0, "box")
+
+
+def test_a_failed_verification_leaves_the_folder_as_it_was(tmp_path, monkeypatch, capsys):
+    import glintdesign.housing.files as files
+
+    def broken(vertices, faces, volume, name):
+        raise files.CheckFailed(f"{name}: the mesh is not watertight; nothing was written")
+
+    monkeypatch.setattr(files, "verify_mesh", broken)
+    assert main(["housing", "paper-3x3", "--ids", "3", "-o", str(tmp_path / "out")]) == 3
+    assert "not watertight" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_progress_goes_to_stderr_only_when_asked_or_on_a_terminal(tmp_path, capsys):
+    assert main(["housing", "paper-3x3", "--ids", "3,4", "-o", str(tmp_path / "a"), "--progress"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["housing: 1/2 (marker-03-paper-3x3-03), " + err[0].rsplit(", ", 1)[1], err[1]]
+    assert err[1].startswith("housing: 2/2 (marker-04-paper-3x3-04), ") and err[1].endswith(" s")
+    assert main(["housing", "paper-3x3", "--ids", "3", "-o", str(tmp_path / "b")]) == 0
+    assert capsys.readouterr().err == ""  # stderr is not a terminal here
+
+
+def test_progress_on_a_terminal_rewrites_one_line_and_waits_two_seconds():
+    import io
+
+    from glintdesign.commands.fabrication import ProgressPrinter
+
+    stream = io.StringIO()
+    quiet = ProgressPrinter("check", stream, terminal=True)
+    quiet(1, 6, "code distance")  # a step that has run < 2 s prints nothing
+    quiet.close()
+    assert stream.getvalue() == ""
+    eager = ProgressPrinter("check", stream, terminal=True, eager=True)
+    eager(1, 2, "pose")
+    eager(2, 2, "farthest distance")
+    eager.close()
+    text = stream.getvalue()
+    assert text.startswith("\rcheck: 1/2 (pose), 0 s") and "\rcheck: 2/2 (farthest distance), 0 s" in text and text.endswith("\n")
