@@ -94,7 +94,7 @@ def test_the_command_line_turns_parameters_into_flags(tmp_path, capsys):
     assert (
         capsys.readouterr().err.strip() == "glint-design: error: --kerf 7 mm is not smaller than the smallest patch radius (6 mm)"
     )
-    with pytest.raises(ParameterError, match="^kerf 7 mm is not smaller") as error:
+    with pytest.raises(ParameterError, match=r"^kerf 7 mm is not smaller") as error:
         gd.write_templates(gd.layouts_of("paper-3x3"), tmp_path / "t", kerf=7.0)
     assert error.value.parameter == "kerf"
 

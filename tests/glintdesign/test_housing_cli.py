@@ -316,28 +316,33 @@ def sliced_pin_clearance(part, gcode, options):
     return (max(pin_tops) if pin_tops else None), (min(roofs) if roofs else None)
 
 
+#: The 3×3 marker's 182 mm plate on a 120 × 200 mm bed: three tiles in a row (pins on the left
+#: one, pins and sockets on the middle one, sockets on the right one), quick to slice.
+SLICING_BED = (120.0, 200.0)
+
+
 @needs_slicer
 @pytest.mark.slow
 @pytest.mark.parametrize("layer_height", [0.1, 0.2, 0.3])
-def test_sliced_tiles_keep_a_whole_layer_of_clearance_over_every_pin(tmp_path, board, layer_height):
-    """Every tile of the board, designed for and sliced at ``layer_height`` (PrusaSlicer's 0.35 mm
-    first layer, so the layers do not start on the design's grid): between the top of the highest
-    pin layer and the bottom of the lowest socket roof layer there is at least one whole layer."""
+def test_sliced_tiles_keep_a_whole_layer_of_clearance_over_every_pin(tmp_path, marker, layer_height):
+    """Every tile of a tiled plate, designed for and sliced at ``layer_height`` (PrusaSlicer's
+    0.35 mm first layer, so the layers do not start on the design's grid): between the top of the
+    highest pin layer and the bottom of the lowest socket roof layer there is at least one whole layer."""
     from glintdesign.housing.files import write_housings
     from glintdesign.housing.options import HousingOptions
     from glintdesign.housing.plan import plan_housing
     from glintdesign.housing.tiling import Bed
 
     options = HousingOptions(layer_height=layer_height, label=False)
-    (summary,) = write_housings([board], tmp_path, options=options, bed=Bed(220.0, 220.0))
-    plan = plan_housing(board, options, Bed(220.0, 220.0))
+    (summary,) = write_housings([marker], tmp_path, options=options, bed=Bed(*SLICING_BED))
+    plan = plan_housing(marker, options, Bed(*SLICING_BED))
     stls = [next(f for p in summary.parts if p.name.endswith(part.name) for f in p.files) for part in plan.parts]
     pin_tops, roofs = [], []
     for part, gcode in zip(plan.parts, slice_tiles(tmp_path, stls, layer_height)):
         top, roof = sliced_pin_clearance(part, gcode, options)
         pin_tops += [top] if top is not None else []
         roofs += [roof] if roof is not None else []
-    assert len(pin_tops) == 3 and len(roofs) == 3  # three tiles carry pins, three carry sockets
+    assert len(plan.parts) == 3 and len(pin_tops) == 2 and len(roofs) == 2  # two tiles carry pins, two sockets
     pin_height = (options.thickness - options.pocket_depth) / 2
     assert max(pin_tops) >= pin_height - layer_height  # the pins are printed up to their height
     gap = (min(roofs) - layer_height) - max(pin_tops)
@@ -349,7 +354,7 @@ def test_sliced_tiles_keep_a_whole_layer_of_clearance_over_every_pin(tmp_path, b
 
 @needs_slicer
 @pytest.mark.slow
-def test_the_slicing_check_catches_a_clearance_of_less_than_two_half_layers(tmp_path, board):
+def test_the_slicing_check_catches_a_clearance_of_less_than_two_half_layers(tmp_path, marker):
     """The same measurement on a tile designed for 0.1 mm layers (0.2 mm nominal clearance, the old
     fixed value) sliced at 0.3 mm: less than one layer survives slicing."""
     from glintdesign.housing.files import write_housings
@@ -359,8 +364,8 @@ def test_the_slicing_check_catches_a_clearance_of_less_than_two_half_layers(tmp_
 
     options = HousingOptions(layer_height=0.1, label=False)
     assert options.z_clearance == pytest.approx(0.2)
-    (summary,) = write_housings([board], tmp_path, options=options, bed=Bed(220.0, 220.0))
-    part = plan_housing(board, options, Bed(220.0, 220.0)).parts[0]  # tile r0c0: right pins, bottom sockets
+    (summary,) = write_housings([marker], tmp_path, options=options, bed=Bed(*SLICING_BED))
+    part = plan_housing(marker, options, Bed(*SLICING_BED)).parts[1]  # the middle tile: pins and sockets
     stl = next(f for p in summary.parts if p.name.endswith(part.name) for f in p.files)
     top, roof = sliced_pin_clearance(part, slice_tiles(tmp_path, [stl], 0.3)[0], options)
     print(f"designed for 0.1 mm, sliced at 0.3 mm: gap {(roof - 0.3) - top:.2f} mm")
@@ -370,12 +375,16 @@ def test_the_slicing_check_catches_a_clearance_of_less_than_two_half_layers(tmp_
 # ---- materials, verification, progress ---------------------------------------------------------------
 def test_material_sets_the_pocket_floor_of_the_printed_mesh(tmp_path, capsys):
     """3M 7610 film (0.1 mm) at 0.2 mm layers: the pocket floors of the STL lie 0.2 mm under the top."""
-    assert main(["housing", "paper-3x3", "--ids", "3", "--material", "3m-7610", "-o", str(tmp_path), "--json"]) == 0
+    assert main(["housing", "paper-3x3", "--ids", "3", "--material", "3m-7610", "-o", str(tmp_path), "--progress"]) == 0
+    assert capsys.readouterr().err.startswith("housing: 1/1 (marker-03-paper-3x3-03), ")  # progress was asked for
     mesh = trimesh.load(tmp_path / "marker-03-paper-3x3-03-plate.stl")
     up = mesh.face_normals[:, 2] > 0.999
     heights = np.round(mesh.triangles_center[up][:, 2], 6)
     assert set(np.unique(heights)) <= {3.8, 4.0 - 0.4, 4.0}  # pocket floors, the label's floor, the top
     assert np.count_nonzero(heights == 3.8) > 0 and np.count_nonzero(np.isclose(heights, 3.4)) == 0
+
+
+BROKEN_BOX = (trimesh.creation.box((10.0, 20.0, 4.0)).vertices, trimesh.creation.box((10.0, 20.0, 4.0)).faces[1:])
 
 
 def test_a_mesh_that_is_not_closed_or_consistent_is_never_written():
@@ -390,28 +399,33 @@ def test_a_mesh_that_is_not_closed_or_consistent_is_never_written():
     flipped[0] = flipped[0][::-1]
     with pytest.raises(CheckFailed, match="not consistently wound"):
         verify_mesh(box.vertices, flipped, 800.0, "box")
-    with pytest.raises(CheckFailed, match="volume is 1.2 % off"):
+    with pytest.raises(CheckFailed, match=r"volume is 1\.2 % off"):
         verify_mesh(box.vertices, box.faces, 810.0, "box")
 
 
 def test_a_failed_verification_leaves_the_folder_as_it_was(tmp_path, monkeypatch, capsys):
+    import glintdesign.housing.build as build
     import glintdesign.housing.files as files
 
-    def broken(vertices, faces, volume, name):
-        raise files.CheckFailed(f"{name}: the mesh is not watertight; nothing was written")
+    def broken(housing, folder, formats, page, preview):
+        files.verify_mesh(*BROKEN_BOX, 800.0, "marker-03-paper-3x3-03-plate")
 
-    monkeypatch.setattr(files, "verify_mesh", broken)
+    monkeypatch.setattr(build, "build_plan", lambda plan: plan)  # no solids: the verification fails first
+    monkeypatch.setattr(files, "encode_housing", broken)
     assert main(["housing", "paper-3x3", "--ids", "3", "-o", str(tmp_path / "out")]) == 3
     assert "not watertight" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
 
 
 def test_progress_goes_to_stderr_only_when_asked_or_on_a_terminal(tmp_path, capsys):
-    assert main(["housing", "paper-3x3", "--ids", "3,4", "-o", str(tmp_path / "a"), "--progress"]) == 0
+    assert main(["export", "paper-3x3", "--ids", "3,4", "-o", str(tmp_path / "a"), "--progress"]) == 0
     err = capsys.readouterr().err.splitlines()
-    assert err == ["housing: 1/2 (marker-03-paper-3x3-03), " + err[0].rsplit(", ", 1)[1], err[1]]
-    assert err[1].startswith("housing: 2/2 (marker-04-paper-3x3-04), ") and err[1].endswith(" s")
-    assert main(["housing", "paper-3x3", "--ids", "3", "-o", str(tmp_path / "b")]) == 0
+    assert [line.rsplit(", ", 1)[0] for line in err] == [
+        "export: 1/2 (marker-03-paper-3x3-03)",
+        "export: 2/2 (marker-04-paper-3x3-04)",
+    ]
+    assert all(line.endswith(" s") for line in err)
+    assert main(["export", "paper-3x3", "--ids", "3,4", "-o", str(tmp_path / "b")]) == 0
     assert capsys.readouterr().err == ""  # stderr is not a terminal here
 
 

@@ -229,14 +229,16 @@ def test_whole_marker_sheet_decodes_back_to_the_32_ids_from_the_svg_alone(whole_
 
 
 def test_whole_marker_sheet_decodes_back_to_the_32_ids_from_a_600_dpi_raster(whole_sheets):
-    """Found in a 50 dpi raster (red weeding boxes and the patches inside them), every patch is
-    rendered at 600 dpi, window by window (a whole 610 × 914 mm sheet would be 300 Mpx), and
-    measured; each box's patches decode to a code of the library, at true size: the 32 IDs, once each."""
+    """Found in a 50 dpi raster (the red weeding boxes and the patches inside them), each marker
+    is rendered at 600 dpi (its box: a whole 610 × 914 mm sheet would be 300 Mpx) and every patch
+    measured there: each box decodes to a code of the library, its patches at true size and true
+    distances, and the 32 IDs come out once each."""
     import cv2
     import pypdfium2 as pdfium
     from test_export import red_rings
 
-    low_dpi, pt_per_px, mm_per_pt = 50, 72 / 50, 25.4 / 72
+    low_dpi, high_dpi = 50, 600
+    zoom, px_per_mm = high_dpi // low_dpi, high_dpi / 25.4
     document = pdfium.PdfDocument(str(whole_sheets / "sheet.pdf"))
     ids = []
     for page in document:
@@ -248,24 +250,28 @@ def test_whole_marker_sheet_decodes_back_to_the_32_ids_from_a_600_dpi_raster(who
         boxes = [s for s in stats[1:] if max(s[2], s[3]) > big]
         patches = [s for s in stats[1:] if 3 < max(s[2], s[3]) <= big]
         for bx, by, bw, bh, _ in boxes:
+            left, top, right, bottom = ((v * 72 / low_dpi) for v in (bx - 2, by - 2, bx + bw + 2, by + bh + 2))
+            image = page.render(scale=high_dpi / 72, crop=(left, height_pt - bottom, width_pt - right, top)).to_numpy()[..., ::-1]
             rings = []
             for x, y, w, h, _ in (
                 p for p in patches if bx < p[0] and p[0] + p[2] < bx + bw and by < p[1] and p[1] + p[3] < by + bh
             ):
-                left, top, right, bottom = (
-                    (x - 3) * pt_per_px,
-                    (y - 3) * pt_per_px,
-                    (x + w + 3) * pt_per_px,
-                    (y + h + 3) * pt_per_px,
-                )
-                window = page.render(scale=600 / 72, crop=(left, height_pt - bottom, width_pt - right, top)).to_numpy()[..., ::-1]
-                middle = np.array(window.shape[1::-1]) / 2 * 25.4 / 600
+                # The patch's window in the marker's raster (exact: array slicing), a little wider than its low-res box.
+                c0, r0 = (x - 3 - (bx - 2)) * zoom, (y - 3 - (by - 2)) * zoom
+                c1, r1 = (x + w + 3 - (bx - 2)) * zoom, (y + h + 3 - (by - 2)) * zoom
+                window = image[r0:r1, c0:c1]
+                middle = np.array(window.shape[1::-1]) / 2 / px_per_mm
                 # The window may clip the weeding box's edge too: the patch is the ring at its middle.
-                cx, cy, d = min(red_rings(window, 600, max_mm=40.0), key=lambda ring: np.hypot(*(np.array(ring[:2]) - middle)))
-                rings.append((left * mm_per_pt + cx, (height_pt - bottom) * mm_per_pt + cy, d / 2))
+                cx, cy, d = min(
+                    red_rings(window, high_dpi, max_mm=40.0), key=lambda ring: np.hypot(*(np.array(ring[:2]) - middle))
+                )
+                rings.append((c0 / px_per_mm + cx, (image.shape[0] - r1) / px_per_mm + cy, d / 2))
             code = decode_marker(np.array(rings), 3)
             layout = LIBRARY.get(CODE_TO_ID[code])
             assert sorted(2 * r for *_, r in rings) == pytest.approx(sorted(p.diameter for p in layout.patches()), abs=0.01)
+            measured = sorted(np.hypot(a[0] - b[0], a[1] - b[1]) for a, b in itertools.combinations(rings, 2))
+            designed = sorted(np.hypot(a.x - b.x, a.y - b.y) for a, b in itertools.combinations(layout.patches(), 2))
+            assert measured == pytest.approx(designed, abs=0.03)  # every centre distance
             ids.append(layout.id)
     assert sorted(ids) == list(range(32))
 
