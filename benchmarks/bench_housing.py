@@ -39,7 +39,8 @@ def main() -> int:
     import_s = time.perf_counter() - start
 
     from glintdesign.housing.build import build_housing
-    from glintdesign.housing.export import MeshFormat, encode_part
+    from glintdesign.housing.export import MeshFormat, encode_part, indexed_mesh, stl_bytes
+    from glintdesign.housing.files import verify_mesh
     from glintdesign.housing.options import HousingOptions, Mounting
     from glintdesign.housing.tiling import Bed
     from glintmarkers.bundled import open_layouts
@@ -60,12 +61,19 @@ def main() -> int:
 
         return run
 
+    plate = build_housing(board, HousingOptions()).parts[0].solid
+    plate_mesh = indexed_mesh(stl_bytes(plate))
+
+    def verify() -> None:
+        verify_mesh(*plate_mesh, plate.volume, "board plate")
+
     cases = [
         ("plain box 402×402×4 mm (baseline)", baseline),
         ("4×4 board plate, 16 pockets + label", housing(board, HousingOptions())),
         ("4×4 board plate, screws", housing(board, HousingOptions(mounting=Mounting.SCREWS))),
         ("4×4 board, 4 tiles on a 220×220 bed", housing(board, HousingOptions(), Bed(220.0, 220.0))),
         ("3×3 paper marker id 10, default", housing(marker, HousingOptions())),
+        ("4×4 board plate mesh, trimesh verification", verify),
     ]
     housing(marker, HousingOptions())()  # warm up: font loading, kernel caches
     print(f"import build123d (once per process): {import_s:.2f} s")

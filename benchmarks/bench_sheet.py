@@ -1,4 +1,5 @@
-"""Benchmark: writing the sticker sheet of the bundled 32-code paper-3x3 library on A4.
+"""Benchmark: writing the sticker sheet of the bundled 32-code paper-3x3 library on A4 (dots),
+and as whole markers (one 15 cm marker per A4 page).
 
 Times the whole ``glint-design sheet`` path (load the library, pack, build the page model,
 render, write atomically) for each format, and, as a baseline measured in the same run on the
@@ -17,7 +18,7 @@ import time
 from pathlib import Path
 
 
-def write_sheet(folder: Path, fmt: str) -> int:
+def write_sheet(folder: Path, fmt: str, mode: str = "patches") -> int:
     """The full command path once; returns the number of sheets."""
     from glintdesign.export import RenderOptions, page_format
     from glintdesign.export.output import render_document, write_files
@@ -25,7 +26,7 @@ def write_sheet(folder: Path, fmt: str) -> int:
     from glintmarkers.bundled import open_layouts
 
     library = open_layouts("paper-3x3")
-    plan = pack_sheets(library.layouts, SheetOptions(page_format("a4")))
+    plan = pack_sheets(library.layouts, SheetOptions(page_format("a4"), mode=mode))
     files = render_document(sheet_document(plan, library.name), folder / "sheet", fmt, RenderOptions())
     write_files(files, overwrite=True)
     return plan.sheet_count
@@ -65,10 +66,11 @@ def main() -> None:
         print(f"paper-3x3 (32 markers, 208 patches) on A4: {sheets} sheets")
         print(f"baseline (bare reportlab, 208 circles): {base * 1000:.1f} ms")
         print(f"pdf first call (imports, fonts):       {cold * 1000:.1f} ms")
-        for fmt in ("pdf", "svg", "dxf"):
-            took = median_time(lambda fmt=fmt: write_sheet(folder, fmt), args.repeat)
-            verdict = "yes" if took < 2.0 else "NO"
-            print(f"{fmt}: {took * 1000:7.1f} ms  ratio to baseline {took / base:6.1f}x  under 2 s: {verdict}")
+        for mode in ("patches", "markers"):
+            for fmt in ("pdf", "svg", "dxf"):
+                took = median_time(lambda fmt=fmt, mode=mode: write_sheet(folder, fmt, mode), args.repeat)
+                verdict = "yes" if took < 2.0 else "NO"
+                print(f"{mode:>8} {fmt}: {took * 1000:7.1f} ms  ratio to baseline {took / base:6.1f}x  under 2 s: {verdict}")
 
 
 if __name__ == "__main__":

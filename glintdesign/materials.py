@@ -145,7 +145,7 @@ def pocket_depth(sheeting: Material, layer_height: float) -> float:
 
 def pocket_clearance(sheeting: Material) -> float:
     """The pocket clearance for ``sheeting``: FDM hole allowance + the sheeting's edge allowance (mm)."""
-    return FDM_HOLE_ALLOWANCE_MM + sheeting.edge_allowance
+    return round(FDM_HOLE_ALLOWANCE_MM + sheeting.edge_allowance, 9)
 
 
 def shadowed_fraction(patch_diameter: float, pocket_diameter: float, recess: float, angle_deg: float) -> float:

@@ -13,7 +13,7 @@ Examples
 
 from __future__ import annotations
 
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -75,11 +75,13 @@ def text_left(text: Text) -> float:
 Contour = tuple[tuple, ...]
 
 
+@lru_cache(maxsize=8192)
 def outlines(text: Text) -> tuple[Contour, ...]:
     """The glyph contours of ``text`` in page mm (y up), with the font's own Bézier segments.
 
     Filled with the non-zero rule, they draw the text (TrueType outer contours and counters run
-    in opposite directions).
+    in opposite directions). Cached: every page repeats its frame's texts (the ruler's numbers,
+    the print note).
     """
     font, cmap = _font(), _cmap()
     glyphs = font.getGlyphSet()

@@ -16,6 +16,8 @@ too; a page with nothing to cut (a placement jig, for printing) keeps all its ar
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from glintdesign.export.glyphs import outlines
 from glintdesign.export.pages import Circle, Document, Element, Line, Op, Page, Polygon, Text
 from glintdesign.export.writers import RenderOptions
@@ -138,8 +140,7 @@ class _Writer:
         return f"<circle {attrs}/>"
 
     def text(self, text: Text) -> str:
-        d = "".join(self.contour(contour) for contour in outlines(text))
-        return f'<path d="{d}" fill="{_COLOUR[text.op]}" stroke="none"/>'
+        return f'<path d="{_text_path(text, self.height, self.scale)}" fill="{_COLOUR[text.op]}" stroke="none"/>'
 
     def path(self, points) -> str:
         head, *rest = points
@@ -153,6 +154,14 @@ class _Writer:
 
     def _width(self, element: Element) -> str:
         return "" if element.op is Op.CUT else f' stroke-width="{self.length(element.width)}"'
+
+
+@lru_cache(maxsize=8192)
+def _text_path(text: Text, height: float, scale: float) -> str:
+    """The SVG path data of a text's glyph outlines on a page of ``height`` mm (cached: every page
+    of a document repeats its frame's texts)."""
+    writer = _Writer(height, scale)
+    return "".join(writer.contour(contour) for contour in outlines(text))
 
 
 def _num(value: float) -> str:
