@@ -83,6 +83,23 @@ def pages(args: argparse.Namespace, *, svg: bool):
     return page, page, render
 
 
+def single_file(args: argparse.Namespace):
+    """For a command writing one document to ``-o FILE``: the target, its format, its page, the
+    render options and the kerf (``--kerf``, else the material's, else 0)."""
+    from pathlib import Path
+
+    from glintdesign.export import check_formats
+    from glintmarkers.errors import UsageError
+
+    target = Path(args.output)
+    if not target.suffix:
+        raise UsageError(f"-o {args.output}: give a file name ending in .pdf, .svg or .dxf")
+    fmt = check_formats([target.suffix])[0]
+    printed, svg_page, render = pages(args, svg=fmt == "svg")
+    _, kerf = material_and_kerf(args)
+    return target, fmt, svg_page if fmt == "svg" else printed, render, kerf
+
+
 def material_and_kerf(args: argparse.Namespace):
     """The ``--material`` preset (or ``None``) and the kerf: ``--kerf``, else the material's, else 0."""
     from glintdesign.materials import material

@@ -29,21 +29,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
-    from glintdesign.commands.fabrication import material_and_kerf, pages
-    from glintdesign.export import check_formats
+    from glintdesign.commands.fabrication import single_file
     from glintdesign.export.kerftest import kerf_test_page
     from glintdesign.export.output import render_document, write_files
-    from glintmarkers.errors import UsageError
 
-    target = Path(args.output)
-    if not target.suffix:
-        raise UsageError(f"-o {args.output}: give a file name ending in .pdf, .svg or .dxf")
-    fmt = check_formats([target.suffix])[0]
-    printed, svg_page, render = pages(args, svg=fmt == "svg")
-    _, kerf = material_and_kerf(args)
-    document = kerf_test_page(svg_page if fmt == "svg" else printed, kerf)
+    target, fmt, page, render, kerf = single_file(args)
+    document = kerf_test_page(page, kerf)
     files = render_document(document, target.with_suffix(""), fmt, render)
     if args.preview:
         from glintdesign.export.preview import preview_files

@@ -44,20 +44,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from glintdesign.commands.fabrication import material_and_kerf, pages
-    from glintdesign.export import check_formats
+    from glintdesign.commands.fabrication import single_file
     from glintdesign.export.output import check_targets, write_files
     from glintdesign.export.sheets import SheetOptions, pack_sheets, sheet_files
     from glintdesign.selection import layouts_of, select_layouts
-    from glintmarkers.errors import UsageError
 
-    target = Path(args.output)
-    if not target.suffix:
-        raise UsageError(f"-o {args.output}: give a file name ending in .pdf, .svg or .dxf")
-    fmt = check_formats([target.suffix])[0]
-    printed, svg_page, render = pages(args, svg=fmt == "svg")
-    _, kerf = material_and_kerf(args)
-    page = svg_page if fmt == "svg" else printed
+    target, fmt, page, render, kerf = single_file(args)
     options = SheetOptions(page, gap=args.gap, kerf=kerf, copies=args.copies, mode=args.mode, weed_box=not args.no_weed_box)
     markers = layouts_of(args.input)
     layouts = select_layouts(markers, args.ids, args.input)
