@@ -230,11 +230,11 @@ def pack_sheets(layouts: Sequence[MarkerLayout], options: SheetOptions) -> Sheet
             else:
                 block = make_block(layout, options.gap, options.kerf, label)
             blocks.append(replace(block, key=key))
-    what = "marker" if options.mode == "markers" else "patches"
     for block in blocks:
         if block.width > area.width + 1e-9 or block.height > area.height + 1e-9:
+            what = f"{block.label} as a whole marker does" if options.mode == "markers" else f"the patches of {block.label} do"
             raise GlintError(
-                f"the {what} of {block.label} ({block.width:.0f}×{block.height:.0f} mm) do not fit the "
+                f"{what} not fit ({block.width:.0f}×{block.height:.0f} mm) the "
                 f"{area.width:.0f}×{area.height:.0f} mm content area of a {options.page.label} sheet"
             )
     order = sorted(range(len(blocks)), key=lambda i: (-blocks[i].height, -blocks[i].width, i))
