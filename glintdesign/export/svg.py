@@ -47,8 +47,9 @@ def page_svg(page: Page, title: str, profile: str = "standard", *, print_then_cu
     Elements outside any marker group are grouped by operation (``ink``, ``guide``, ``draw``,
     ``cut``), a named ``layer`` in a sub-group of its operation (``guide-anchor``); each marker of
     a sheet is one ``<g id="marker-…">`` with a ``<title>`` (its label), ``data-`` attributes
-    and a sub-group per operation. With ``print_then_cut`` (Cricut), the printed artwork of a
-    cricut page is kept in a ``print`` group for Design Space's Print Then Cut.
+    and a sub-group per operation. With ``print_then_cut`` (Cricut), a cricut page keeps its
+    printed artwork and its labels in a ``print`` group (``marker-…-print-…`` in a marker's
+    group) for Design Space's Print Then Cut, beside the cut paths.
     """
     scale = 72.0 / 25.4 if profile == "cricut" else 1.0
     writer = _Writer(page.height, scale)
@@ -66,20 +67,25 @@ def page_svg(page: Page, title: str, profile: str = "standard", *, print_then_cu
         lines.append(f"<desc>{_escape(page.label)}</desc>")
     has_cuts = any(e.op is Op.CUT for e in page.elements)
     kept = _PROFILE_OPS[profile] if has_cuts else _ORDER
+    printed: tuple[Op, ...] = ()
     if profile == "cricut" and has_cuts and print_then_cut:
-        printed = [e for e in page.elements if e.op in _PRINTED and e.group is None]
-        if printed:
-            lines.append('<g id="print">')
-            lines.extend(_op_group(writer, "print-" + op.value, op, [e for e in printed if e.op is op]) for op in _PRINTED)
-            lines.append("</g>")
+        # Print then cut: the labels are printed rather than pen-drawn, with the rest of the artwork.
+        kept, printed = (Op.CUT,), (*_PRINTED, Op.DRAW)
+    ungrouped = [e for e in page.elements if e.group is None]
+    if any(e.op in printed for e in ungrouped):
+        lines.append('<g id="print">')
+        lines.extend(_op_group(writer, "print-" + op.value, op, [e for e in ungrouped if e.op is op]) for op in printed)
+        lines.append("</g>")
     for op in kept:
-        lines.append(_op_group(writer, op.value, op, [e for e in page.elements if e.op is op and e.group is None]))
+        lines.append(_op_group(writer, op.value, op, [e for e in ungrouped if e.op is op]))
     for group in page.groups:
-        members = [e for e in page.elements if e.group == group.key and e.op in kept]
+        members = [e for e in page.elements if e.group == group.key]
         attributes = "".join(f' data-{name}="{_escape(value)}"' for name, value in group.attributes)
         lines.append(f'<g id="marker-{_escape(group.key)}"{attributes}>')
         lines.append(f"<title>{_escape(group.label)}</title>")
-        lines.extend(_op_group(writer, f"marker-{group.key}-{op.value}", op, [e for e in members if e.op is op]) for op in kept)
+        for op in (*printed, *kept):
+            ident = f"marker-{group.key}-{'print-' if op in printed else ''}{op.value}"
+            lines.append(_op_group(writer, ident, op, [e for e in members if e.op is op]))
         lines.append("</g>")
     lines.append("</svg>")
     return "\n".join(line for line in lines if line) + "\n"

@@ -350,3 +350,16 @@ def test_export_json_lists_every_written_file(tmp_path, capsys):
         "marker-01-paper-3x3-01-placement.svg",
         "marker-01-paper-3x3-01-assembly.svg",
     ]
+
+
+def test_cricut_print_then_cut_prints_the_labels_of_a_sheet_instead_of_drawing_them(tmp_path):
+    target = tmp_path / "sheet.svg"
+    argv = ["sheet", "paper-3x3", "--ids", "0-3", "--svg-profile", "cricut", "--print-then-cut", "cricut", "-o", str(target)]
+    assert main(argv) == 0
+    root = ET.fromstring(target.read_text())
+    groups = [g for g in root.findall(f"{SVG}g") if g.get("id", "").startswith("marker-")]
+    assert len(groups) == 4
+    for group in groups:
+        key = group.get("id")
+        assert [g.get("id") for g in group.findall(f"{SVG}g")] == [f"{key}-print-draw", f"{key}-cut"]
+        assert group.find(f"{SVG}g[@id='{key}-print-draw']").findall(f"{SVG}path")  # the label's glyphs
