@@ -40,6 +40,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
@@ -536,8 +537,12 @@ def search_family(
     iterations: int = DEFAULT_ITERATIONS,
     time_budget_s: float = DEFAULT_TIME_BUDGET_S,
     seed: int = 0,
+    progress: Callable[[int, int, str], None] | None = None,
 ) -> CodeFamily:
     """Find a large code family meeting ``spec``, deterministically.
+
+    ``progress(round, iterations, "N codes")`` is called about a hundred times during the local
+    search (it may take its whole time budget).
 
     Seeds: the greedy lexicode (codes in increasing order) and, for each known construction
     (:func:`derived_constructions`), a greedy pass that takes the construction's codes first.
@@ -563,7 +568,8 @@ def search_family(
     rounds, cut = 0, False
     if len(graph) and (target is None or len(chosen) < target) and iterations > 0:
         found = len(chosen)
-        chosen, rounds, cut = _grow(graph, chosen, iterations, time_budget_s - (time.perf_counter() - start), seed, target)
+        budget = time_budget_s - (time.perf_counter() - start)
+        chosen, rounds, cut = _grow(graph, chosen, iterations, budget, seed, target, progress)
         if len(chosen) > found:
             method += f" + (1,2)-swap local search ({found} → {len(chosen)})"
     codes = tuple(sorted(graph.words[chosen].tolist()))
@@ -571,14 +577,23 @@ def search_family(
 
 
 def _grow(
-    graph: ConflictGraph, chosen: np.ndarray, iterations: int, budget_s: float, seed: int, target: int | None
+    graph: ConflictGraph,
+    chosen: np.ndarray,
+    iterations: int,
+    budget_s: float,
+    seed: int,
+    target: int | None,
+    progress: Callable[[int, int, str], None] | None = None,
 ) -> tuple[np.ndarray, int, bool]:
     deadline = time.perf_counter() + budget_s
     search = _SwapSearch(graph, chosen, seed)
     search.local_optimum()
     best = search.snapshot()
     rounds = 0
+    every = max(1, iterations // 100)
     while rounds < iterations:
+        if progress is not None and rounds % every == 0:
+            progress(rounds, iterations, f"{int(best[0].sum())} codes")
         if time.perf_counter() > deadline:
             return np.flatnonzero(best[0]), rounds, True
         rounds += 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from glintdesign.commands.fabrication import add_progress_arguments
 from glintdesign.commands.options import add_geometry_options, geometry_arguments
 from glintmarkers.cli_support import json_output_path, print_json
 
@@ -34,11 +35,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("-o", "--output", help="library file to write (default codes-NxN-dD.json)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output file")
     parser.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
+    add_progress_arguments(parser)
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from glintdesign import codes
+    from glintdesign.commands.fabrication import progress_printer
     from glintdesign.design import design_layout
     from glintmarkers.errors import GlintError
     from glintmarkers.library import load_library, save_library
@@ -56,12 +59,18 @@ def run(args: argparse.Namespace) -> int:
     path = json_output_path(args.output, _default_stem(spec))
     if path.exists() and not args.force:
         raise GlintError(f"{path}: already exists; use --force to overwrite it")
-    family = codes.search_family(
-        spec,
-        iterations=codes.DEFAULT_ITERATIONS if args.iterations is None else args.iterations,
-        time_budget_s=codes.DEFAULT_TIME_BUDGET_S if args.time_budget is None else args.time_budget,
-        seed=args.seed,
-    )
+    progress = progress_printer(args, "codes")
+    try:
+        family = codes.search_family(
+            spec,
+            iterations=codes.DEFAULT_ITERATIONS if args.iterations is None else args.iterations,
+            time_budget_s=codes.DEFAULT_TIME_BUDGET_S if args.time_budget is None else args.time_budget,
+            seed=args.seed,
+            progress=progress,
+        )
+    finally:
+        if progress is not None:
+            progress.close()
     if not family.codes:
         raise GlintError(f"no code satisfies {spec.describe()}; lower --min-distance or drop a constraint")
     library = codes.family_library(

@@ -15,8 +15,10 @@ from typing import TextIO
 
 from glintmarkers.cli_support import length_arg
 
-#: A step reports progress only once it has run this long (unless asked with --progress).
+#: A step reports progress only once it has run this long (unless asked with --progress), and then
+#: at most every this often on a terminal (ten times less often in a log).
 PROGRESS_DELAY_S = 2.0
+PROGRESS_INTERVAL_S = 0.2
 DEFAULT_MARGIN_MM = 10.0
 
 
@@ -112,19 +114,24 @@ def material_and_kerf(args: argparse.Namespace):
 class ProgressPrinter:
     """``progress(done, total, what)`` printed on a stream: a rewritten line on a terminal, else one line per step.
 
-    Quiet for the first :data:`PROGRESS_DELAY_S` seconds unless ``eager``, so short runs print nothing.
+    Quiet for the first :data:`PROGRESS_DELAY_S` seconds unless ``eager``, so short runs print nothing;
+    after that at most one update per :data:`PROGRESS_INTERVAL_S` (the last step always shows).
     """
 
     def __init__(self, task: str, stream: TextIO, *, terminal: bool, eager: bool = False):
         self.task, self.stream, self.terminal = task, stream, terminal
         self.delay = 0.0 if eager else PROGRESS_DELAY_S
         self.start = time.monotonic()
+        self.last = -float("inf")
         self.shown = 0
 
     def __call__(self, done: int, total: int, what: str) -> None:
-        elapsed = time.monotonic() - self.start
-        if elapsed < self.delay:
+        now = time.monotonic()
+        elapsed = now - self.start
+        interval = PROGRESS_INTERVAL_S if self.terminal else 10 * PROGRESS_INTERVAL_S
+        if elapsed < self.delay or (done < total and now - self.last < interval):
             return
+        self.last = now
         line = f"{self.task}: {done}/{total} ({what}), {elapsed:.0f} s"
         if self.terminal:
             self.stream.write("\r" + line.ljust(self.shown))

@@ -8,7 +8,7 @@ from glintmarkers.cli_support import length_arg, print_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from glintdesign.commands.fabrication import add_page_arguments, add_progress_arguments
+    from glintdesign.commands.fabrication import add_page_arguments
 
     parser = subparsers.add_parser(
         "sheet",
@@ -35,7 +35,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--gap", type=length_arg("--gap", allow_zero=True), default=2.0, help="minimum gap between cut paths (default 2mm)"
     )
     parser.add_argument("--preview", action="store_true", help="also a PNG preview of every sheet")
-    add_progress_arguments(parser)
     parser.add_argument("--force", action="store_true", help="overwrite existing files")
     parser.add_argument("--json", action="store_true", help="print a JSON summary instead of text")
     parser.set_defaults(handler=run)

@@ -133,3 +133,13 @@ def test_checking_a_library_reports_each_step():
         (6, 6, "farthest distance"),
     ]
     assert report.result("code-distance").status.value == "warn"
+
+
+def test_a_family_search_reports_its_rounds():
+    steps = []
+    family = gd.search_family(
+        gd.FamilySpec(grid=3, min_distance=2, rotation_aware=True), iterations=300, seed=1, progress=lambda *s: steps.append(s)
+    )
+    assert steps and [done for done, _, _ in steps] == list(range(0, 300, 3))[: len(steps)]
+    assert {total for _, total, _ in steps} == {300}
+    assert all(what.endswith(" codes") and int(what.split()[0]) <= family.size for *_, what in steps)
