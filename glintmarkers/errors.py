@@ -26,6 +26,21 @@ class CheckFailed(GlintError):
     """A verification or design check failed (exit code 3)."""
 
 
+class Interrupted(KeyboardInterrupt):
+    """A stop asked for by a signal (SIGINT, SIGTERM, SIGHUP): unwinds like Ctrl-C, so every
+    ``finally`` closes its outputs (``glintmarkers.fileio.stop_on_signals``).
+
+    ``signum`` is the signal's number; the shells exit with 128 + ``signum`` (130 for Ctrl-C).
+    """
+
+    def __init__(self, signum: int):
+        import signal
+
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+        super().__init__(self.name)
+
+
 class FormatError(GlintError):
     """A file is malformed, of an unknown format or of a newer version than this toolkit reads.
 

@@ -113,9 +113,9 @@ def test_parse_document_without_a_file():
 def test_unreadable_file(tmp_path, monkeypatch):
     path = write(tmp_path, dumps(layout_document(lamp())))
 
-    def denied(self, *args, **kwargs):
-        raise PermissionError(13, "Permission denied", str(self))
+    def denied(file, *args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(file))
 
-    monkeypatch.setattr(type(path), "read_text", denied)
+    monkeypatch.setattr("glintmarkers.formats.open", denied, raising=False)
     with pytest.raises(FormatError, match=r"m.json: cannot be read: Permission denied"):
         read_layout(path)

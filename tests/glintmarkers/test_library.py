@@ -31,7 +31,7 @@ def test_round_trip(tmp_path):
 
 
 def test_lookup_by_code_grid_and_pitch():
-    lib = LayoutLibrary((marker(10, id=0), marker(10, pitch=50.0, id=1), marker(3, id=2)))
+    lib = LayoutLibrary((marker(10, id=0), marker(10, pitch=50.0, id=1, anchor_corner="top-left"), marker(3, id=2)))
     assert [m.id for m in lib.lookup(10)] == [0, 1]
     assert [m.id for m in lib.lookup(10, pitch=50.0)] == [1]
     assert lib.lookup(10, grid=4) == ()
@@ -39,10 +39,12 @@ def test_lookup_by_code_grid_and_pitch():
 
 
 def test_unique_ids_and_geometry():
-    with pytest.raises(LayoutError, match="id 4 is used twice"):
+    with pytest.raises(LayoutError, match=r"layouts\[1\]: id 4 is used twice \(also by id 4 \(code 1"):
         LayoutLibrary((marker(1, id=4), marker(2, id=4)))
     with pytest.raises(LayoutError, match="same grid, pitch and code as id 0"):
         LayoutLibrary((marker(1, id=0), marker(1, id=1, name="other", patch_diameter=10.0)))
+    with pytest.raises(LayoutError, match=r"has the code of id 0 .*distance 0 in the 3×3 family"):
+        LayoutLibrary((marker(1, id=0), marker(1, id=1, pitch=50.0)))
     with pytest.raises(LayoutError, match="has no id"):
         LayoutLibrary((marker(1),))
 
@@ -70,7 +72,7 @@ def test_malformed_library_names_the_entry(tmp_path):
         load_library(path)
     doc["layouts"][1]["id"] = 0
     path.write_text(json.dumps(doc))
-    with pytest.raises(FormatError, match=r"field 'layouts': layouts\[1\]: id 0 is used twice"):
+    with pytest.raises(FormatError, match=r"bad.json: layouts\[1\]: id 0 is used twice \(also by id 0"):
         load_library(path)
 
 
