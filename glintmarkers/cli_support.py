@@ -1,26 +1,62 @@
 """What both command-line shells share: length arguments, error reporting and exit codes.
 
 The shells are thin: they parse arguments, call the library API and print a summary. Errors
-caused by input become one line on stderr and an exit code: 0 ok, 1 runtime error (bad file,
-impossible layout), 2 usage (bad or missing arguments), 3 a check or verification failed.
+caused by input become one line on stderr and one exit code, the same in every subcommand of
+both shells (:data:`EXIT_CODES`, the README's table):
+
+====  =====================================================================================
+0     success (``check``: every check passed or warned)
+1     the work cannot be done: an input file is missing, unreadable or malformed, an output
+      exists (without ``--force``) or cannot be written, an input cannot be decoded, a
+      library and a change to it conflict
+2     the command line is wrong: an unknown or missing option, a value outside its range or
+      not a number, options that conflict or describe an impossible marker, an output that
+      is an input or another output
+3     a check or verification failed (``check``)
+130   stopped by Ctrl-C (SIGINT); 143 by SIGTERM, 129 by SIGHUP (128 + the signal's number):
+      live outputs keep every frame written, sets of files are not written, nothing is torn
+====  =====================================================================================
+
+Library errors speak in parameters (:class:`~glintmarkers.errors.LayoutError` from building a
+marker out of the options is a usage error); third-party libraries are kept quiet (OpenCV's and
+FFmpeg's own log lines would otherwise come before, and contradict, our one-line message).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from glintmarkers.errors import CheckFailed, GlintError, UsageError
+from glintmarkers.errors import CheckFailed, GlintError, Interrupted, LayoutError, UsageError
 from glintmarkers.units import parse_length, parse_size
 
 EXIT_OK = 0
 EXIT_ERROR = 1
 EXIT_USAGE = 2
 EXIT_CHECK_FAILED = 3
+#: 128 + the signal's number, the shell convention: 130 for Ctrl-C.
+EXIT_INTERRUPTED = 130
+#: Every exit code and what it means (the README's table is this one).
+EXIT_CODES = {
+    EXIT_OK: "success (check: every check passed or warned)",
+    EXIT_ERROR: (
+        "the work cannot be done: a missing, unreadable or malformed input file, an output that exists "
+        "(without --force) or cannot be written, an undecodable input, a library conflict"
+    ),
+    EXIT_USAGE: (
+        "the command line is wrong: an unknown or missing option, a value out of range, options that "
+        "conflict or describe an impossible marker, an output that is an input"
+    ),
+    EXIT_CHECK_FAILED: "a check failed (check)",
+    EXIT_INTERRUPTED: "stopped by Ctrl-C (SIGINT); 143 for SIGTERM, 129 for SIGHUP",
+}
+#: Environment that keeps OpenCV and its FFmpeg backend from printing their own log lines.
+QUIET_THIRD_PARTY = {"OPENCV_LOG_LEVEL": "OFF", "OPENCV_FFMPEG_LOGLEVEL": "-8"}
 
 
 def length_arg(what: str, *, allow_zero: bool = False) -> Callable[[str], float]:
@@ -61,29 +97,60 @@ def print_json(document: Any) -> None:
 
 
 def run_cli(prog: str, parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
-    """Parse ``argv``, run the chosen subcommand's ``handler`` and map errors to exit codes."""
+    """Parse ``argv``, run the chosen subcommand's ``handler`` and map errors to exit codes.
+
+    Stop signals unwind the handler like Ctrl-C (:func:`glintmarkers.fileio.stop_on_signals`),
+    so every output is finished or removed; argparse's own errors exit 2 like ours.
+    """
+    from glintmarkers.fileio import stop_on_signals
+
+    quiet_third_party()
     args = parser.parse_args(argv)
     handler = getattr(args, "handler", None)
     if handler is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     try:
-        return int(handler(args) or EXIT_OK)
+        with stop_on_signals():
+            return int(handler(args) or EXIT_OK)
     except UsageError as error:
-        print(f"{prog}: error: {error}", file=sys.stderr)
-        return EXIT_USAGE
+        return _fail(prog, "error", error, EXIT_USAGE)
+    except LayoutError as error:  # a marker the options describe breaks a rule (file errors are FormatErrors)
+        return _fail(prog, "error", error, EXIT_USAGE)
     except CheckFailed as error:
-        print(f"{prog}: check failed: {error}", file=sys.stderr)
-        return EXIT_CHECK_FAILED
+        return _fail(prog, "check failed", error, EXIT_CHECK_FAILED)
     except GlintError as error:
-        print(f"{prog}: error: {error}", file=sys.stderr)
-        return EXIT_ERROR
+        return _fail(prog, "error", error, EXIT_ERROR)
+    except Interrupted as stop:
+        print(f"{prog}: stopped by {stop.name}", file=sys.stderr)
+        return 128 + stop.signum
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+        print(f"{prog}: stopped by SIGINT", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
+    except MemoryError:
+        print(f"{prog}: error: out of memory (the input is larger than this machine can hold)", file=sys.stderr)
+        return EXIT_ERROR
     except OSError as error:  # disk full, permission denied, a folder where a file should be...
         where = f"{error.filename}: " if error.filename else ""
         print(f"{prog}: error: {where}{error.strerror or error}", file=sys.stderr)
         return EXIT_ERROR
+
+
+def _fail(prog: str, kind: str, error: Exception, code: int) -> int:
+    print(f"{prog}: {kind}: {error}", file=sys.stderr)
+    return code
+
+
+def quiet_third_party() -> None:
+    """Keep OpenCV and FFmpeg from printing their own log lines (a user's setting wins).
+
+    The variables are read when OpenCV starts its logger and its FFmpeg backend, so this runs
+    before any command imports cv2; an OpenCV already imported is quietened through its API.
+    """
+    for name, value in QUIET_THIRD_PARTY.items():
+        os.environ.setdefault(name, value)
+    cv2 = sys.modules.get("cv2")
+    if cv2 is not None and os.environ["OPENCV_LOG_LEVEL"] == "OFF":
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)

@@ -158,16 +158,9 @@ def save_params(params: Params, path: str | os.PathLike[str], *, overwrite: bool
 
 def load_params(cls: type[P], path: str | os.PathLike[str]) -> P:
     """Read a document written by :func:`save_params` (any subset of the fields) as a ``cls``."""
-    try:
-        document = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FormatError(path, None, "no such file") from None
-    except (UnicodeDecodeError, IsADirectoryError):
-        raise FormatError(path, None, "is not a JSON text file") from None
-    except json.JSONDecodeError as error:
-        raise FormatError(path, None, f"not valid JSON ({error.msg} at line {error.lineno})") from None
-    except RecursionError:
-        raise FormatError(path, None, "is nested too deeply") from None
+    from glintmarkers.formats import read_json_file
+
+    document = read_json_file(path)
     if not isinstance(document, dict) or document.get("format") != PARAMS_FORMAT:
         raise FormatError(path, "format", f"must be {PARAMS_FORMAT!r}")
     if document.get("version") != PARAMS_VERSION:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -153,29 +154,67 @@ def _positive_int(text: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from glintmarkers.pipeline.runner import run_stream
-    from glintmarkers.pipeline.sinks import CsvSink, JsonlSink, OverlaySink
+    import signal
 
+    from glintmarkers.errors import Interrupted
+    from glintmarkers.pipeline.runner import run_stream
+
+    _check_paths(args)
     detector = detector_from_args(args)
-    source = open_input(args)
-    sinks = []
-    try:
-        sinks.append(JsonlSink(args.jsonl, overwrite=args.force))
-        if args.csv:
-            sinks.append(CsvSink(args.csv, overwrite=args.force))
-        if args.overlay:
-            sinks.append(OverlaySink(args.overlay, source.fps, overwrite=args.force))
-        sinks.extend(stream_sinks(args, source.fps))
-    except BaseException:
-        for sink in sinks:
-            sink.abort()
-        source.close()
-        raise
-    show_progress = not args.no_progress and source.total is not None and sys.stderr.isatty()
-    with source:
-        summary = run_stream(source, detector, sinks, progress=sys.stderr if show_progress else None)
+    with _open_source(args) as (source, sinks):
+        show_progress = not args.no_progress and source.total is not None and sys.stderr.isatty()
+        summary = run_stream(source, detector, sinks, progress=sys.stderr if show_progress else None, return_on_stop=True)
     print(summary.describe(), file=sys.stderr)
+    if summary.stopped_by is not None:
+        raise Interrupted(signal.Signals[summary.stopped_by])
     return 0
+
+
+def _check_paths(args: argparse.Namespace) -> None:
+    """Refuse, before the first frame, outputs that coincide with each other or with an input."""
+    from glintmarkers.bundled import is_bundled
+    from glintmarkers.fileio import check_outputs
+
+    outputs = [(flag, path) for flag, path in (("--jsonl", args.jsonl), ("--csv", args.csv), ("--overlay", args.overlay)) if path]
+    inputs = [("INPUT", args.input)] if ":" not in args.input or Path(args.input).exists() else []
+    inputs += [
+        (flag, path)
+        for flag, path in (("--camera", args.camera), ("--calibration", args.calibration), ("--params", args.params))
+        if path
+    ]
+    inputs += [("--library", spec) for spec in args.library if not is_bundled(spec)]
+    check_outputs(outputs, inputs)
+
+
+class _open_source:
+    """The source and the sinks of a run; on the way out the source is closed and unused sinks
+    are aborted (an output is never created or truncated when the run fails before its first frame)."""
+
+    def __init__(self, args: argparse.Namespace):
+        self.args = args
+        self.sinks: list = []
+
+    def __enter__(self):
+        from glintmarkers.pipeline.sinks import CsvSink, JsonlSink, OverlaySink
+
+        args = self.args
+        self.source = open_input(args)
+        try:
+            self.sinks.append(JsonlSink(args.jsonl, overwrite=args.force))
+            if args.csv:
+                self.sinks.append(CsvSink(args.csv, overwrite=args.force))
+            if args.overlay:
+                self.sinks.append(OverlaySink(args.overlay, self.source.fps, overwrite=args.force))
+            self.sinks.extend(stream_sinks(args, self.source.fps))
+        except BaseException:
+            self.__exit__()
+            raise
+        return self.source, self.sinks
+
+    def __exit__(self, *exc: object) -> None:
+        for sink in self.sinks:
+            sink.abort()  # after run_stream closed them, a no-op
+        self.source.close()
 
 
 def detector_from_args(args: argparse.Namespace):

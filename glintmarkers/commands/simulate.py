@@ -8,6 +8,8 @@ import sys
 from glintmarkers.cli_support import length_arg
 
 SCENARIOS = ("study1", "study2", "study3", "custom")
+#: The most spurious glints a session adds (each is rendered in every frame).
+MAX_SPURIOUS = 1000
 #: The keys of ``glintmarkers.photometry.SHEETINGS`` (kept here so ``--help`` imports nothing heavy).
 SHEETING_NAMES = ("engineer", "high-intensity", "diamond-grade", "long-distance")
 
@@ -116,15 +118,20 @@ def parse_resolution(text: str) -> tuple[int, int]:
 
 def build_scene(args: argparse.Namespace):
     """The scene and participant the arguments describe."""
+    import math
+
     from glintmarkers.errors import UsageError
     from glintmarkers.sim import read_scene, study1, study2, study3
 
     if args.participant < 0:
         raise UsageError(f"--participant must be ≥ 0, got {args.participant}")
-    if args.seconds is not None and not args.seconds > 0:
-        raise UsageError(f"--seconds must be positive, got {args.seconds}")
-    if args.fps is not None and not 0 < args.fps < float("inf"):
-        raise UsageError(f"--fps must be positive, got {args.fps}")
+    if args.seconds is not None and not 0 < args.seconds < float("inf"):
+        raise UsageError(f"--seconds must be a positive number, got {args.seconds:g}")
+    if args.fps is not None and not 0 < args.fps <= 1000:
+        raise UsageError(f"--fps must be a positive number of at most 1000, got {args.fps:g}")
+    for flag, value in (("--head-turn", args.head_turn), ("--gaze-offset", args.gaze_offset)):
+        if value is not None and not (math.isfinite(value) and abs(value) <= 90):
+            raise UsageError(f"{flag} must be an angle from -90 to 90 degrees, got {value:g}")
     if args.seed < 0:
         raise UsageError(f"--seed must be ≥ 0, got {args.seed}")
     if args.session is not None and args.session < 0:
@@ -133,8 +140,8 @@ def build_scene(args: argparse.Namespace):
         raise UsageError("--session does not apply with --rig (the rig file fixes the fit)")
     if (args.scene is None) != (args.scenario != "custom"):
         raise UsageError("--scene FILE goes with --scenario custom, and only with it")
-    if args.spurious < 0:
-        raise UsageError(f"--spurious must be ≥ 0, got {args.spurious}")
+    if not 0 <= args.spurious <= MAX_SPURIOUS:
+        raise UsageError(f"--spurious must be from 0 to {MAX_SPURIOUS}, got {args.spurious}")
     if args.distance is not None and args.scenario not in ("study1", "study3"):
         raise UsageError("--distance applies to study1 and study3 only")
     if args.head_turn is not None and args.scenario != "study1":
@@ -211,6 +218,7 @@ def run(args: argparse.Namespace) -> int:
 
     scene, person = build_scene(args)
     rig = Rig.from_yaml(args.rig) if args.rig else person.rig(args.session or 0)
+    inputs = tuple((flag, path) for flag, path in (("--rig", args.rig), ("--scene", args.scene)) if path)
     if args.resolution:
         rig = rig.with_camera(rig.camera.scaled(*parse_resolution(args.resolution)))
     settings = RenderSettings(bit_depth=args.bit_depth, noise=not args.no_noise, sheeting=args.sheeting)
@@ -225,6 +233,7 @@ def run(args: argparse.Namespace) -> int:
         preview=args.preview,
         overwrite=args.force,
         progress=_progress_printer(),
+        inputs=inputs,
     )
     written = f"{len(out.frame_files)} PNG frames" if args.frames else str(out.video)
     print(

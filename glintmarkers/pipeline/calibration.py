@@ -22,11 +22,9 @@ every field but ``format`` and ``version`` optional.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -79,14 +77,9 @@ def _curve(knots: tuple[tuple[float, float], ...], x: float) -> float:
 
 def load_calibration(path: str | os.PathLike[str]) -> UserCalibration:
     """Read a calibration document; bad files raise :class:`~glintmarkers.errors.FormatError`."""
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FormatError(path, None, "no such file") from None
-    except (UnicodeDecodeError, IsADirectoryError):
-        raise FormatError(path, None, "is not a JSON text file") from None
-    except json.JSONDecodeError as error:
-        raise FormatError(path, None, f"not valid JSON ({error.msg} at line {error.lineno})") from None
+    from glintmarkers.formats import read_json_file
+
+    doc = read_json_file(path)
     if not isinstance(doc, dict) or doc.get("format") != CALIBRATION_FORMAT:
         raise FormatError(path, "format", f"must be {CALIBRATION_FORMAT!r}")
     if doc.get("version") != CALIBRATION_VERSION:

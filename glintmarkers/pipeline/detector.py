@@ -31,7 +31,7 @@ from glintmarkers.params import Params, setting
 from glintmarkers.pipeline.calibration import UserCalibration
 from glintmarkers.pipeline.camera import camera_for_frames
 from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints
-from glintmarkers.pipeline.gaze import GazeVote, gaze_point, nearest
+from glintmarkers.pipeline.gaze import Candidate, GazeParams, GazeVote, choose_gazed, gaze_point, vote_of
 from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_glints
 from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, identify
 from glintmarkers.pipeline.pose import solve_raw_pose
@@ -53,6 +53,7 @@ class DetectorParams(Params):
     glints: GlintParams = setting(GlintParams(), "", "The glint stage.")
     clusters: ClusterParams = setting(ClusterParams(), "", "The clustering stage.")
     identify: IdentifyParams = setting(IdentifyParams(), "", "The identification stage.")
+    gaze: GazeParams = setting(GazeParams(), "", "The gaze stage.")
     max_pose_error_px: float = setting(
         1.5, "px", "A marker whose IPPE reprojection error (RMS) exceeds both this and the fraction below is not reported."
     )
@@ -134,7 +135,7 @@ class Detector:
         pupil = self._pupil.detect(grey)
         lap("pupil")
         if pupil.blink:
-            return self._finish(t, index, pupil, (), 0, timings)
+            return self._finish(t, index, pupil, (), 0, timings, (), camera)
         glints = detect_glints(grey, pupil.ellipse, self.params.glints)
         lap("glints")
         clusters = cluster_glints(glints, self.params.clusters)
@@ -142,12 +143,17 @@ class Detector:
         readable = ReadableRegion.of_pupil(grey, pupil)
         identified = [identify(glints, c, self.index, readable, self.params.identify) for c in clusters]
         lap("identify")
-        posed = [self._marker(glints, ident, camera, index) for ident in identified if ident is not None]
+        posed = [None if ident is None else self._marker(glints, ident, camera, index) for ident in identified]
         markers = self._best_per_id([m for m in posed if m is not None])
         for marker in markers:  # remember only the poses kept, not a dropped duplicate's
             self._poses[marker.id] = (index, marker.pose)
         lap("pose")
-        return self._finish(t, index, pupil, markers, len(glints), timings)
+        kept = {id(m) for m in markers}  # a cluster whose reading was dropped (pose, duplicate) has no ID
+        candidates = tuple(
+            Candidate(c.centroid, m.id, m.error_px) if m is not None and id(m) in kept else Candidate(c.centroid, None)
+            for c, m in zip(clusters, posed)
+        )
+        return self._finish(t, index, pupil, markers, len(glints), timings, candidates, camera)
 
     def _marker(self, glints: tuple[Glint, ...], ident: Identification, camera: Camera, frame: int) -> MarkerResult | None:
         layout: MarkerLayout = self.index.layout(ident.layout_id)
@@ -186,13 +192,24 @@ class Detector:
         return tuple(sorted(best.values(), key=lambda m: m.centroid[0]))
 
     def _finish(
-        self, t: float, index: int, pupil: Pupil, markers: tuple[MarkerResult, ...], glint_count: int, timings: dict[str, float]
+        self,
+        t: float,
+        index: int,
+        pupil: Pupil,
+        markers: tuple[MarkerResult, ...],
+        glint_count: int,
+        timings: dict[str, float],
+        candidates: tuple[Candidate, ...],
+        camera: Camera,
     ) -> FrameResult:
+        """Gaze: the candidate cluster (identified or not) nearest the gaze point, then the vote."""
         offset = (0.0, 0.0) if self.calibration is None else self.calibration.gaze_offset_px
         point = gaze_point(pupil, offset)
-        gazed = nearest([m.centroid for m in markers], point)
-        if gazed is not None:
-            markers = tuple(replace(m, gazed=True) if i == gazed else m for i, m in enumerate(markers))
-        gazed_id = None if gazed is None else markers[gazed].id
-        voted = self._vote.push(gazed_id, 0.0 if gazed is None else markers[gazed].error_px)
-        return FrameResult(t, index, pupil, point, markers, gazed_id, voted, glint_count, timings)
+        choice = choose_gazed(point, candidates, self.params.gaze.tolerance * camera.K[0][0])
+        if choice.gazed_id is not None:
+            markers = tuple(replace(m, gazed=True) if m.id == choice.gazed_id else m for m in markers)
+        error = 0.0 if choice.candidate is None else candidates[choice.candidate].error_px
+        voted = self._vote.push(vote_of(choice.gazed_id, choice.reason), error)
+        return FrameResult(
+            t, index, pupil, point, markers, choice.gazed_id, voted, glint_count, timings, gazed_reason=choice.reason
+        )

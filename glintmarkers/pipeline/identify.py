@@ -43,6 +43,7 @@ from typing import ClassVar
 import cv2
 import numpy as np
 
+from glintmarkers.dictionary import MarkerDictionary
 from glintmarkers.layout import Corner, MarkerLayout, bit_cells, cell_centre, cell_of
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.params import Params, setting
@@ -116,7 +117,12 @@ class Family:
 
 
 class LayoutIndex:
-    """A library prepared for reading: families, cell templates and patch lookup by cell."""
+    """A library prepared for reading: families, cell templates and patch lookup by cell.
+
+    Each family reads against its grid's marker dictionary (``LayoutLibrary.dictionary_for``),
+    whose distance was verified when the library was made, so building the index is linear in
+    the library's size.
+    """
 
     def __init__(self, library: LayoutLibrary):
         self.library = library
@@ -124,7 +130,7 @@ class LayoutIndex:
         for layout in library:
             groups.setdefault((layout.grid, layout.anchor_corner), []).append(layout)
         self.families = tuple(
-            _family(grid, corner, layouts)
+            _family(grid, corner, layouts, library.dictionary_for((grid, corner)).decoding_distance)
             for (grid, corner), layouts in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1].value))
         )
         self._patch_of_cell = {layout.id: {(p.row, p.col): i for i, p in enumerate(layout.patches())} for layout in library}
@@ -136,7 +142,11 @@ class LayoutIndex:
         return self._patch_of_cell[layout_id].get(cell)
 
 
-def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout]) -> Family:
+def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout], distance: int | None = None) -> Family:
+    """The family of ``layouts``; ``distance`` is its dictionary's decoding distance (derived from
+    the layouts' codes when not given)."""
+    if distance is None:
+        distance = MarkerDictionary(grid, tuple(layout.code for layout in layouts), anchor_corner=anchor_corner).decoding_distance
     rows, cols = np.meshgrid(np.arange(grid), np.arange(grid), indexing="ij")
     cells = np.column_stack(cell_centre(grid, 1.0, rows.ravel(), cols.ravel())).astype(float)  # unit pitch
     start = _CLOCKWISE.index(anchor_corner)
@@ -144,16 +154,7 @@ def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout]) -> Fa
     corner_cells = np.array([r * grid + c for r, c in clockwise])
     bits = np.array([r * grid + c for r, c in bit_cells(grid)])
     codes = np.array([layout.bits for layout in layouts], dtype=bool).reshape(len(layouts), len(bits))
-    return Family(grid, anchor_corner, tuple(l.id for l in layouts), codes, _min_distance(codes), cells, corner_cells, bits)
-
-
-def _min_distance(codes: np.ndarray) -> int:
-    """The family's minimum Hamming distance; one more than the bit count for a single code."""
-    if len(codes) < 2:
-        return codes.shape[1] + 1
-    d = (codes[:, None, :] != codes[None, :, :]).sum(axis=-1)
-    np.fill_diagonal(d, codes.shape[1] + 1)
-    return int(d.min())
+    return Family(grid, anchor_corner, tuple(l.id for l in layouts), codes, distance, cells, corner_cells, bits)
 
 
 @dataclass(frozen=True)

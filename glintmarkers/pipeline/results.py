@@ -198,8 +198,12 @@ class MarkerResult:
 class FrameResult:
     """The detector's answer for one frame (see :meth:`to_dict` for the JSON shape).
 
-    ``gazed_id`` is this frame's gazed marker; ``gazed_id_voted`` the majority over the last
-    ``vote`` frames (ties broken by the lowest mean reprojection error).
+    ``gazed_id`` is the ID of this frame's gazed cluster, the candidate cluster nearest the gaze
+    point; ``gazed_reason`` says why it is ``None``: ``"blink"`` (no gaze point),
+    ``"no-candidate"`` (no cluster within the gaze tolerance) or ``"unidentified"`` (the nearest
+    cluster has no ID: unknown, never another marker). ``gazed_id_voted`` is the majority over
+    the last ``vote`` frames, in which an unknown answer counts as a vote for no ID
+    (``glintmarkers.pipeline.gaze``).
     """
 
     t: float
@@ -211,6 +215,7 @@ class FrameResult:
     gazed_id_voted: int | None
     glint_count: int = 0
     timings_ms: dict[str, float] = field(default_factory=dict, compare=False)
+    gazed_reason: str | None = None
 
     @property
     def blink(self) -> bool:
@@ -226,5 +231,6 @@ class FrameResult:
             "glint_count": self.glint_count,
             "gazed_id": self.gazed_id,
             "gazed_id_voted": self.gazed_id_voted,
+            "gazed_reason": self.gazed_reason,
             "markers": [m.to_dict() for m in self.markers],
         }

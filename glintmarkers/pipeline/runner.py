@@ -6,7 +6,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import IO
 
 from glintmarkers.pipeline.detector import Detector
@@ -16,13 +16,15 @@ from glintmarkers.pipeline.sources import FrameSource
 
 @dataclass(frozen=True)
 class RunSummary:
-    """What a run did: frames processed and skipped, blinks, speed, and how often each ID was gazed."""
+    """What a run did: frames processed and skipped, blinks, speed, how often each ID was gazed,
+    and what stopped it before the input's end (``"SIGINT"``, ``"SIGTERM"``, ``"SIGHUP"``, or ``None``)."""
 
     frames: int
     skipped: int
     blinks: int
     seconds: float
     gazed: dict[int, int] = field(default_factory=dict)
+    stopped_by: str | None = None
 
     @property
     def fps(self) -> float:
@@ -30,9 +32,10 @@ class RunSummary:
 
     def describe(self) -> str:
         gazed = ", ".join(f"{k}: {v}" for k, v in sorted(self.gazed.items())) or "none"
+        stop = "" if self.stopped_by is None else f"; stopped by {self.stopped_by}, the outputs keep every frame processed"
         return (
             f"{self.frames} frames in {self.seconds:.1f} s ({self.fps:.1f} fps), {self.skipped} skipped, "
-            f"{self.blinks} blinks; gazed IDs (frames): {gazed}"
+            f"{self.blinks} blinks; gazed IDs (frames): {gazed}{stop}"
         )
 
 
@@ -43,22 +46,27 @@ def run_stream(
     *,
     progress: IO[str] | None = None,
     warn: Callable[[str], None] = lambda text: print(text, file=sys.stderr),
+    return_on_stop: bool = False,
 ) -> RunSummary:
     """Process every frame of ``source``; undecodable frames are skipped with a warning.
 
-    The sinks are closed (their files committed) even when the run is interrupted, so Ctrl-C on a
-    live camera keeps what was recorded.
+    Results keep the source's frame numbers (a skipped frame leaves a gap, it does not shift the
+    frames after it). However the run ends, every sink is closed, so a live camera's recording
+    is kept. A stop (Ctrl-C, or SIGTERM and SIGHUP under :func:`glintmarkers.fileio.stop_on_signals`)
+    propagates after that, unless ``return_on_stop``: then it ends the run like the input's end
+    and the summary says what stopped it.
     """
     frames = skipped = blinks = 0
     gazed: Counter[int] = Counter()
     start = time.perf_counter()
+    stopped_by = None
     try:
         for item in source:
             if item.image is None:
                 skipped += 1
                 warn(f"warning: {item.label}: cannot decode this frame; skipped")
                 continue
-            result = detector.process(item.image, item.t)
+            result = replace(detector.process(item.image, item.t), index=item.index)
             frames += 1
             blinks += result.blink
             if result.gazed_id is not None:
@@ -67,18 +75,33 @@ def run_stream(
                 sink.write(result, item.image)
             if progress is not None:
                 print_progress(progress, frames + skipped, source.total, time.perf_counter() - start)
+    except KeyboardInterrupt as stop:
+        if not return_on_stop:
+            raise
+        stopped_by = getattr(stop, "name", "SIGINT")
     finally:
-        for sink in sinks:
-            sink.close()
+        close_all(sinks)
         if progress is not None:
             progress.write("\n")
-    return RunSummary(frames, skipped, blinks, time.perf_counter() - start, dict(gazed))
+    return RunSummary(frames, skipped, blinks, time.perf_counter() - start, dict(gazed), stopped_by)
+
+
+def close_all(sinks: Sequence[Sink]) -> None:
+    """Close every sink, even when one fails; the first failure is raised afterwards."""
+    failure: BaseException | None = None
+    for sink in sinks:
+        try:
+            sink.close()
+        except BaseException as error:
+            failure = failure or error
+    if failure is not None:
+        raise failure
 
 
 def print_progress(stream: IO[str], done: int, total: int | None, elapsed: float) -> None:
     rate = done / elapsed if elapsed > 0 else 0.0
     if total:
-        filled = int(30 * done / total)
+        filled = int(30 * min(done, total) / total)
         stream.write(f"\r[{'#' * filled}{'.' * (30 - filled)}] {done}/{total} frames {rate:5.1f} fps")
     else:
         stream.write(f"\r{done} frames {rate:5.1f} fps")

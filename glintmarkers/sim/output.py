@@ -2,13 +2,14 @@
 contact sheet with the true glint positions marked.
 
 :func:`write_session` is what ``glint-markers simulate`` runs; it checks every output path before
-rendering (nothing is overwritten without ``overwrite=True``), writes each file atomically, and
-commits them all only after the last frame has rendered.
+rendering (nothing is overwritten without ``overwrite=True``), renders into a hidden staging
+folder and moves the whole session into place only after the last frame
+(:class:`~glintmarkers.fileio.StagedFiles`): a new output folder appears complete or not at all,
+even if the process is killed.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 from collections import deque
@@ -21,7 +22,7 @@ import cv2
 import numpy as np
 
 from glintmarkers.errors import GlintError, UsageError
-from glintmarkers.fileio import AtomicOutput, atomic_write_bytes, atomic_write_text
+from glintmarkers.fileio import StagedFiles
 from glintmarkers.optics import Rig
 from glintmarkers.sim.participants import Participant
 from glintmarkers.sim.render import RenderSettings, render_session
@@ -31,6 +32,8 @@ from glintmarkers.sim.truth import FrameTruth, truth_header, truth_line
 VIDEO_NAME = "eye.mp4"
 TRUTH_NAME = "truth.jsonl"
 RIG_NAME = "rig.yaml"
+#: The longest session written: 4 hours at 15 fps.
+MAX_SESSION_FRAMES = 216_000
 #: Frames on a contact sheet, and the size of each tile.
 PREVIEW_FRAMES = 12
 PREVIEW_TILE = (480, 270)
@@ -65,98 +68,87 @@ def write_session(
     preview: str | os.PathLike[str] | None = None,
     overwrite: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    inputs: tuple[tuple[str, str | os.PathLike[str]], ...] = (),
 ) -> SessionOutput:
     """Render every frame of ``scene`` and write the session into ``folder`` (created if missing).
 
-    Every output is checked before the first frame is rendered (folders, the overwrite rule).
-    Frames and the video go to temporary files that are committed, with ``truth.jsonl``,
-    ``rig.yaml`` and the preview, only once the whole session has rendered; an error or Ctrl-C
-    leaves none of this run's files behind.
+    Every output is checked before the first frame is rendered (folders, the overwrite rule, no
+    output that is one of ``inputs``, pairs of a label and a path such as ``("--rig", path)``).
+    Everything is written into a hidden staging folder and moved into place as a set once the
+    whole session has rendered; an error, Ctrl-C or SIGTERM leaves none of this run's files
+    behind, and a new ``folder`` appears complete even when the process is killed.
     """
     folder = Path(folder)
     count = scene.frame_count
     if count < 1:
-        raise UsageError(f"{scene.name}: the session has no frames (duration {scene.duration_s} s at {scene.fps} fps)")
+        raise UsageError(f"{scene.name}: the session has no frames (duration {scene.duration_s:g} s at {scene.fps:g} fps)")
+    if count > MAX_SESSION_FRAMES:
+        raise UsageError(
+            f"{scene.name}: {count} frames ({scene.duration_s:g} s at {scene.fps:g} fps) is more than the "
+            f"{MAX_SESSION_FRAMES} a session holds; shorten --seconds"
+        )
     if settings.bit_depth == 16 and not as_frames:
         raise UsageError("16-bit frames need --frames (MP4 video is 8-bit)")
-    created = not folder.exists()
-    _check_targets(folder, count, as_frames, None if preview is None else Path(preview), overwrite)
-    video: tuple[cv2.VideoWriter, AtomicOutput] | None = None
-    lines = [json.dumps(_header(scene, person, rig, count))]
-    frames: list[AtomicOutput] = []
-    sheet = []
-    picks = set(np.linspace(0, count - 1, min(PREVIEW_FRAMES, count)).round().astype(int).tolist())
+    preview = None if preview is None else Path(preview)
+    _check_folders(folder, preview)
+    media = [folder / frame_name(i) for i in range(count)] if as_frames else [folder / VIDEO_NAME]
+    targets = [*media, folder / TRUTH_NAME, folder / RIG_NAME] + ([preview] if preview is not None else [])
+    with StagedFiles(targets, overwrite=overwrite, inputs=inputs) as staged:
+        video = None if as_frames else _open_video(staged.path(folder / VIDEO_NAME), folder / VIDEO_NAME, scene.fps, rig)
+        lines = [json.dumps(_header(scene, person, rig, count))]
+        sheet = []
+        picks = set(np.linspace(0, count - 1, min(PREVIEW_FRAMES, count)).round().astype(int).tolist())
 
-    def sink(image: np.ndarray, index: int) -> None:
-        if as_frames:
-            output = AtomicOutput(folder / frame_name(index), overwrite=overwrite)
-            frames.append(output)
-            output.temp.write_bytes(_png(image, f"{folder / frame_name(index)}"))
-        else:
-            video[0].write(image)
+        def sink(image: np.ndarray, index: int) -> None:
+            if as_frames:
+                staged.write_bytes(folder / frame_name(index), _png(image, f"{folder / frame_name(index)}"))
+            else:
+                video.write(image)
 
-    try:
-        if not as_frames:
-            video = _open_video(folder, scene.fps, rig.camera.width, rig.camera.height, overwrite)
-        # Encoding runs in a worker thread (OpenCV releases the GIL), overlapping the next render.
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            pending: deque = deque()
-            for image, truth in render_session(scene, rig, seed, appearance=person.appearance, settings=settings):
-                pending.append(pool.submit(sink, image, truth.frame))
-                while len(pending) > 2:
+        try:
+            # Encoding runs in a worker thread (OpenCV releases the GIL), overlapping the next render.
+            with ThreadPoolExecutor(max_workers=1) as pool:
+                pending: deque = deque()
+                for image, truth in render_session(scene, rig, seed, appearance=person.appearance, settings=settings):
+                    pending.append(pool.submit(sink, image, truth.frame))
+                    while len(pending) > 2:
+                        pending.popleft().result()
+                    lines.append(truth_line(truth))
+                    if truth.frame in picks and preview is not None:
+                        sheet.append(_tile(image, truth))
+                    if progress is not None:
+                        progress(truth.frame + 1, count)
+                while pending:
                     pending.popleft().result()
-                lines.append(truth_line(truth))
-                if truth.frame in picks and preview is not None:
-                    sheet.append(_tile(image, truth))
-                if progress is not None:
-                    progress(truth.frame + 1, count)
-            while pending:
-                pending.popleft().result()
-        sheet_png = None if preview is None else _png(contact_sheet(sheet), str(preview))
-        if video is not None:
-            video[0].release()
-            video_path = video[1].commit()
-        else:
-            video_path = None
-        frame_files = tuple(output.commit() for output in frames)
-    except BaseException:
-        if video is not None:
-            video[0].release()
-            video[1].discard()
-        for output in frames:
-            output.discard()
-        if created:
-            with contextlib.suppress(OSError):
-                folder.rmdir()  # only if this run made it and it is still empty
-        raise
-    truth_path = atomic_write_text(folder / TRUTH_NAME, "\n".join(lines) + "\n", overwrite=True)
-    rig_path = rig.to_yaml(folder / RIG_NAME, overwrite=True)
-    preview_path = None if sheet_png is None else atomic_write_bytes(preview, sheet_png, overwrite=True)
-    return SessionOutput(folder, count, video_path, frame_files, truth_path, rig_path, preview_path)
+        finally:
+            if video is not None:
+                video.release()
+        staged.write_bytes(folder / TRUTH_NAME, ("\n".join(lines) + "\n").encode("utf-8"))
+        rig.to_yaml(staged.path(folder / RIG_NAME), overwrite=True)
+        if preview is not None:
+            staged.write_bytes(preview, _png(contact_sheet(sheet), str(preview)))
+        staged.commit()
+    return SessionOutput(
+        folder,
+        count,
+        None if as_frames else folder / VIDEO_NAME,
+        tuple(media) if as_frames else (),
+        folder / TRUTH_NAME,
+        folder / RIG_NAME,
+        preview,
+    )
 
 
-def _check_targets(folder: Path, count: int, as_frames: bool, preview: Path | None, overwrite: bool) -> None:
-    """Refuse, before any rendering, outputs that could not be written."""
+def _check_folders(folder: Path, preview: Path | None) -> None:
+    """Refuse, before any rendering, folders that could not hold the outputs."""
     if folder.exists() and not folder.is_dir():
         raise GlintError(f"{folder}: exists and is not a folder")
     if preview is not None:
         parent = preview.parent if str(preview.parent) else Path(".")
-        if not parent.is_dir() and parent.resolve() != folder.resolve():
+        if not parent.is_dir() and os.path.abspath(parent) != os.path.abspath(folder):
             raise GlintError(f"{preview}: folder {parent} does not exist")
         if preview.is_dir():
             raise GlintError(f"{preview}: is a folder, not a file")
-    targets = [folder / TRUTH_NAME, folder / RIG_NAME]
-    targets += [folder / frame_name(i) for i in range(count)] if as_frames else [folder / VIDEO_NAME]
-    if preview is not None:
-        targets.append(preview)
-    if not overwrite:
-        existing = [t for t in targets if t.exists()]
-        if existing:
-            raise GlintError(f"{existing[0]}: already exists; use --force to overwrite it")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise GlintError(f"{folder}: cannot create the folder ({error.strerror})") from None
 
 
 def _png(image: np.ndarray, what: str) -> bytes:
@@ -166,13 +158,14 @@ def _png(image: np.ndarray, what: str) -> bytes:
     return data.tobytes()
 
 
-def _open_video(folder: Path, fps: float, width: int, height: int, overwrite: bool) -> tuple[cv2.VideoWriter, AtomicOutput]:
-    output = AtomicOutput(folder / VIDEO_NAME, overwrite=overwrite)
-    writer = cv2.VideoWriter(str(output.temp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height), False)
+def _open_video(staged: Path, target: Path, fps: float, rig: Rig) -> cv2.VideoWriter:
+    """An MP4 writer on the staged file of ``target`` (messages name ``target``)."""
+    writer = cv2.VideoWriter(
+        str(staged), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (rig.camera.width, rig.camera.height), False
+    )
     if not writer.isOpened():
-        output.discard()
-        raise GlintError(f"{folder / VIDEO_NAME}: OpenCV cannot write MP4 (mp4v) here; use --frames for PNGs")
-    return writer, output
+        raise GlintError(f"{target}: OpenCV cannot write MP4 (mp4v) here; use --frames for PNGs")
+    return writer
 
 
 def _header(scene: Scene, person: Participant, rig: Rig, count: int) -> dict:

@@ -21,7 +21,6 @@ Examples
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from os import PathLike
 from pathlib import Path
@@ -30,7 +29,7 @@ import numpy as np
 
 from glintmarkers.bundled import is_bundled, open_layouts, open_library
 from glintmarkers.errors import FormatError, GlintError
-from glintmarkers.formats import layout_from_dict
+from glintmarkers.formats import layout_from_dict, read_json_file
 from glintmarkers.frames import angles_from_rotation, rot_x, rot_y, rotation_from_angles
 from glintmarkers.sim.participants import Participant
 from glintmarkers.sim.participants import participant as make_participant
@@ -232,13 +231,20 @@ def study2(
 def read_scene(path: str | PathLike[str], participant: int = 0) -> tuple[Scene, Participant]:
     """Read a custom scene file (JSON, format ``glintmarkers.sim.scene``)."""
     path = Path(path)
-    try:
-        document = json.loads(path.read_text())
-    except OSError as error:
-        raise FormatError(path, None, f"cannot read: {error.strerror}") from None
-    except json.JSONDecodeError as error:
-        raise FormatError(path, None, f"not JSON ({error.msg} at line {error.lineno})") from None
-    return scene_from_dict(document, participant, path=path)
+    return scene_from_dict(read_json_file(path), participant, path=path)
+
+
+#: The fields of a scene file, and of its parts (anything else is refused: a typo must not pass).
+SCENE_FIELDS = frozenset({"format", "name", "seconds", "fps", "markers", "gaze", "blinks_s", "spurious"})
+MARKER_FIELDS = frozenset({"layout", "library", "id", "file", "index", "position_m", "angles_deg", "times_s", "positions_m"})
+SPURIOUS_FIELDS = frozenset({"kind", "strength", "image_xy", "position_m"})
+
+
+def _no_unknown(obj: dict, known: frozenset[str], path, where: str | None) -> None:
+    unknown = sorted(set(obj) - known)
+    if unknown:
+        field = unknown[0] if where is None else f"{where}.{unknown[0]}"
+        raise FormatError(path, field, f"unknown field (known: {', '.join(sorted(known))})")
 
 
 def scene_from_dict(document: dict, participant: int = 0, *, path=None) -> tuple[Scene, Participant]:
@@ -257,6 +263,7 @@ def scene_from_dict(document: dict, participant: int = 0, *, path=None) -> tuple
     """
     if not isinstance(document, dict) or document.get("format") != SCENE_FORMAT:
         raise FormatError(path, "format", f"expected {SCENE_FORMAT!r}")
+    _no_unknown(document, SCENE_FIELDS, path, None)
     person = make_participant(participant)
     seconds = _number(document, "seconds", path, 10.0)
     fps = _number(document, "fps", path, 15.0)
@@ -286,7 +293,7 @@ def scene_from_dict(document: dict, participant: int = 0, *, path=None) -> tuple
 
 
 def _gaze_from_dict(gaze_doc, tracks: list[MarkerTrack], path) -> GazeTrack:
-    if not isinstance(gaze_doc, dict) or len(set(gaze_doc) & {"marker", "direction"}) != 1:
+    if not isinstance(gaze_doc, dict) or set(gaze_doc) not in ({"marker"}, {"direction"}):
         raise FormatError(path, "gaze", f'must be {{"marker": INDEX}} or {{"direction": [x, y, z]}}, got {gaze_doc!r}')
     try:
         if "direction" in gaze_doc:
@@ -311,6 +318,7 @@ def _blinks_from_dict(blinks, path) -> tuple[float, ...] | None:
 def _spurious_from_dict(s, where: str, path) -> SpuriousSource:
     if not isinstance(s, dict):
         raise FormatError(path, where, f"must be an object, got {s!r}")
+    _no_unknown(s, SPURIOUS_FIELDS, path, where)
     try:
         strength = s.get("strength", 0.5)
         if not _is_number(strength):
@@ -348,6 +356,7 @@ def _number(document: dict, key: str, path, default: float) -> float:
 def _track_from_dict(d, where: str, path) -> MarkerTrack:
     if not isinstance(d, dict):
         raise FormatError(path, where, f"must be an object, got {d!r}")
+    _no_unknown(d, MARKER_FIELDS, path, where)
     try:
         if "layout" in d:
             layout = layout_from_dict(d["layout"], path=path, where=f"{where}.layout")

@@ -220,27 +220,28 @@ def truth_line(truth: FrameTruth) -> str:
     return json.dumps(truth.to_dict(), separators=(",", ":"))
 
 
+#: The largest truth file read (the longest session, 4 hours at 15 fps, writes about 700 MB).
+MAX_TRUTH_BYTES = 1024**3
+
+
 def read_truth(path: str | PathLike[str]) -> tuple[dict, list[FrameTruth]]:
     """Read ``truth.jsonl``: (header, frames)."""
+    from glintmarkers.formats import parse_json, read_text_file
+
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as error:
-        raise FormatError(path, None, f"cannot read: {error.strerror}") from None
+    lines = read_text_file(path, max_bytes=MAX_TRUTH_BYTES).splitlines()
     if not lines:
         raise FormatError(path, None, "empty file")
-    try:
-        header = json.loads(lines[0])
-    except json.JSONDecodeError:
-        raise FormatError(path, "line 1", "not JSON") from None
-    if header.get("format") != TRUTH_FORMAT:
+    header = parse_json(lines[0], path=path, where="line 1")
+    if not isinstance(header, dict) or header.get("format") != TRUTH_FORMAT:
         raise FormatError(path, "format", f"expected {TRUTH_FORMAT!r}")
-    if header.get("version", 0) > TRUTH_VERSION:
-        raise FormatError(path, "version", f"version {header.get('version')} is newer than this toolkit reads")
+    version = header.get("version", 0)
+    if not isinstance(version, int) or isinstance(version, bool) or version > TRUTH_VERSION:
+        raise FormatError(path, "version", f"must be a whole number up to {TRUTH_VERSION}, got {version!r}")
     frames = []
     for number, line in enumerate(lines[1:], start=2):
         try:
-            frames.append(FrameTruth.from_dict(json.loads(line)))
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+            frames.append(FrameTruth.from_dict(parse_json(line, path=path, where=f"line {number}")))
+        except (KeyError, TypeError, ValueError, AttributeError) as error:
             raise FormatError(path, f"line {number}", f"bad frame record ({error.__class__.__name__})") from None
     return header, frames

@@ -150,12 +150,16 @@ def test_a_missed_corner_does_not_read_as_the_corners_only_code():
     assert identify(glints, cluster, LayoutIndex(PAPER)) is None
 
 
-def test_same_code_at_two_pitches_is_ambiguous():
-    """The glints fix the pattern, not its physical size: one code at two pitches cannot be told apart."""
+def test_same_code_at_two_pitches_cannot_reach_the_reader():
+    """The glints fix the pattern, not its physical size: one code at two pitches cannot be told
+    apart (distance 0), so a library refuses it rather than hand the reader a family it rejects."""
+    from glintmarkers.errors import LayoutError
+
     small = MarkerLayout(3, 50.0, 12.0, 20.0, code=5, id=0)
     large = MarkerLayout(3, 75.0, 12.0, 20.0, code=5, id=1)
+    with pytest.raises(LayoutError, match="distance 0"):
+        LayoutLibrary((small, large))
     glints, cluster = pattern(large)
-    assert identify(glints, cluster, LayoutIndex(LayoutLibrary((small, large)))) is None
     assert identify(glints, cluster, LayoutIndex(LayoutLibrary((large,)))).layout_id == 1
 
 

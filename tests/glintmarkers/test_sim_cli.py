@@ -117,9 +117,9 @@ def test_custom_scene_and_rig_file(tmp_path):
         (["--scenario", "study2", "--distance", "3m"], 2, "--distance applies to study1 and study3 only"),
         (["--scenario", "custom"], 2, "--scene FILE goes with --scenario custom"),
         (["--scenario", "study1", "--resolution", "big"], 2, "--resolution: expected WIDTHxHEIGHT"),
-        (["--scenario", "study1", "--seconds", "-1"], 2, "--seconds must be positive"),
+        (["--scenario", "study1", "--seconds", "-1"], 2, "--seconds must be a positive number"),
         (["--scenario", "study1", "--bit-depth", "16"], 2, "16-bit frames need --frames"),
-        (["--scenario", "custom", "--scene", "missing.json"], 1, "missing.json: cannot read"),
+        (["--scenario", "custom", "--scene", "missing.json"], 1, "missing.json: no such file"),
         (["--scenario", "study1", "--rig", "missing.yaml"], 1, "missing.yaml: no such file"),
     ],
 )
