@@ -47,6 +47,7 @@ from functools import cache
 import numpy as np
 
 from glintdesign.design import design_layout
+from glintmarkers.dictionary import MarkerDictionary, rotate_codes, rotation_sources
 from glintmarkers.errors import UsageError
 from glintmarkers.layout import MIN_GRID, Corner, bit_cells, bit_count
 from glintmarkers.library import LayoutLibrary
@@ -77,25 +78,6 @@ def interior_cells(grid: int) -> tuple[tuple[int, int], ...]:
 def hamming(a: int, b: int) -> int:
     """The Hamming distance of two codes: the number of cells where one has a dot and the other not."""
     return (a ^ b).bit_count()
-
-
-@cache
-def rotation_sources(grid: int, quarter_turns: int) -> tuple[int, ...]:
-    """For each bit of the turned pattern, the bit of the original it comes from.
-
-    Turning the marker one quarter-turn clockwise (as seen from the front) moves cell (r, c) to
-    (c, N−1−r); corners go to corners (the anchor from top-right to bottom-right), interior cells
-    to interior cells.
-    """
-    cells = interior_cells(grid)
-    index = {cell: i for i, cell in enumerate(cells)}
-    last = grid - 1
-    sources = []
-    for row, col in cells:
-        for _ in range(quarter_turns % 4):  # undo one clockwise turn: (r, c) came from (N−1−c, r)
-            row, col = last - col, row
-        sources.append(index[(row, col)])
-    return tuple(sources)
 
 
 def rotate_code(code: int, grid: int, quarter_turns: int = 1) -> int:
@@ -130,15 +112,6 @@ def mirror_code(code: int, grid: int) -> int:
     cells = interior_cells(grid)
     index = {cell: i for i, cell in enumerate(cells)}
     return sum(1 << index[(row, grid - 1 - col)] for i, (row, col) in enumerate(cells) if code >> i & 1)
-
-
-def rotate_codes(codes: np.ndarray, grid: int, quarter_turns: int) -> np.ndarray:
-    """:func:`rotate_code` for an array of codes (vectorised)."""
-    codes = np.asarray(codes, dtype=np.int64)
-    out = np.zeros_like(codes)
-    for i, source in enumerate(rotation_sources(grid, quarter_turns)):
-        out |= ((codes >> source) & 1) << i
-    return out
 
 
 def pairwise_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -643,7 +616,9 @@ def family_library(
 ) -> LayoutLibrary:
     """One layout per code of ``family`` (IDs 0..n−1 in code order), sized by :func:`design_layout`.
 
-    Lengths are millimetres; unset patch sizes follow the paper's variant for the pitch.
+    Lengths are millimetres; unset patch sizes follow the paper's variant for the pitch. The
+    library declares the family as its grid's marker dictionary, with how it was found, so its
+    distance travels with it (and is re-verified by every reader).
     """
     layouts = tuple(
         design_layout(
@@ -660,4 +635,15 @@ def family_library(
         )[0]
         for index, code in enumerate(family.codes)
     )
-    return LayoutLibrary(layouts, name=library_name, description=f"code family {family.spec.describe()}: {family.method}")
+    made = f"glint-design codes ({family.spec.describe()}): {family.method}, {family.iterations} local-search rounds" + (
+        ", cut short by the time budget" if family.stopped_by_time else ""
+    )
+    dictionary = MarkerDictionary(
+        grid=family.spec.grid, codes=family.codes, anchor_corner=anchor_corner, name=library_name, provenance=made
+    )
+    return LayoutLibrary(
+        layouts,
+        name=library_name,
+        description=f"code family {family.spec.describe()}: {family.method}",
+        dictionaries=(dictionary,),
+    )

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 from glintdesign.errors import ParameterError
 from glintmarkers.errors import GlintError
-from glintmarkers.layout import MarkerLayout
-from glintmarkers.library import LayoutLibrary
+from glintmarkers.layout import MAX_ID, MarkerLayout
+from glintmarkers.library import MAX_LAYOUTS, LayoutLibrary
 
 
 @dataclass(frozen=True)
@@ -69,21 +69,31 @@ def layouts_of(source: str | os.PathLike[str]) -> Markers:
 def parse_ids(text: str) -> list[int]:
     """``0-5,9`` → [0, 1, 2, 3, 4, 5, 9]: IDs and inclusive ranges, order kept, repeats dropped.
 
+    IDs run from 0 to :data:`~glintmarkers.layout.MAX_ID`, and one ``--ids`` names at most
+    :data:`~glintmarkers.library.MAX_LAYOUTS` of them (no library holds more), so a range is
+    measured before it is expanded.
+
     Raises
     ------
     UsageError
-        For anything but IDs and ranges, or a range that runs backwards.
+        For anything but IDs and ranges, a range that runs backwards, an ID out of range, or
+        more IDs than a library can hold.
     """
-    ids: list[int] = []
+    ranges: list[tuple[int, int]] = []
     for item in text.split(","):
-        match = re.fullmatch(r"\s*(\d+)(?:\s*-\s*(\d+))?\s*", item)
+        match = re.fullmatch(r"\s*(\d{1,12})(?:\s*-\s*(\d{1,12}))?\s*", item)
         if not match:
-            raise ParameterError("ids", f"ids {item.strip()!r} cannot be read; give IDs and ranges such as 0-5,9")
+            raise ParameterError("ids", f"ids {item.strip()[:40]!r} cannot be read; give IDs from 0 to {MAX_ID} and ranges such as 0-5,9")
         low, high = int(match[1]), int(match[2] or match[1])
         if high < low:
             raise ParameterError("ids", f"ids range {item.strip()!r} runs backwards")
-        ids.extend(range(low, high + 1))
-    return list(dict.fromkeys(ids))
+        if high > MAX_ID:
+            raise ParameterError("ids", f"ids {high} is beyond the largest ID, {MAX_ID}")
+        ranges.append((low, high))
+    count = sum(high - low + 1 for low, high in ranges)
+    if count > MAX_LAYOUTS:
+        raise ParameterError("ids", f"ids {text.strip()[:40]} names {count} IDs; a library holds at most {MAX_LAYOUTS}")
+    return list(dict.fromkeys(i for low, high in ranges for i in range(low, high + 1)))
 
 
 def select_layouts(markers: Markers | LayoutLibrary, ids: str | None, source: str) -> tuple[MarkerLayout, ...]:
@@ -105,7 +115,8 @@ def select_layouts(markers: Markers | LayoutLibrary, ids: str | None, source: st
     missing = [i for i in wanted if i not in by_id]
     if missing:
         known = f"IDs: {id_ranges(tuple(by_id))}" if by_id else "its layout has no ID"
-        raise GlintError(f"{source}: no layout with ID {', '.join(map(str, missing))} ({known})")
+        shown = ", ".join(map(str, missing)) if len(missing) <= 20 else id_ranges(tuple(missing))
+        raise GlintError(f"{source}: no layout with ID {shown} ({known})")
     return tuple(by_id[i] for i in wanted)
 
 

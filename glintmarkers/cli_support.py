@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -139,8 +140,20 @@ def run_cli(prog: str, parser: argparse.ArgumentParser, argv: Sequence[str] | No
 
 
 def _fail(prog: str, kind: str, error: Exception, code: int) -> int:
-    print(f"{prog}: {kind}: {error}", file=sys.stderr)
+    print(f"{prog}: {kind}: {plain_numbers(str(error))}", file=sys.stderr)
     return code
+
+
+_NUMPY_SCALAR = re.compile(r"\bnp\.(?:float|int|uint|bool_?)\d*\(([^()]*)\)")
+
+
+def plain_numbers(message: str) -> str:
+    """A message with numpy scalar reprs written as plain numbers (the last line of defence).
+
+    >>> plain_numbers("pitch must be positive, got np.float64(-2.5)")
+    'pitch must be positive, got -2.5'
+    """
+    return _NUMPY_SCALAR.sub(r"\1", message)
 
 
 def quiet_third_party() -> None:

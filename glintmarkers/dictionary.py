@@ -168,15 +168,46 @@ def _pairwise_min(a: np.ndarray, b: np.ndarray, same: bool, *, floor: int, cap: 
     return best
 
 
-def _closest_codes(codes: Sequence[int], distance: int) -> tuple[int, int]:
-    """Two codes ``distance`` apart (for messages; only called when they exist)."""
+def distance_histogram(codes: Sequence[int] | np.ndarray) -> dict[int, int]:
+    """How many unordered pairs of distinct codes lie at each Hamming distance, in bounded memory.
+
+    The work is quadratic (a 16 384-code family is about 1.3 × 10⁸ pairs, a second or two).
+    """
+    words = np.asarray(codes, dtype=np.uint64)
+    counts = np.zeros(65, np.int64)
+    rows = max(1, _BLOCK // max(len(words), 1))
+    for start in range(0, len(words), rows):
+        stop = min(start + rows, len(words))
+        block = np.bitwise_count(words[start:stop, None] ^ words[None, start:])
+        keep = np.triu(np.ones(block.shape, bool), 1)  # pairs i < j
+        counts += np.bincount(block[keep], minlength=65)[:65]
+    return {distance: int(pairs) for distance, pairs in enumerate(counts) if pairs}
+
+
+def pairs_at(codes: Sequence[int], distance: int, limit: int = 5) -> list[tuple[int, int]]:
+    """Up to ``limit`` pairs of codes exactly ``distance`` apart, in code order (bounded memory)."""
     ordered = sorted(codes)
     words = np.asarray(ordered, dtype=np.uint64)
+    found: list[tuple[int, int]] = []
     for i, code in enumerate(ordered):
         hits = np.flatnonzero(np.bitwise_count(words[i + 1 :] ^ np.uint64(code)) == distance)
-        if len(hits):
-            return code, ordered[i + 1 + int(hits[0])]
-    raise AssertionError("no such pair")
+        found += [(code, ordered[i + 1 + int(j)]) for j in hits[: limit - len(found)]]
+        if len(found) >= limit:
+            break
+    return found
+
+
+def rotation_distance(codes: Sequence[int], grid: int) -> int | None:
+    """The smallest distance from a code to a quarter-turn (1–3) of a code, itself included; ``None`` without codes."""
+    if not len(codes):
+        return None
+    n_bits = bit_count(grid)
+    return min(closest_pair_distance(codes, rotate_codes(codes, grid, k), n_bits, cap=n_bits + 1) for k in (1, 2, 3))
+
+
+def _closest_codes(codes: Sequence[int], distance: int) -> tuple[int, int]:
+    """Two codes ``distance`` apart (for messages; only called when they exist)."""
+    return pairs_at(codes, distance, limit=1)[0]
 
 
 # ---- the dictionary ----------------------------------------------------------------------------

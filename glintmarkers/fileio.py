@@ -135,6 +135,33 @@ def check_outputs(outputs: Sequence[tuple[str, PathLike]], inputs: Sequence[tupl
         seen.append((label, path))
 
 
+def check_targets(targets: Iterable[PathLike], *, overwrite: bool = False, inputs: Sequence[tuple[str, PathLike]] = ()) -> None:
+    """Refuse a set of output files before any work: two naming one file, one that is an input,
+    a folder, one under a file, or (without ``overwrite``) one that exists.
+
+    Commands that build expensive outputs (housings, sessions) call this before building anything;
+    :class:`StagedFiles` calls it again when it starts.
+    """
+    seen: set[str] = set()
+    for target in map(Path, targets):
+        key = os.path.realpath(target)
+        if key in seen:
+            raise GlintError(f"{target}: two outputs would have this name (do two markers share an ID and name?)")
+        seen.add(key)
+        if target.is_dir():
+            raise GlintError(f"{target}: is a folder, not a file")
+        if not overwrite and (target.exists() or target.is_symlink()):
+            raise GlintError(f"{target}: already exists; use --force to overwrite it")
+        for label, path in inputs:
+            if same_file(target, path):
+                raise UsageError(f"{target}: would overwrite the input {label} {path}; write it elsewhere")
+        parent = _folder_of(target)
+        while not parent.exists() and parent != _folder_of(parent):
+            parent = _folder_of(parent)
+        if not parent.is_dir():
+            raise GlintError(f"{target}: {parent} is a file, not a folder")
+
+
 def same_file(a: PathLike, b: PathLike) -> bool:
     """Whether two paths name one file (links followed), existing or not."""
     if os.path.realpath(a) == os.path.realpath(b):
@@ -171,6 +198,9 @@ def atomic_write_bytes(path: PathLike, data: bytes, *, overwrite: bool = True) -
     output = AtomicOutput(path, overwrite=overwrite)
     try:
         output.temp.write_bytes(data)
+    except OSError as error:  # a full disk: name the destination, not the temporary file
+        output.discard()
+        raise GlintError(f"{output.target}: cannot write it ({error.strerror or error})") from None
     except BaseException:
         output.discard()
         raise
@@ -382,32 +412,12 @@ class StagedFiles:
     def __init__(self, targets: Iterable[PathLike], *, overwrite: bool = False, inputs: Sequence[tuple[str, PathLike]] = ()):
         self.targets = tuple(Path(t) for t in targets)
         self.overwrite = overwrite
-        self._check(inputs)
+        check_targets(self.targets, overwrite=overwrite, inputs=inputs)
         self._real = {t: Path(os.path.abspath(real_target(t))) for t in self.targets}
         self._inside: dict[Path, Path] = {}  # existing folder → its staging folder
         self._new: dict[Path, Path] = {}  # highest missing folder → the staging folder renamed to it
         self._staged = {target: self._stage_path(self._real[target]) for target in self.targets}
         self._done = False
-
-    def _check(self, inputs: Sequence[tuple[str, PathLike]]) -> None:
-        seen: set[str] = set()
-        for target in self.targets:
-            key = os.path.realpath(target)
-            if key in seen:
-                raise GlintError(f"{target}: two outputs would have this name (do two markers share an ID and name?)")
-            seen.add(key)
-            if target.is_dir():
-                raise GlintError(f"{target}: is a folder, not a file")
-            if not self.overwrite and (target.exists() or target.is_symlink()):
-                raise GlintError(f"{target}: already exists; use --force to overwrite it")
-            for label, path in inputs:
-                if same_file(target, path):
-                    raise UsageError(f"{target}: would overwrite the input {label} {path}; write it elsewhere")
-            parent = _folder_of(target)
-            while not parent.exists() and parent != _folder_of(parent):
-                parent = _folder_of(parent)
-            if not parent.is_dir():
-                raise GlintError(f"{target}: {parent} is a file, not a folder")
 
     def _stage_path(self, real: Path) -> Path:
         folder = real.parent

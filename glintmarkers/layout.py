@@ -22,6 +22,7 @@ from __future__ import annotations
 import enum
 import itertools
 import math
+import numbers
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -29,6 +30,10 @@ from glintmarkers.errors import LayoutError
 
 MIN_GRID = 2
 MAX_GRID = 8
+#: The largest pitch: 1 m, an 8×8 marker 7 m across (templates and housings of more would be absurd).
+MAX_PITCH_MM = 1000.0
+#: The largest layout ID (a signed 32-bit integer, safe in every JSON reader).
+MAX_ID = 2**31 - 1
 #: The orientation anchor must be at least this much larger in diameter than the corners.
 MIN_ANCHOR_RATIO = 1.25
 #: Default minimum edge-to-edge gap: max(2 mm, 25 % of the patch diameter).
@@ -299,18 +304,30 @@ def _validate_numbers(layout: MarkerLayout) -> None:
         ("patch diameter", layout.patch_diameter),
         ("anchor diameter", layout.anchor_diameter),
     ):
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-            raise LayoutError(f"{label} must be a positive length in mm, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            raise LayoutError(f"{label} must be a positive length in mm, got {_plain(value)}")
+    if layout.pitch > MAX_PITCH_MM:
+        raise LayoutError(
+            f"pitch must be at most {MAX_PITCH_MM:g} mm (span {(layout.grid - 1) * MAX_PITCH_MM:g} mm on a "
+            f"{layout.grid}×{layout.grid} grid), got {layout.pitch:g} mm"
+        )
     if layout.min_gap is not None and (not math.isfinite(layout.min_gap) or layout.min_gap < 0):
-        raise LayoutError(f"minimum gap must be zero or a positive length in mm, got {layout.min_gap!r}")
+        raise LayoutError(f"minimum gap must be zero or a positive length in mm, got {_plain(layout.min_gap)}")
     if layout.anchor_diameter < MIN_ANCHOR_RATIO * layout.patch_diameter - 1e-9:
         raise LayoutError(
             f"orientation anchor ({layout.anchor_diameter:g} mm) must be at least "
             f"{MIN_ANCHOR_RATIO:g}× the corner patches ({layout.patch_diameter:g} mm), i.e. "
             f"≥ {MIN_ANCHOR_RATIO * layout.patch_diameter:g} mm, so its glint stands out"
         )
-    if layout.id is not None and (not isinstance(layout.id, int) or isinstance(layout.id, bool) or layout.id < 0):
-        raise LayoutError(f"id must be a whole number ≥ 0, got {layout.id!r}")
+    if layout.id is not None and (not isinstance(layout.id, int) or isinstance(layout.id, bool) or not 0 <= layout.id <= MAX_ID):
+        raise LayoutError(f"id must be a whole number from 0 to {MAX_ID}, got {_plain(layout.id)}")
+
+
+def _plain(value: object) -> str:
+    """A number as people write it (``5e+11``, ``-3``), never a numpy repr such as ``np.float64(5.0)``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return repr(value)
+    return str(int(value)) if isinstance(value, numbers.Integral) else f"{float(value):g}"
 
 
 def _validate_code(layout: MarkerLayout) -> None:
@@ -318,7 +335,7 @@ def _validate_code(layout: MarkerLayout) -> None:
     if not isinstance(layout.code, int) or isinstance(layout.code, bool) or not 0 <= layout.code < limit:
         raise LayoutError(
             f"code must be a whole number from 0 to {limit - 1} for a {layout.grid}×{layout.grid} grid "
-            f"({bit_count(layout.grid)} ID bits), got {layout.code!r}"
+            f"({bit_count(layout.grid)} ID bits), got {_plain(layout.code)}"
         )
 
 

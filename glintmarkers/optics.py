@@ -38,6 +38,7 @@ True
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
@@ -274,7 +275,7 @@ class Camera:
     @classmethod
     def from_yaml(cls, path: str | PathLike[str]) -> Camera:
         """Read an OpenCV FileStorage calibration (YAML or JSON) as ``calibrateCamera`` tools write it."""
-        with _open_storage(path) as fs:
+        with _open_storage(path) as fs, _storage_errors(path):
             return cls._read_nodes(fs, path)
 
     def _write_nodes(self, fs) -> None:
@@ -579,7 +580,7 @@ class Rig:
     def from_yaml(cls, path: str | PathLike[str]) -> Rig:
         """Read a rig file. A plain camera calibration (no rig nodes) gets the paper prototype's
         placement and the default eye."""
-        with _open_storage(path) as fs:
+        with _open_storage(path) as fs, _storage_errors(path):
             camera = Camera._read_nodes(fs, path)
             if fs.getNode("R_head_from_cam").empty():
                 return cls.paper_prototype(camera=camera)
@@ -787,10 +788,10 @@ class _open_storage:
 
         if not Path(self.path).is_file():
             raise FormatError(self.path, None, "no such file")
-        try:
+        if Path(self.path).stat().st_size > _MAX_STORAGE_BYTES:
+            raise FormatError(self.path, None, f"is larger than {_MAX_STORAGE_BYTES // 1024**2} MB; a calibration is a few kB")
+        with _storage_errors(self.path):
             self.fs = cv2.FileStorage(str(self.path), cv2.FILE_STORAGE_READ)
-        except cv2.error:
-            raise FormatError(self.path, None, "not an OpenCV FileStorage YAML/JSON file") from None
         if not self.fs.isOpened():
             raise FormatError(self.path, None, "not an OpenCV FileStorage YAML/JSON file")
         return self.fs
@@ -798,6 +799,38 @@ class _open_storage:
     def __exit__(self, *exc):
         self.fs.release()
         return False
+
+
+#: The largest calibration file read (they are a few kilobytes).
+_MAX_STORAGE_BYTES = 1024**2
+
+
+class _storage_errors:
+    """Turn OpenCV's parse errors (``cv2.error``, which its Python binding may wrap in a
+    ``SystemError``) into one line naming the file, the line and OpenCV's reason."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind, error, traceback) -> bool:
+        import cv2
+
+        if error is None or not isinstance(error, (cv2.error, SystemError)):
+            return False
+        cause = error.__cause__ if isinstance(error, SystemError) and error.__cause__ is not None else error
+        text = str(cause)
+        parse = re.search(r"in function '[^']*?\((\d+)\): (.*?)'?\s*$", text, re.S)
+        refusal = re.search(r"error: \(-?\d+:[^)]*\) (.*?) in function", text, re.S)
+        if parse:
+            detail = f"line {parse[1]}: {parse[2].strip()}"
+        elif refusal:
+            detail = f"OpenCV refused a node: {refusal[1].strip()[:120]}"
+        else:
+            detail = text.strip().splitlines()[-1][:120] if text.strip() else "OpenCV could not read it"
+        raise FormatError(self.path, None, f"not a valid OpenCV FileStorage YAML/JSON file ({detail})") from None
 
 
 def _write_storage(path, write, *, overwrite: bool) -> Path:

@@ -88,8 +88,13 @@ class CheckSettings:
     def __post_init__(self) -> None:
         if not 0 < self.near_m <= self.far_m:
             raise UsageError(f"range must satisfy 0 < near ≤ far, got {self.near_m:g} m..{self.far_m:g} m")
-        if self.psf_sigma_px <= 0 or self.noise_dn <= 0 or self.glint_noise_px <= 0:
-            raise UsageError("PSF, image noise and glint noise must be positive")
+        for label, value in (
+            ("--glint-noise", self.glint_noise_px),
+            ("the PSF sigma", self.psf_sigma_px),
+            ("the image noise", self.noise_dn),
+        ):
+            if not 0 < value < np.inf:
+                raise UsageError(f"{label} must be a positive number, got {value:g}")
         from glintmarkers.photometry import SHEETINGS
 
         if self.sheeting not in SHEETINGS:

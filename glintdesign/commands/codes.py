@@ -46,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from glintmarkers.errors import GlintError
     from glintmarkers.library import load_library, save_library
 
+    _check_search_options(args)
     spec = codes.FamilySpec(
         grid=args.grid,
         min_distance=args.min_distance,
@@ -84,6 +85,19 @@ def run(args: argparse.Namespace) -> int:
     summary = _summary(family, written, str(path))
     print_json(summary) if args.json else print(_describe(summary))
     return 0
+
+
+def _check_search_options(args: argparse.Namespace) -> None:
+    import math
+
+    from glintmarkers.errors import UsageError
+
+    if args.iterations is not None and args.iterations < 0:
+        raise UsageError(f"--iterations must be a whole number ≥ 0, got {args.iterations}")
+    if args.time_budget is not None and not (math.isfinite(args.time_budget) and args.time_budget > 0):
+        raise UsageError(f"--time-budget must be a positive number of seconds, got {args.time_budget:g}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be a whole number ≥ 0, got {args.seed}")
 
 
 def _default_stem(spec) -> str:

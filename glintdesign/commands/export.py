@@ -36,12 +36,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=run)
 
 
+def _inputs(source: str) -> list[tuple[str, str]]:
+    """The input file (a bundled name is no file): no output may be it."""
+    from glintmarkers.bundled import is_bundled
+
+    return [] if is_bundled(source) else [("INPUT", source)]
+
+
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from glintdesign.commands.fabrication import material_and_kerf, pages, progress_printer
     from glintdesign.export import TemplateOptions, check_formats, export_files
-    from glintdesign.export.output import check_targets, write_files
+    from glintdesign.export.output import write_files
     from glintdesign.selection import layouts_of, select_layouts
     from glintmarkers.errors import GlintError
 
@@ -71,9 +78,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if progress is not None:
             progress.close()
-    check_targets([planned.path for planned in files], overwrite=args.force)
-    folder.mkdir(parents=True, exist_ok=True)
-    written = write_files(files, overwrite=args.force)
+    written = write_files(files, overwrite=args.force, inputs=_inputs(args.input))
     if args.json:
         print_json({"markers": len(layouts), "files": [str(p) for p in written]})
     else:

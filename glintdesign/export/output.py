@@ -1,9 +1,12 @@
 """Rendering documents to files: everything is rendered and checked before the first write.
 
-:func:`plan_files` turns documents into ``(path, bytes)`` pairs in memory; :func:`write_files`
-refuses the whole set when any target exists (without ``overwrite``) or any folder is missing,
-and only then writes each file atomically. A failure therefore leaves no half-written export:
-at worst (a full disk mid-way) some complete files and no torn one.
+:func:`render_document` turns documents into :class:`PlannedFile` (path, bytes) in memory;
+:func:`write_files` refuses the whole set when any target exists (without ``overwrite``), two
+coincide or one is an input, then writes them as one set through
+:class:`~glintmarkers.fileio.StagedFiles`: into a hidden staging folder, moved into place
+together. Nothing is written unless every file can be: a failure, Ctrl-C or SIGTERM leaves the
+previous state and no temporary file, and a new output folder appears complete or not at all,
+even if the process is killed.
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ from pathlib import Path
 from glintdesign.errors import ParameterLimit
 from glintdesign.export.pages import Document
 from glintdesign.export.writers import RenderOptions, file_names, writer
-from glintmarkers.errors import GlintError
-from glintmarkers.fileio import atomic_write_bytes
+from glintmarkers.fileio import PathLike, StagedFiles
+from glintmarkers.fileio import check_targets as _check_targets
 
 
 @dataclass(frozen=True)
@@ -34,25 +37,24 @@ def render_document(document: Document, stem: Path, fmt: str, options: RenderOpt
     return tuple(PlannedFile(path, data) for path, data in zip(file_names(stem, module.SUFFIX, len(blobs)), blobs))
 
 
-def check_targets(paths: Sequence[Path], *, overwrite: bool = False) -> None:
-    """Refuse a set of output paths in which two coincide, or one exists (without ``overwrite``).
+def check_targets(paths: Sequence[Path], *, overwrite: bool = False, inputs: Sequence[tuple[str, PathLike]] = ()) -> None:
+    """Refuse a set of output paths in which two coincide, one is an input, or one exists (without ``overwrite``).
 
     Commands that build expensive outputs (housings) call this before building anything.
     """
-    seen: set[Path] = set()
-    for path in paths:
-        if path in seen:
-            raise GlintError(f"{path}: two outputs would have this name (do two markers share an ID and name?)")
-        seen.add(path)
-        if not overwrite and path.exists():
-            raise ParameterLimit("overwrite", f"{path}: already exists; use {{overwrite}} to overwrite it")
+    if not overwrite:
+        for path in paths:
+            if Path(path).exists():
+                raise ParameterLimit("overwrite", f"{path}: already exists; use {{overwrite}} to overwrite it")
+    _check_targets(paths, overwrite=overwrite, inputs=inputs)
 
 
-def write_files(files: Sequence[PlannedFile], *, overwrite: bool = False) -> tuple[Path, ...]:
-    """Write every planned file atomically, after checking that none would be refused."""
-    check_targets([planned.path for planned in files], overwrite=overwrite)
-    for planned in files:
-        folder = planned.path.parent
-        if not folder.is_dir():
-            raise GlintError(f"{planned.path}: folder {folder} does not exist")
-    return tuple(atomic_write_bytes(p.path, p.data, overwrite=overwrite) for p in files)
+def write_files(
+    files: Sequence[PlannedFile], *, overwrite: bool = False, inputs: Sequence[tuple[str, PathLike]] = ()
+) -> tuple[Path, ...]:
+    """Write every planned file, all or nothing (folders are created as needed); returns their paths."""
+    check_targets([planned.path for planned in files], overwrite=overwrite, inputs=inputs)
+    with StagedFiles([planned.path for planned in files], overwrite=overwrite, inputs=inputs) as staged:
+        for planned in files:
+            staged.write_bytes(planned.path, planned.data)
+        return staged.commit()

@@ -178,6 +178,9 @@ class PageFormat:
         return _LABELS.get(self.name, f"{self.width:g}×{self.height:g} mm")
 
 
+#: The largest page side: 200 in, the most a PDF page can be (14 400 units of 1/72 in).
+MAX_PAGE_SIDE_MM = 5080.0
+
 #: Named page sizes (width, height) in mm, portrait. Any ``WxH<unit>`` (``12x12in``,
 #: ``300x200mm``) is accepted besides these names.
 PAGE_SIZES: dict[str, tuple[float, float]] = {
@@ -197,7 +200,8 @@ def page_format(text: str, *, margin: float = 10.0) -> PageFormat:
     Raises
     ------
     UsageError
-        For an unknown name, an unreadable size (units are required), or a negative margin.
+        For an unknown name, an unreadable size (units are required), a side beyond
+        :data:`MAX_PAGE_SIDE_MM`, or a negative margin.
     """
     from glintmarkers.units import parse_size
 
@@ -212,6 +216,11 @@ def page_format(text: str, *, margin: float = 10.0) -> PageFormat:
     except UsageError as error:
         reason = str(error).removeprefix("page: ")
         raise ParameterError("page", f"unknown page {text!r}: {reason} (named pages: {', '.join(PAGE_SIZES)})") from None
+    if max(width, height) > MAX_PAGE_SIDE_MM:
+        raise ParameterError(
+            "page",
+            f"page {text!r} is {width:g}×{height:g} mm; a side is at most {MAX_PAGE_SIDE_MM:g} mm (200 in, the largest PDF page)",
+        )
     return PageFormat(key, width, height, margin)
 
 

@@ -49,6 +49,10 @@ MAX_BLOCK_ROWS = 4
 SHEET_MODES = ("patches", "markers")
 
 
+#: The most copies of each marker on a sheet set (every copy is packed and drawn).
+MAX_COPIES = 1000
+
+
 @dataclass(frozen=True)
 class SheetOptions:
     """How to pack a sheet.
@@ -79,8 +83,8 @@ class SheetOptions:
     def __post_init__(self) -> None:
         if not math.isfinite(self.gap) or self.gap < 0:
             raise ParameterError("gap", f"gap must be zero or positive, got {self.gap!r}")
-        if not isinstance(self.copies, int) or self.copies < 1:
-            raise ParameterError("copies", f"copies must be a whole number ≥ 1, got {self.copies!r}")
+        if not isinstance(self.copies, int) or not 1 <= self.copies <= MAX_COPIES:
+            raise ParameterError("copies", f"copies must be a whole number from 1 to {MAX_COPIES}, got {self.copies!r}")
         if self.mode not in SHEET_MODES:
             raise ParameterError("mode", f"unknown sheet mode {self.mode!r} (known: {', '.join(SHEET_MODES)})")
 

@@ -137,7 +137,6 @@ def write_housings(
         done += len(plan.parts)
         if progress is not None:
             progress(done, total, marker_stem(plan.layout))
-    target.mkdir(parents=True, exist_ok=True)
     write_files(files, overwrite=overwrite)
     return tuple(summaries)
 

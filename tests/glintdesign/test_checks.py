@@ -64,12 +64,12 @@ def test_rotation_aware_family_has_no_misread_anchor_confusion():
     assert paper["misread_anchor_gives_valid_id"] > 0
 
 
-def test_same_code_at_two_pitches_fails():
-    a = marker(3, 150.0, code=5)
-    b = marker(3, 200.0, code=5)
-    result = code_distance.check_code_distance(library_of(a, b))
-    assert result.status is Status.FAIL
-    assert "cannot tell those markers apart" in " ".join(result.details)
+def test_same_code_at_two_pitches_never_reaches_the_check():
+    """The reader cannot tell them apart (d = 0): the library refuses them, saying so (issue 14)."""
+    from glintmarkers.errors import LayoutError
+
+    with pytest.raises(LayoutError, match="distance 0 in the 3×3 family"):
+        library_of(marker(3, 150.0, code=5), marker(3, 200.0, code=5))
 
 
 # ---- geometry ----------------------------------------------------------------------------------

@@ -64,10 +64,10 @@ def test_existing_file_is_not_overwritten_without_force(tmp_path, capsys):
         (["new", "--grid", "3"], 2, "give --span"),
         (["new", "--grid", "3", "--span", "15cm", "--pitch", "80mm"], 2, "disagree"),
         (["new", "--grid", "3", "--span", "15cm", "--code", "1", "--bits", "10000"], 2, "not allowed with"),
-        (["new", "--grid", "9", "--span", "15cm"], 1, "grid must be between 2 and 8"),
-        (["new", "--grid", "3", "--span", "15cm", "--code", "32"], 1, "code must be a whole number from 0 to 31"),
-        (["new", "--grid", "3", "--span", "3cm"], 1, "overlap"),
-        (["new", "--grid", "3", "--span", "15cm", "--anchor", "13mm"], 1, "orientation anchor"),
+        (["new", "--grid", "9", "--span", "15cm"], 2, "grid must be between 2 and 8"),
+        (["new", "--grid", "3", "--span", "15cm", "--code", "32"], 2, "code must be a whole number from 0 to 31"),
+        (["new", "--grid", "3", "--span", "3cm"], 2, "overlap"),
+        (["new", "--grid", "3", "--span", "15cm", "--anchor", "13mm"], 2, "orientation anchor"),
         (["show", "nothing-here.json"], 1, "no such file, nor a bundled library"),
         ([], 2, ""),
     ],
@@ -154,7 +154,7 @@ def test_os_errors_become_one_line_errors(tmp_path, capsys):
     folder = tmp_path / "taken.json"
     folder.mkdir()  # a folder where the output file should go
     code, _, err = run(capsys, "new", "--grid", "3", "--span", "15cm", "-o", str(folder), "--force")
-    assert code == 1 and err.strip() == f"glint-design: error: {folder}: cannot write it (Is a directory)"
+    assert code == 1 and err.strip() == f"glint-design: error: {folder}: is a folder, not a file"
 
 
 def test_zero_min_gap_is_accepted(tmp_path, capsys):

@@ -283,7 +283,7 @@ def test_codes_command_reports_an_empty_family(tmp_path, capsys):
     ("extra", "exit_code", "message"),
     [
         ([], 2, "give --span"),
-        (["--span", "3cm"], 1, "overlap"),
+        (["--span", "3cm"], 2, "overlap"),  # an impossible marker from the options: usage (issue 14)
         (["--span", "15cm", "--pitch", "80mm"], 2, "disagree"),
         (["--span", "15cm", "-o", "taken.json"], 1, "already exists; use --force"),
     ],
