@@ -1,5 +1,12 @@
 """Bundled layout libraries, usable by name wherever a library file is accepted.
 
+``glint-4x4-d3-rot`` (:data:`RECOMMENDED` for new designs)
+    49 rotation-aware 4×4 codes at minimum distance 3, the way AprilTag ships tag36h11: one
+    missed or extra glint is corrected, and a misread orientation anchor cannot give a valid
+    ID. 30 cm span (10 cm pitch), 16 mm patches, 30 mm anchor: ``glint-design check`` passes it
+    to 4.5 m. Made by ``glint-design codes --grid 4 --min-distance 3 --rotation-aware --span 30cm
+    --name glint-4x4-d3-rot -o glint-4x4-d3-rot.json``; the library declares the family as its
+    marker dictionary. Print markers from it by ID (``glint-design export glint-4x4-d3-rot --ids 0-5``).
 ``paper-3x3``
     The paper's Study 2 family: all 32 codes of the 3×3 grid, 15 cm span, 12 mm patches, 20 mm
     anchor. Minimum Hamming distance 1: one missed glint is a silent wrong ID.
@@ -24,6 +31,8 @@ from glintmarkers.formats import parse_document
 from glintmarkers.library import LayoutLibrary, load_library, read_layouts
 
 _LIBRARIES = resources.files("glintmarkers.templates") / "libraries"
+#: The bundled family recommended for new designs.
+RECOMMENDED = "glint-4x4-d3-rot"
 
 
 def bundled_names() -> tuple[str, ...]:

@@ -53,6 +53,10 @@ _COMMIT_MARKER = "COMMIT"
 _held = 0  # depth of held_signals() sections
 _pending: int | None = None  # a stop signal that arrived while held
 _stopping = False  # a stop has been raised; later signals are ignored while it unwinds
+#: Temporary files and staging folders made and not yet committed or discarded. Each is added in
+#: the same held section that creates it, so a stop can never orphan one: whatever a stop cut
+#: short is removed when the stop_on_signals() block ends.
+_uncommitted: set[Path] = set()
 
 
 # ---- signals ----------------------------------------------------------------------------------
@@ -85,9 +89,21 @@ def stop_on_signals() -> Iterator[None]:
     try:
         yield
     finally:
+        remove_uncommitted()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
         _pending, _stopping = None, False
+
+
+def remove_uncommitted() -> None:
+    """Delete every temporary file and staging folder not committed or discarded (a stop cut its writer short)."""
+    for path in list(_uncommitted):
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
+        _uncommitted.discard(path)
 
 
 @contextlib.contextmanager
@@ -246,13 +262,15 @@ class AtomicOutput:
             raise GlintError(f"{self.target}: folder {_folder_of(self.target)} does not exist")
         self.folder = folder
         self.overwrite = overwrite
-        try:
-            fd, name = tempfile.mkstemp(prefix=f".{self._real.stem}.", suffix=f".tmp{self._real.suffix}", dir=folder)
-        except OSError as error:
-            raise GlintError(f"{self.target}: cannot write in {_folder_of(self.target)} ({error.strerror or error})") from None
-        os.close(fd)
-        self.temp = Path(name)
         self._done = False
+        with held_signals():
+            try:
+                fd, name = tempfile.mkstemp(prefix=f".{self._real.stem}.", suffix=f".tmp{self._real.suffix}", dir=folder)
+            except OSError as error:
+                raise GlintError(f"{self.target}: cannot write in {_folder_of(self.target)} ({error.strerror or error})") from None
+            self.temp = Path(name)
+            _uncommitted.add(self.temp)
+            os.close(fd)
 
     def commit(self) -> Path:
         """Make the temporary file the destination (durably); returns the destination."""
@@ -271,6 +289,7 @@ class AtomicOutput:
                 self.discard()
                 raise
             self._done = True
+            _uncommitted.discard(self.temp)
             _fsync_folder(self.folder)
         return self.target
 
@@ -297,6 +316,7 @@ class AtomicOutput:
         self._done = True
         with contextlib.suppress(FileNotFoundError):
             os.unlink(self.temp)
+        _uncommitted.discard(self.temp)
 
 
 # ---- a live stream ----------------------------------------------------------------------------
@@ -440,10 +460,13 @@ class StagedFiles:
 
     @staticmethod
     def _make_staging(folder: Path, prefix: str) -> Path:
-        try:
-            return Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=folder))
-        except OSError as error:
-            raise GlintError(f"{folder}: cannot write in this folder ({error.strerror or error})") from None
+        with held_signals():
+            try:
+                staging = Path(tempfile.mkdtemp(prefix=f"{prefix}{os.getpid()}-", dir=folder))
+            except OSError as error:
+                raise GlintError(f"{folder}: cannot write in this folder ({error.strerror or error})") from None
+            _uncommitted.add(staging)
+        return staging
 
     def path(self, target: PathLike) -> Path:
         """Where to write ``target`` before the commit (a file in a hidden staging folder)."""
@@ -483,6 +506,8 @@ class StagedFiles:
                 self.discard()
                 raise
             self._done = True
+            for staging in [*self._inside.values(), *self._new.values()]:
+                _uncommitted.discard(staging)
         return self.targets
 
     def _check_again(self) -> None:
@@ -501,6 +526,7 @@ class StagedFiles:
         self._done = True
         for staging in [*self._inside.values(), *self._new.values()]:
             shutil.rmtree(staging, ignore_errors=True)
+            _uncommitted.discard(staging)
 
     def __enter__(self) -> StagedFiles:
         return self

@@ -51,6 +51,7 @@ _LAYOUT_FIELDS = {
     "anchor_corner", "code", "bits", "min_gap_mm",
 }  # fmt: skip
 _REQUIRED_LAYOUT_FIELDS = ("grid", "pitch_mm", "patch_diameter_mm", "anchor_diameter_mm")
+_CORNERS = {corner.value: corner for corner in Corner}
 
 PathLike = str | os.PathLike[str]
 
@@ -91,8 +92,8 @@ def layout_from_dict(obj: Any, *, path: PathLike | None = None, where: str = "la
     grid = _integer(obj, "grid", path, where)
     code = _code(obj, grid, path, where)
     corner = obj.get("anchor_corner", Corner.TOP_RIGHT.value)
-    if not isinstance(corner, str) or corner not in {c.value for c in Corner}:
-        raise FormatError(path, f"{where}.anchor_corner", f"must be one of {', '.join(c.value for c in Corner)}, got {corner!r}")
+    if not isinstance(corner, str) or corner not in _CORNERS:
+        raise FormatError(path, f"{where}.anchor_corner", f"must be one of {', '.join(_CORNERS)}, got {corner!r}")
     name = obj.get("name", "")
     if not isinstance(name, str):
         raise FormatError(path, f"{where}.name", f"must be a string, got {_json_type(name)}")
@@ -103,7 +104,7 @@ def layout_from_dict(obj: Any, *, path: PathLike | None = None, where: str = "la
             patch_diameter=_length(obj, "patch_diameter_mm", path, where),
             anchor_diameter=_length(obj, "anchor_diameter_mm", path, where),
             code=code,
-            anchor_corner=Corner(corner),
+            anchor_corner=_CORNERS[corner],
             name=name,
             id=_integer(obj, "id", path, where) if "id" in obj else None,
             min_gap=_length(obj, "min_gap_mm", path, where, allow_zero=True) if "min_gap_mm" in obj else None,

@@ -20,6 +20,7 @@ Examples
 from __future__ import annotations
 
 import enum
+import functools
 import itertools
 import math
 import numbers
@@ -342,38 +343,46 @@ def _validate_code(layout: MarkerLayout) -> None:
 def _validate_spacing(layout: MarkerLayout) -> None:
     """Check the gaps of the full grid, so that every code of this geometry is valid too.
 
+    The answer depends on the geometry alone, not the code, so it is computed once per geometry
+    (a library of 50 000 layouts of one geometry is checked once).
+    """
+    problem = _spacing_problem(
+        layout.grid, layout.pitch, layout.patch_diameter, layout.anchor_diameter, layout.anchor_corner, layout.effective_min_gap
+    )
+    if problem is not None:
+        raise LayoutError(problem)
+
+
+@functools.lru_cache(maxsize=4096)
+def _spacing_problem(grid: int, pitch: float, patch: float, anchor: float, corner: Corner, min_gap: float) -> str | None:
+    """What is wrong with the full grid's gaps, or ``None``.
+
     Only neighbouring cells (right, below, both diagonals) can be closest, so those pairs suffice.
     """
-    diameters = _full_grid_diameters(layout)
+    anchor_cell = corner.cell(grid)
+    diameters = {cell: anchor if cell == anchor_cell else patch for cell in itertools.product(range(grid), repeat=2)}
     worst: tuple[float, tuple[int, int], tuple[int, int]] | None = None
     for (row, col), diameter in diameters.items():
         for d_row, d_col in ((0, 1), (1, 0), (1, 1), (1, -1)):
             other = (row + d_row, col + d_col)
             if other not in diameters:
                 continue
-            centre_distance = layout.pitch * math.hypot(d_row, d_col)
+            centre_distance = pitch * math.hypot(d_row, d_col)
             gap = centre_distance - (diameter + diameters[other]) / 2.0
             if worst is None or gap < worst[0]:
                 worst = (gap, (row, col), other)
     if worst is None:
-        return
+        return None
     gap, a, b = worst
     where = f"cells {a} and {b}"
     if gap < 0:
-        raise LayoutError(
-            f"patches at {where} would overlap by {-gap:.3g} mm at {layout.pitch:.4g} mm pitch; "
+        return (
+            f"patches at {where} would overlap by {-gap:.3g} mm at {pitch:.4g} mm pitch; "
             f"increase the span/pitch or reduce the patch or anchor diameter"
         )
-    if gap < layout.effective_min_gap - 1e-9:
-        raise LayoutError(
+    if gap < min_gap - 1e-9:
+        return (
             f"patches at {where} would be {gap:.3g} mm apart edge to edge, below the minimum gap of "
-            f"{layout.effective_min_gap:.3g} mm; increase the span/pitch or reduce the patch or anchor diameter"
+            f"{min_gap:.3g} mm; increase the span/pitch or reduce the patch or anchor diameter"
         )
-
-
-def _full_grid_diameters(layout: MarkerLayout) -> dict[tuple[int, int], float]:
-    anchor = layout.anchor_corner.cell(layout.grid)
-    return {
-        cell: layout.anchor_diameter if cell == anchor else layout.patch_diameter
-        for cell in itertools.product(range(layout.grid), repeat=2)
-    }
+    return None

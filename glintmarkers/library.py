@@ -197,8 +197,8 @@ class LayoutLibrary:
             layout = layout.with_id(self.next_id())
         if layout.id in self._by_id:
             raise LayoutError(
-                f"id {layout.id} is already {_describe(self._by_id[layout.id])}; give another id, or none to get "
-                f"the next free one ({self.next_id()})"
+                f"id {layout.id} is taken by {_describe(self._by_id[layout.id], with_id=False)}; give another id, "
+                f"or none to get the next free one ({self.next_id()})"
             )
         by_code = {_code_key(entry): entry for entry in self.layouts}
         clash = _code_clash(layout, by_code, self._declared)
@@ -278,10 +278,10 @@ def _code_key(layout: MarkerLayout) -> tuple[int, Corner, int]:
     return (layout.grid, layout.anchor_corner, layout.code)
 
 
-def _describe(layout: MarkerLayout) -> str:
+def _describe(layout: MarkerLayout, *, with_id: bool = True) -> str:
     """``id 3 ('lamp', code 10, 3×3 at 75 mm pitch)``: a layout, as messages name it."""
     name = f"{layout.name!r}, " if layout.name else ""
-    ident = f"id {layout.id} " if layout.id is not None else ""
+    ident = f"id {layout.id} " if layout.id is not None and with_id else ""
     return f"{ident}({name}code {layout.code}, {layout.grid}×{layout.grid} at {layout.pitch:g} mm pitch)"
 
 

@@ -17,3 +17,23 @@ def nir_eye_fixtures() -> Path:
     if not folder.is_dir():
         pytest.skip(f"real NIR eye fixtures not found at {folder}")
     return folder
+
+
+@pytest.fixture(scope="session")
+def fork_server():
+    """A fork server with the runtime and the light designer commands imported (``tests/forkserver.py``)."""
+    from forkserver import ForkServer
+
+    server = ForkServer()
+    yield server
+    server.close()
+
+
+@pytest.fixture(scope="session")
+def heavy_fork_server():
+    """A fork server that has imported build123d too, for housings."""
+    from forkserver import HEAVY, ForkServer
+
+    server = ForkServer(HEAVY)
+    yield server
+    server.close()

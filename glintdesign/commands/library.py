@@ -62,13 +62,15 @@ def _writable(name: str) -> str:
 def run_add(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from glintmarkers.errors import UsageError
+    from glintmarkers.errors import LayoutError, UsageError
+    from glintmarkers.fileio import check_outputs
     from glintmarkers.formats import read_layout
     from glintmarkers.library import update_library
 
     path = _writable(args.library)
     if args.layout_id is not None and len(args.layouts) != 1:
         raise UsageError("--id goes with a single layout file")
+    check_outputs([("--library", path)], [("LAYOUT.json", file) for file in args.layouts])
     layouts = [read_layout(file) for file in args.layouts]
     if args.layout_id is not None:
         layouts = [layouts[0].with_id(args.layout_id)]
@@ -77,8 +79,11 @@ def run_add(args: argparse.Namespace) -> int:
 
     def add_all(library):
         before.update(library.ids)
-        for layout in layouts:
-            library = library.with_layout(layout)
+        for file, layout in zip(args.layouts, layouts):
+            try:
+                library = library.with_layout(layout)
+            except LayoutError as error:  # a conflict with what is there: the file is fine, the addition is not
+                raise GlintError(f"cannot add {file} to {path}: {error}; nothing was added") from None
         return library
 
     updated = update_library(path, add_all, create=True, name=Path(path).stem)

@@ -18,14 +18,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from glintmarkers.bundled import bundled_library, bundled_names
+    from glintmarkers.bundled import RECOMMENDED, bundled_library, bundled_names
 
-    libraries = [bundled_library(name) for name in bundled_names()]
+    libraries = {name: bundled_library(name) for name in bundled_names()}
     if args.json:
         print_json(
-            [{"name": name, "layouts": len(lib), "description": lib.description} for name, lib in zip(bundled_names(), libraries)]
+            [
+                {
+                    "name": name,
+                    "layouts": len(lib),
+                    "description": lib.description,
+                    "recommended": name == RECOMMENDED,
+                    "dictionaries": [d.summary() for d in lib.dictionaries_in_use],
+                }
+                for name, lib in libraries.items()
+            ]
         )
         return 0
-    for name, lib in zip(bundled_names(), libraries):
-        print(f"{name:<18} {len(lib):>3} layouts  {lib.description}")
+    for name, lib in libraries.items():
+        families = "; ".join(d.summary() for d in lib.dictionaries_in_use)
+        note = "  ← recommended for new designs" if name == RECOMMENDED else ""
+        print(f"{name:<18} {len(lib):>3} layouts  {families}{note}")
+        print(f"{'':<18} {lib.description}")
     return 0

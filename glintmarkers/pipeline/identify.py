@@ -133,13 +133,17 @@ class LayoutIndex:
             _family(grid, corner, layouts, library.dictionary_for((grid, corner)).decoding_distance)
             for (grid, corner), layouts in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1].value))
         )
-        self._patch_of_cell = {layout.id: {(p.row, p.col): i for i, p in enumerate(layout.patches())} for layout in library}
+        self._patch_of_cell: dict[int, dict[tuple[int, int], int]] = {}  # filled as layouts are read
 
     def layout(self, layout_id: int) -> MarkerLayout:
         return self.library.get(layout_id)
 
     def patch_index(self, layout_id: int, cell: tuple[int, int]) -> int | None:
-        return self._patch_of_cell[layout_id].get(cell)
+        cells = self._patch_of_cell.get(layout_id)
+        if cells is None:
+            patches = self.layout(layout_id).patches()
+            cells = self._patch_of_cell[layout_id] = {(p.row, p.col): i for i, p in enumerate(patches)}
+        return cells.get(cell)
 
 
 def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout], distance: int | None = None) -> Family:
@@ -153,7 +157,8 @@ def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout], dista
     clockwise = [_CLOCKWISE[(start + k) % 4].cell(grid) for k in range(4)]
     corner_cells = np.array([r * grid + c for r, c in clockwise])
     bits = np.array([r * grid + c for r, c in bit_cells(grid)])
-    codes = np.array([layout.bits for layout in layouts], dtype=bool).reshape(len(layouts), len(bits))
+    words = np.array([layout.code for layout in layouts], dtype=np.int64)
+    codes = ((words[:, None] >> np.arange(len(bits))) & 1).astype(bool)
     return Family(grid, anchor_corner, tuple(l.id for l in layouts), codes, distance, cells, corner_cells, bits)
 
 

@@ -9,6 +9,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import IO
 
+from glintmarkers.fileio import held_signals
 from glintmarkers.pipeline.detector import Detector
 from glintmarkers.pipeline.sinks import Sink
 from glintmarkers.pipeline.sources import FrameSource
@@ -71,8 +72,9 @@ def run_stream(
             blinks += result.blink
             if result.gazed_id is not None:
                 gazed[result.gazed_id] += 1
-            for sink in sinks:
-                sink.write(result, item.image)
+            with held_signals():  # a stop lands between frames: every output holds the same frames
+                for sink in sinks:
+                    sink.write(result, item.image)
             if progress is not None:
                 print_progress(progress, frames + skipped, source.total, time.perf_counter() - start)
     except KeyboardInterrupt as stop:
