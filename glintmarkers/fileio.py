@@ -267,7 +267,9 @@ class AtomicOutput:
             try:
                 fd, name = tempfile.mkstemp(prefix=f".{self._real.stem}.", suffix=f".tmp{self._real.suffix}", dir=folder)
             except OSError as error:
-                raise GlintError(f"{self.target}: cannot write in {_folder_of(self.target)} ({error.strerror or error})") from None
+                raise GlintError(
+                    f"{self.target}: cannot write in {_folder_of(self.target)} ({error.strerror or error})"
+                ) from None
             self.temp = Path(name)
             _uncommitted.add(self.temp)
             os.close(fd)
