@@ -156,7 +156,7 @@ def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout], dista
     start = _CLOCKWISE.index(anchor_corner)
     clockwise = [_CLOCKWISE[(start + k) % 4].cell(grid) for k in range(4)]
     corner_cells = np.array([r * grid + c for r, c in clockwise])
-    bits = np.array([r * grid + c for r, c in bit_cells(grid)])
+    bits = np.array([r * grid + c for r, c in bit_cells(grid)], dtype=int)  # empty for a 2×2 grid
     words = np.array([layout.code for layout in layouts], dtype=np.int64)
     codes = ((words[:, None] >> np.arange(len(bits))) & 1).astype(bool)
     return Family(grid, anchor_corner, tuple(l.id for l in layouts), codes, distance, cells, corner_cells, bits)
