@@ -24,7 +24,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="glint-design",
         description="Design, check and fabricate GlintMarkers: retroreflective markers read in the cornea.",
-        epilog="Lengths take units: 15cm, 150mm, 0.15m, 6in. Exit codes: 0 ok, 1 error, 2 usage, 3 a check failed.",
+        epilog=(
+            "Lengths take units: 15cm, 150mm, 0.15m, 6in. Exit codes: 0 ok, 1 error, 2 usage, 3 a check failed, "
+            "130/143/129 stopped by SIGINT/SIGTERM/SIGHUP (the README's table)."
+        ),
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND")

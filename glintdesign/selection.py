@@ -83,7 +83,9 @@ def parse_ids(text: str) -> list[int]:
     for item in text.split(","):
         match = re.fullmatch(r"\s*(\d{1,12})(?:\s*-\s*(\d{1,12}))?\s*", item)
         if not match:
-            raise ParameterError("ids", f"ids {item.strip()[:40]!r} cannot be read; give IDs from 0 to {MAX_ID} and ranges such as 0-5,9")
+            raise ParameterError(
+                "ids", f"ids {item.strip()[:40]!r} cannot be read; give IDs from 0 to {MAX_ID} and ranges such as 0-5,9"
+            )
         low, high = int(match[1]), int(match[2] or match[1])
         if high < low:
             raise ParameterError("ids", f"ids range {item.strip()!r} runs backwards")

@@ -81,19 +81,10 @@ def layout_from_dict(obj: Any, *, path: PathLike | None = None, where: str = "la
 
     ``where`` is the dotted path of ``obj`` inside its document, used in error messages.
     """
-    if not isinstance(obj, dict):
-        raise FormatError(path, where, f"must be an object, got {_json_type(obj)}")
-    unknown = sorted(set(obj) - _LAYOUT_FIELDS)
-    if unknown:
-        raise FormatError(path, f"{where}.{unknown[0]}", f"unknown field (known: {', '.join(sorted(_LAYOUT_FIELDS))})")
-    for key in _REQUIRED_LAYOUT_FIELDS:
-        if key not in obj:
-            raise FormatError(path, f"{where}.{key}", "missing")
+    _check_fields(obj, _LAYOUT_FIELDS, _REQUIRED_LAYOUT_FIELDS, path, where)
     grid = _integer(obj, "grid", path, where)
     code = _code(obj, grid, path, where)
-    corner = obj.get("anchor_corner", Corner.TOP_RIGHT.value)
-    if not isinstance(corner, str) or corner not in _CORNERS:
-        raise FormatError(path, f"{where}.anchor_corner", f"must be one of {', '.join(_CORNERS)}, got {corner!r}")
+    corner = _corner(obj, path, where)
     name = obj.get("name", "")
     if not isinstance(name, str):
         raise FormatError(path, f"{where}.name", f"must be a string, got {_json_type(name)}")
@@ -104,7 +95,7 @@ def layout_from_dict(obj: Any, *, path: PathLike | None = None, where: str = "la
             patch_diameter=_length(obj, "patch_diameter_mm", path, where),
             anchor_diameter=_length(obj, "anchor_diameter_mm", path, where),
             code=code,
-            anchor_corner=_CORNERS[corner],
+            anchor_corner=corner,
             name=name,
             id=_integer(obj, "id", path, where) if "id" in obj else None,
             min_gap=_length(obj, "min_gap_mm", path, where, allow_zero=True) if "min_gap_mm" in obj else None,
@@ -134,14 +125,7 @@ def dictionary_to_dict(dictionary: MarkerDictionary) -> dict[str, Any]:
 
 def dictionary_from_dict(obj: Any, *, path: PathLike | None = None, where: str = "dictionary") -> MarkerDictionary:
     """Build a validated :class:`MarkerDictionary` from its JSON object; its declared numbers are recomputed."""
-    if not isinstance(obj, dict):
-        raise FormatError(path, where, f"must be an object, got {_json_type(obj)}")
-    unknown = sorted(set(obj) - _DICTIONARY_FIELDS)
-    if unknown:
-        raise FormatError(path, f"{where}.{unknown[0]}", f"unknown field (known: {', '.join(sorted(_DICTIONARY_FIELDS))})")
-    for key in _REQUIRED_DICTIONARY_FIELDS:
-        if key not in obj:
-            raise FormatError(path, f"{where}.{key}", "missing")
+    _check_fields(obj, _DICTIONARY_FIELDS, _REQUIRED_DICTIONARY_FIELDS, path, where)
     grid = _integer(obj, "grid", path, where)
     codes = obj["codes"]
     if not isinstance(codes, list) or not codes:
@@ -156,9 +140,7 @@ def dictionary_from_dict(obj: Any, *, path: PathLike | None = None, where: str =
         if not isinstance(value, kinds) or (bool not in kinds and isinstance(value, bool)):
             wanted = "true or false" if bool in kinds else "a whole number or null"
             raise FormatError(path, f"{where}.{key}", f"must be {wanted}, got {_json_type(value)}")
-    corner = obj.get("anchor_corner", Corner.TOP_RIGHT.value)
-    if not isinstance(corner, str) or corner not in {c.value for c in Corner}:
-        raise FormatError(path, f"{where}.anchor_corner", f"must be one of {', '.join(c.value for c in Corner)}, got {corner!r}")
+    corner = _corner(obj, path, where)
     for key in ("name", "provenance"):
         if not isinstance(obj.get(key, ""), str):
             raise FormatError(path, f"{where}.{key}", f"must be a string, got {_json_type(obj[key])}")
@@ -169,7 +151,7 @@ def dictionary_from_dict(obj: Any, *, path: PathLike | None = None, where: str =
             min_distance=obj["min_distance"],
             rotation_aware=obj["rotation_aware"],
             constant_weight=obj["constant_weight"],
-            anchor_corner=Corner(corner),
+            anchor_corner=corner,
             name=obj.get("name", ""),
             provenance=obj.get("provenance", ""),
         )
@@ -289,6 +271,25 @@ def read_layout(path: PathLike) -> MarkerLayout:
     if "layout" not in doc:
         raise FormatError(path, "layout", "missing")
     return layout_from_dict(doc["layout"], path=path)
+
+
+def _check_fields(obj: Any, known: set[str], required: tuple[str, ...], path: PathLike | None, where: str) -> None:
+    """``obj`` is an object with no unknown field and every required one."""
+    if not isinstance(obj, dict):
+        raise FormatError(path, where, f"must be an object, got {_json_type(obj)}")
+    unknown = sorted(set(obj) - known)
+    if unknown:
+        raise FormatError(path, f"{where}.{unknown[0]}", f"unknown field (known: {', '.join(sorted(known))})")
+    for key in required:
+        if key not in obj:
+            raise FormatError(path, f"{where}.{key}", "missing")
+
+
+def _corner(obj: dict[str, Any], path: PathLike | None, where: str) -> Corner:
+    corner = obj.get("anchor_corner", Corner.TOP_RIGHT.value)
+    if not isinstance(corner, str) or corner not in _CORNERS:
+        raise FormatError(path, f"{where}.anchor_corner", f"must be one of {', '.join(_CORNERS)}, got {_short(corner)}")
+    return _CORNERS[corner]
 
 
 def _no_unknown(doc: dict[str, Any], known: set[str], path: PathLike | None) -> None:

@@ -34,9 +34,16 @@ CASES = {
     ("design", "export"): (["lamp.json", "-o", "out", "--page", "1e6x1e6m"], ["missing.json", "-o", "out"]),
     ("design", "sheet"): (["lamp.json", "-o", "s.pdf", "--copies", "0"], ["missing.json", "-o", "s.pdf"]),
     ("design", "housing"): (["lamp.json", "--format", "obj"], ["missing.json"]),
+    ("design", "kerf_test"): (["-o", "k.pdf", "--page", "1e6x1e6m"], None),
+    ("design", "board"): (["--squares", "0x0", "-o", "b.pdf"], None),
     ("markers", "templates"): (None, None),
     ("markers", "run"): (["frames", "--library", "paper-3x3", "--fps", "-1"], ["missing.mp4", "--library", "paper-3x3"]),
     ("markers", "params"): (None, ["--params", "missing.json"]),
+    ("markers", "view"): (["frames", "--library", "paper-3x3", "--port", "99999"], ["missing.mp4", "--library", "paper-3x3"]),
+    ("markers", "camera"): (
+        ["calibrate", "frames", "-o", "c.yaml", "--squares", "0x0"],
+        ["calibrate", "missing.mp4", "-o", "c.yaml"],
+    ),
     ("markers", "demo"): (["--participant", "x"], None),
     ("markers", "simulate"): (
         ["--scenario", "study1", "--seconds", "-1", "-o", "sim"],
@@ -66,7 +73,8 @@ def exit_code(main, argv) -> int:
 
 @pytest.mark.parametrize("key", sorted(CASES), ids=lambda key: " ".join(key))
 def test_the_same_kind_of_error_gives_the_same_code_in_every_subcommand(workdir, capsys, key):
-    cli, command = key
+    cli, module = key
+    command = module.replace("_", "-")
     main = design if cli == "design" else markers
     out_of_range, missing = CASES[key]
     assert exit_code(main, [command, "--no-such-option"]) == 2
