@@ -33,7 +33,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from glintmarkers.errors import CheckFailed, GlintError, Interrupted, LayoutError, UsageError
+from glintmarkers.errors import CheckFailed, GlintError, LayoutError, UsageError
 from glintmarkers.units import parse_length, parse_size
 
 EXIT_OK = 0
@@ -114,29 +114,43 @@ def run_cli(prog: str, parser: argparse.ArgumentParser, argv: Sequence[str] | No
     try:
         with stop_on_signals():
             return int(handler(args) or EXIT_OK)
-    except UsageError as error:
+    except BaseException as error:
+        return exit_code_for(prog, error)
+
+
+def exit_code_for(prog: str, error: BaseException) -> int:
+    """Print ``error`` as one line and return its exit code (the table above); other errors are raised again.
+
+    A stop that a library swallowed (some catch ``BaseException`` around optional imports) and
+    that then surfaced as another error is reported as the stop it was.
+    """
+    from glintmarkers.fileio import stopped_by
+
+    signum = stopped_by()
+    if isinstance(error, KeyboardInterrupt) or (signum is not None and isinstance(error, Exception)):
+        signum = getattr(error, "signum", signum) or 2  # a bare KeyboardInterrupt is Ctrl-C
+        import signal
+
+        print(f"{prog}: stopped by {signal.Signals(signum).name}", file=sys.stderr)
+        return 128 + signum
+    if isinstance(error, UsageError):
         return _fail(prog, "error", error, EXIT_USAGE)
-    except LayoutError as error:  # a marker the options describe breaks a rule (file errors are FormatErrors)
+    if isinstance(error, LayoutError):  # a marker the options describe breaks a rule (file errors are FormatErrors)
         return _fail(prog, "error", error, EXIT_USAGE)
-    except CheckFailed as error:
+    if isinstance(error, CheckFailed):
         return _fail(prog, "check failed", error, EXIT_CHECK_FAILED)
-    except GlintError as error:
+    if isinstance(error, GlintError):
         return _fail(prog, "error", error, EXIT_ERROR)
-    except Interrupted as stop:
-        print(f"{prog}: stopped by {stop.name}", file=sys.stderr)
-        return 128 + stop.signum
-    except KeyboardInterrupt:
-        print(f"{prog}: stopped by SIGINT", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except BrokenPipeError:
+    if isinstance(error, BrokenPipeError):
         return EXIT_OK
-    except MemoryError:
+    if isinstance(error, MemoryError):
         print(f"{prog}: error: out of memory (the input is larger than this machine can hold)", file=sys.stderr)
         return EXIT_ERROR
-    except OSError as error:  # disk full, permission denied, a folder where a file should be...
+    if isinstance(error, OSError):  # disk full, permission denied, a folder where a file should be...
         where = f"{error.filename}: " if error.filename else ""
-        print(f"{prog}: error: {where}{error.strerror or error}", file=sys.stderr)
+        print(f"{prog}: error: {where}{plain_numbers(error.strerror or str(error))}", file=sys.stderr)
         return EXIT_ERROR
+    raise error
 
 
 def _fail(prog: str, kind: str, error: Exception, code: int) -> int:

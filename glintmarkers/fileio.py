@@ -1,7 +1,7 @@
 """Safe file writing: atomic files, atomic sets of files, live streams, locks and clean stops.
 
-Four ways to write, one promise: a reader, or the next command, never finds a torn file, and a
-stop (Ctrl-C, SIGTERM, SIGHUP, an error) leaves no temporary file behind.
+Three ways to write and a lock, one promise: a reader, or the next command, never finds a torn
+file, and a stop (Ctrl-C, SIGTERM, SIGHUP, an error) leaves no temporary file behind.
 
 :class:`AtomicOutput` and :func:`atomic_write_bytes`
     One file: the data goes to a temporary file in the destination folder, is fsynced, then
@@ -53,6 +53,7 @@ _COMMIT_MARKER = "COMMIT"
 _held = 0  # depth of held_signals() sections
 _pending: int | None = None  # a stop signal that arrived while held
 _stopping = False  # a stop has been raised; later signals are ignored while it unwinds
+_stopped_by: int | None = None  # the signal of the stop raised in the last stop_on_signals() block
 #: Temporary files and staging folders made and not yet committed or discarded. Each is added in
 #: the same held section that creates it, so a stop can never orphan one: whatever a stop cut
 #: short is removed when the stop_on_signals() block ends.
@@ -61,14 +62,23 @@ _uncommitted: set[Path] = set()
 
 # ---- signals ----------------------------------------------------------------------------------
 def _on_signal(signum: int, frame: object) -> None:
-    global _pending, _stopping
+    global _pending, _stopping, _stopped_by
     if _stopping:
         return
     if _held:
         _pending = signum
         return
-    _stopping = True
+    _stopping, _stopped_by = True, signum
     raise Interrupted(signum)
+
+
+def stopped_by() -> int | None:
+    """The signal whose stop was raised in the last :func:`stop_on_signals` block, or ``None``.
+
+    A library that catches ``BaseException`` (some do, around optional imports) can swallow the
+    stop and fail later with an unrelated error; the shell asks this to report the stop instead.
+    """
+    return _stopped_by
 
 
 @contextlib.contextmanager
@@ -80,12 +90,12 @@ def stop_on_signals() -> Iterator[None]:
     ignored, so it cannot cut the clean-up short. Outside the main thread this does nothing
     (Python handles signals in the main thread only).
     """
-    global _pending, _stopping
+    global _pending, _stopping, _stopped_by
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = {signum: signal.signal(signum, _on_signal) for signum in STOP_SIGNALS}
-    _pending, _stopping = None, False
+    _pending, _stopping, _stopped_by = None, False, None
     try:
         yield
     finally:
@@ -109,7 +119,7 @@ def remove_uncommitted() -> None:
 @contextlib.contextmanager
 def held_signals() -> Iterator[None]:
     """Hold stop signals off for the block (a commit); one that arrived is raised right after it."""
-    global _held, _pending, _stopping
+    global _held, _pending, _stopping, _stopped_by
     _held += 1
     try:
         yield
@@ -117,7 +127,7 @@ def held_signals() -> Iterator[None]:
         _held -= 1
         if not _held and _pending is not None:
             signum, _pending = _pending, None
-            _stopping = True
+            _stopping, _stopped_by = True, signum
             raise Interrupted(signum)
 
 

@@ -34,7 +34,7 @@ from glintmarkers.pipeline.sinks import CSV_COLUMNS
 COLUMNS = CSV_COLUMNS
 _INT = ("frame", "gazed_id", "gazed_id_voted", "marker_id", "glints")
 _BOOL = ("blink", "gazed")
-_STR = ("marker_name",)
+_STR = ("marker_name", "gazed_reason")
 
 
 def read_results(path: str | os.PathLike[str], *, as_frame: bool | None = None):
@@ -106,6 +106,7 @@ def rows_of_record(record: dict[str, Any]) -> list[dict[str, Any]]:
         "gaze_y": None if gaze is None else gaze[1],
         "gazed_id": record.get("gazed_id"),
         "gazed_id_voted": record.get("gazed_id_voted"),
+        "gazed_reason": record.get("gazed_reason"),
     }
     markers = record.get("markers") or []
     if not markers:

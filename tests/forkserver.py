@@ -64,6 +64,11 @@ class ForkServer:
             raise RuntimeError("the fork server died")
         return json.loads(line)
 
+    def ready(self) -> ForkServer:
+        """Wait until the server has imported its modules (the first request would wait otherwise)."""
+        assert self._ask({"op": "ping"}) == {"ok": True}
+        return self
+
     def start(self, cli: str, argv: list[str], cwd: Path, stderr: Path, *, memory_limit: int | None = None) -> int:
         """Fork a child running ``cli`` (``"design"`` or ``"markers"``) with ``argv`` in ``cwd``; its pid.
 
@@ -131,8 +136,12 @@ def _child(main, request: dict) -> None:
         sys.stdout = open(os.devnull, "w")
         sys.stderr = open(2, "w", closefd=False)
         code = main(request["argv"])
-        sys.stderr.flush()
+    except BaseException:
+        import traceback
+
+        traceback.print_exc()
     finally:
+        sys.stderr.flush()
         os._exit(code)
 
 

@@ -36,7 +36,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def servers(fork_server, heavy_fork_server):
     """The light server for most commands, the heavy one (build123d loaded) for housings."""
-    return {"light": fork_server, "heavy": heavy_fork_server}
+    return {"light": fork_server.ready(), "heavy": heavy_fork_server.ready()}
 
 
 @pytest.fixture(scope="module")

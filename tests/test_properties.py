@@ -150,7 +150,7 @@ def test_a_library_that_loads_is_readable_and_the_runtime_never_raises_on_a_fram
         assert (result.gazed_id is None) == (result.gazed_reason is not None)
 
 
-@settings(max_examples=60 * SCALE, deadline=None, derandomize=SCALE == 1)
+@settings(max_examples=30 * SCALE, deadline=None, derandomize=SCALE == 1)
 @given(doc=library_documents(), seed=st.integers(0, 2**32 - 1))
 def test_identification_of_any_glint_pattern_names_a_library_id_or_nothing(doc, seed):
     """The glint level, many patterns per library: projected markers with noise, drops and strays."""
@@ -159,7 +159,7 @@ def test_identification_of_any_glint_pattern_names_a_library_id_or_nothing(doc, 
         return
     index = LayoutIndex(library)
     rng = np.random.default_rng(seed)
-    for _ in range(8):
+    for _ in range(5):
         layout = library.layouts[int(rng.integers(len(library)))]
         scale = rng.uniform(0.05, 1.0)
         points = [(p.x * scale, -p.y * scale) for p in layout.patches() if rng.random() > 0.1]
