@@ -21,13 +21,13 @@ Examples
 from __future__ import annotations
 
 import csv
-import json
 import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from glintmarkers.errors import FormatError
+from glintmarkers.formats import parse_json
 from glintmarkers.pipeline.sinks import CSV_COLUMNS
 
 #: The table's columns, in order: the CSV's header.
@@ -83,10 +83,10 @@ def _jsonl_rows(path: Path) -> list[dict[str, Any]]:
         for number, line in enumerate(handle, 1):
             if not line.strip():
                 continue
+            record = parse_json(line, path=path, where=f"line {number}")  # bounded: one line, never a RecursionError
             try:
-                record = json.loads(line)
                 rows.extend(rows_of_record(record))
-            except (json.JSONDecodeError, KeyError, TypeError, IndexError) as error:
+            except (KeyError, TypeError, IndexError, AttributeError) as error:
                 raise FormatError(path, f"line {number}", f"not a GlintMarkers result record ({error})") from None
     return rows
 

@@ -61,6 +61,15 @@ def test_issue14_deep_json_is_one_line_in_every_reader(files, capsys, argv):
     assert "deep.json: nests arrays or objects 100000 deep; at most 64 levels are read" in line
 
 
+def test_issue14_deep_json_in_a_results_file(tmp_path):
+    from glintmarkers.errors import FormatError
+    from glintmarkers.results_file import read_results
+
+    (tmp_path / "r.jsonl").write_text(DEEP + "\n")
+    with pytest.raises(FormatError, match=r"r.jsonl: field 'line 1': nests arrays or objects 100000 deep"):
+        read_results(tmp_path / "r.jsonl", as_frame=False)
+
+
 def test_issue14_deep_json_in_a_truth_file(tmp_path):
     from glintmarkers.errors import FormatError
     from glintmarkers.sim import read_truth
