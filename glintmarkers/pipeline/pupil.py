@@ -4,20 +4,27 @@
    bright skin weigh nothing), a centre–surround box filter at a few radii finds the darkest
    disc with a brighter surround. Its inner and ring means estimate the pupil and iris levels,
    and the dark blob's outline on the coarse image its size.
-   When the previous frame found a pupil, its region seeds the search and the coarse step is
-   skipped.
-2. **Glint removal**: in the full-resolution region, pixels brighter than the midpoint between
-   the iris level and white are dilated and inpainted (``cv2.inpaint``) before thresholding.
-3. **Blob**: threshold midway between the pupil and iris levels, keep the dark component at the
-   seed, fill its holes; its contour gives a first ellipse.
-4. **Edges**: Canny on the inpainted, smoothed region; keep edge pixels near the first ellipse
+   When the previous frame found a pupil, its region (moved by the pupil's last displacement)
+   seeds the search and the coarse step is skipped: the pupil is *tracked*.
+2. **Working scale**: the full-resolution region around the seed is reduced by a whole factor
+   (area averaging) so the pupil's radius is about ``work_radius`` pixels. Every later step runs
+   on that working image, so a 4K frame costs what a 640×480 one does and every setting below
+   that is in *working pixels* means the same thing at any resolution.
+3. **Glint removal**: pixels brighter than ``glint_level`` of the way from the iris level to
+   white (found at full resolution, so a small glint is not averaged away) are dilated and
+   inpainted (``cv2.inpaint``) before thresholding.
+4. **Blob**: threshold between the pupil and iris levels, keep the dark component at the seed;
+   its outer contour gives a first ellipse.
+5. **Edges**: Canny on the inpainted, smoothed region; keep edge pixels near the first ellipse
    whose gradient points outward, drop those next to a glint and those whose outside is much
-   brighter than the iris (eyelid skin).
-5. **Fit**: RANSAC over the edge points (5-point ellipses, radial distance), then a least-squares
+   brighter than the iris (eyelid skin); move each to the gradient peak along its gradient.
+6. **Fit**: RANSAC over the edge points (5-point ellipses, radial distance), then a least-squares
    refit on the inliers.
-6. **Confidence**: the fraction of the outline where the outside is clearly brighter than the
+7. **Confidence**: the fraction of the outline where the outside is clearly brighter than the
    inside (outline contrast), averaged with the fraction of the outline the inliers cover.
-   Below the threshold (0.6: less than about 60 % of the outline seen) the frame is a blink.
+   Below ``blink_threshold`` (less than about 60 % of the outline seen) the frame is a blink.
+
+Every number the steps use is a field of :class:`PupilParams` (``docs/parameters.md``).
 
 Examples
 --------
@@ -33,6 +40,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -51,8 +59,10 @@ Roi = tuple[int, int, int, int]
 class PupilParams(Params):
     """Settings of the pupil detector.
 
-    Radii are fractions of the frame width, so the defaults suit any resolution with the eye
-    filling most of the frame (the paper's 4K rig and 640×480 eye cameras alike).
+    Resolution independent: the coarse search's radii are fractions of the frame width, region
+    sizes are pupil radii, and the fine steps run on a working image in which the pupil's
+    radius is about ``work_radius`` pixels whatever the camera, so their pixel settings
+    (*working px*) keep their meaning from 640×480 eye cameras to the paper's 4K rig and 8K.
     """
 
     title: ClassVar[str] = "The pupil stage (`glintmarkers.pipeline.pupil`)."
@@ -74,14 +84,81 @@ class PupilParams(Params):
         "DN",
         "Least surround-minus-inside brightness of a coarse candidate; real pupils are 60+ DN darker than the iris, shadows are not.",
     )
+    coarse_outline_pad: float = setting(
+        1.0, "coarse px", "Added to the radius of the dark blob's outline on the coarse image (its border pixels are half pupil)."
+    )
+    coarse_max_shift: float = setting(
+        2.0,
+        "coarse radii",
+        "A coarse blob centred farther than this from the box filter's best disc is another dark region: the disc is used instead.",
+    )
     roi_margin: float = setting(
         2.0, "pupil radii", "Half-size of the full-resolution region around an unseeded (coarse) estimate."
     )
     seeded_margin: float = setting(
         1.4, "pupil radii", "Half-size of the region around the previous frame's pupil (the eye moves little between frames)."
     )
+    predict_motion: bool = setting(
+        True,
+        "",
+        "Centre the tracked region where the pupil's last frame-to-frame displacement takes it (constant velocity), so a moving eye stays inside it.",
+    )
+    work_radius: float = setting(
+        32.0,
+        "working px",
+        "Pupil radius the fine steps run at: a region with a larger pupil is reduced by the whole factor that keeps "
+        "its radius at or above this, so the cost does not grow with the camera's resolution.",
+    )
+    dark_percentile: float = setting(
+        5.0, "%", "The pupil level is this percentile of the region (the pupil's own pixels), plus the offset below."
+    )
+    dark_offset: float = setting(2.0, "DN", "Added to that percentile: the pupil's noise above its darkest pixels.")
+    min_level_gap: float = setting(
+        8.0, "DN", "Least iris-minus-pupil level of a region: below it nothing pupil-like is there (a closed eye)."
+    )
+    glint_level: float = setting(
+        0.5, "", "Pixels brighter than this fraction of the way from the iris level to white are glints, inpainted away."
+    )
+    glint_margin: int = setting(
+        2, "working px", "The glint mask is grown by this radius before inpainting (a glint's blurred rim is bright too)."
+    )
+    inpaint_radius: float = setting(3.0, "working px", "Neighbourhood ``cv2.inpaint`` fills each glint pixel from.")
+    blob_level: float = setting(
+        0.5, "", "The dark blob is thresholded this fraction of the way from the pupil level to the iris level."
+    )
+    blob_opening: int = setting(
+        3, "working px", "Size of the morphological opening that cuts thin dark links (lashes) from the blob."
+    )
+    min_axis: float = setting(2.0, "working px", "Smallest minor axis of an ellipse that can be a pupil.")
+    edge_smoothing: float = setting(
+        1.0 / 120.0, "minor axes", "Gaussian σ of the smoothing before Canny, relative to the blob's minor axis."
+    )
+    min_edge_sigma: float = setting(1.0, "working px", "Floor of that σ.")
+    canny_low: float = setting(0.2, "pupil–iris contrasts", "Canny's lower hysteresis threshold.")
+    canny_high: float = setting(0.4, "pupil–iris contrasts", "Canny's upper hysteresis threshold.")
     edge_band: float = setting(
         0.25, "fraction of the radius", "Edge pixels farther than this from the first (blob) ellipse are not pupil outline."
+    )
+    glint_clearance: int = setting(
+        2,
+        "working px",
+        "Edge pixels within this radius of the (grown) glint mask are dropped: a glint's own edge is not the pupil's.",
+    )
+    min_outward: float = setting(
+        0.5,
+        "",
+        "Least cosine between an edge pixel's gradient and the outward ray from the blob's centre (dark inside, bright outside).",
+    )
+    lid_probe: float = setting(
+        3.5, "edge σ", "How far outside an edge pixel its outside brightness is sampled (past the smoothed edge itself)."
+    )
+    lid_margin: float = setting(
+        0.6, "pupil–iris contrasts", "An edge whose outside is brighter than iris + this × contrast is eyelid skin, not iris."
+    )
+    consensus: float = setting(
+        0.8,
+        "",
+        "When a least-squares fit of all edge points keeps this fraction of them as inliers (a clean outline), it is used without RANSAC.",
     )
     ransac_iterations: int = setting(
         80, "", "Most 5-point RANSAC samples per frame (fewer when the inlier ratio allows early stopping)."
@@ -89,10 +166,23 @@ class PupilParams(Params):
     ransac_points: int = setting(400, "", "Edge points a RANSAC candidate is scored on (a random subset: the refit uses all).")
     ransac_seed: int = setting(0, "", "Seed of the RANSAC sampling, so a frame always gives the same ellipse.")
     inlier_px: float = setting(
-        1.5, "px", "Radial distance within which an edge point supports a candidate (at least 1 % of the minor axis)."
+        1.5, "working px", "Radial distance within which an edge point supports a candidate (or the fraction below, if larger)."
     )
-    lid_margin: float = setting(
-        0.6, "pupil–iris contrasts", "An edge whose outside is brighter than iris + this × contrast is eyelid skin, not iris."
+    inlier_fraction: float = setting(0.01, "minor axes", "The same distance relative to the blob's minor axis.")
+    max_size_ratio: float = setting(
+        1.6,
+        "",
+        "A RANSAC ellipse whose major axis differs from the blob's by more than this factor is a lid line or a lash arc, not the pupil.",
+    )
+    min_aspect: float = setting(0.3, "", "Least minor/major axis ratio of a pupil ellipse (a pupil seen 72° off axis).")
+    max_centre_shift: float = setting(0.5, "major axes", "A RANSAC ellipse centred farther than this from the blob's is refused.")
+    confidence_directions: int = setting(72, "", "Outline directions the confidence samples (every 5°).")
+    confidence_offset: float = setting(
+        0.08, "minor axes", "Distance inside and outside the outline at which the confidence compares brightness."
+    )
+    min_confidence_offset: float = setting(2.0, "working px", "Floor of that distance.")
+    confidence_contrast: float = setting(
+        0.5, "pupil–iris contrasts", "An outline direction counts as seen when the outside is this much brighter than the inside."
     )
     blink_threshold: float = setting(
         0.6, "", "Confidence below which the frame is a blink: less than about 60 % of the outline seen."
@@ -111,34 +201,56 @@ class _Seed:
 
 
 class PupilDetector:
-    """Detects the pupil frame by frame; remembers the last good region to seed the next frame."""
+    """Detects the pupil frame by frame; tracks the last good region to seed the next frame."""
 
     def __init__(self, params: PupilParams | None = None):
         self.params = params or PupilParams()
         self._previous: _Seed | None = None
+        self._motion = (0.0, 0.0)
 
     def reset(self) -> None:
         """Forget the previous frame (a new stream, or a cut)."""
         self._previous = None
+        self._motion = (0.0, 0.0)
+
+    @property
+    def tracking(self) -> bool:
+        """Whether the next frame will be searched around the last pupil (no coarse search)."""
+        return self._previous is not None
 
     def detect(self, frame: np.ndarray) -> Pupil:
         """Find the pupil in a grey (or BGR) frame; see the module docstring for the steps."""
         grey = to_grey(frame)
+        params = self.params
         result = None
         if self._previous is not None:
-            result = detect_in_region(grey, self._previous, self.params, self.params.seeded_margin)
+            result = detect_in_region(grey, self._predicted(), params, params.seeded_margin)
             if result.blink:
                 result = None
         if result is None:
-            seed = coarse_search(grey, self.params)
-            result = (
-                Pupil(None, 0.0, True) if seed is None else detect_in_region(grey, seed, self.params, self.params.seeded_margin)
-            )
+            seed = coarse_search(grey, params)
+            result = Pupil(None, 0.0, True) if seed is None else detect_in_region(grey, seed, params, params.seeded_margin)
             if result.blink and seed is not None:  # the coarse outline misled the region: try the wide one
-                wide = detect_in_region(grey, seed, self.params, self.params.roi_margin)
+                wide = detect_in_region(grey, seed, params, params.roi_margin)
                 result = wide if not wide.blink else result
-        self._previous = None if result.blink or result.ellipse is None else _seed_from(result)
+        self._remember(result)
         return result
+
+    def _predicted(self) -> _Seed:
+        seed = self._previous
+        if not self.params.predict_motion:
+            return seed
+        dx, dy = self._motion
+        return _Seed(seed.cx + dx, seed.cy + dy, seed.radius, seed.pupil_level, seed.iris_level)
+
+    def _remember(self, result: Pupil) -> None:
+        if result.blink or result.ellipse is None:
+            self._previous, self._motion = None, (0.0, 0.0)
+            return
+        seed = _seed_from(result)
+        previous = self._previous
+        self._motion = (0.0, 0.0) if previous is None else (seed.cx - previous.cx, seed.cy - previous.cy)
+        self._previous = seed
 
 
 def to_grey(frame: np.ndarray) -> np.ndarray:
@@ -184,15 +296,20 @@ def _seed_from(pupil: Pupil) -> _Seed:
 def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     """The darkest disc with a brighter surround, on a downscaled copy of the frame.
 
+    For each radius, box means over the disc's square (side 2r + 1) and over a square twice as
+    wide give the surround-minus-inside contrast ``(outer − inner)·A_outer/(A_outer − A_inner)``
+    at every pixel (the ring's mean minus the inner mean, without forming the ring); 8-bit box
+    means are exact enough for a 12 DN threshold and several times faster than float ones.
     Returns ``None`` when no candidate has a surround at least ``min_contrast`` DN brighter
     (a closed eye).
     """
     h, w = grey.shape
     scale = min(1.0, params.coarse_width / w)
     size = (max(1, round(w * scale)), max(1, round(h * scale)))
-    # Nearest-neighbour sampling is enough: the box filters below average hundreds of samples.
-    small = cv2.resize(grey, size, interpolation=cv2.INTER_NEAREST if scale < 0.5 else cv2.INTER_AREA)
-    small = np.minimum(small, np.median(small)).astype(np.float32)
+    # Nearest-neighbour sampling is enough when shrinking a lot: the box filters below average
+    # hundreds of samples; a mild reduction averages (INTER_AREA) so no pixel is skipped.
+    small = cv2.resize(grey, size, interpolation=cv2.INTER_NEAREST if scale * 2 < 1 else cv2.INTER_AREA)
+    small = np.minimum(small, np.uint8(_median(small)))  # glints and bright skin weigh nothing
     sw = small.shape[1]
     radii = np.geomspace(params.min_radius * sw, params.max_radius * sw, params.radius_steps)
     best = None
@@ -201,104 +318,143 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
         outer_k = 2 * inner_k + 1
         inner = cv2.blur(small, (inner_k, inner_k), borderType=cv2.BORDER_REFLECT)
         outer = cv2.blur(small, (outer_k, outer_k), borderType=cv2.BORDER_REFLECT)
-        ring = (outer * outer_k**2 - inner * inner_k**2) / (outer_k**2 - inner_k**2)
-        response = ring - inner
-        y, x = np.unravel_index(int(np.argmax(response)), response.shape)
-        score = float(response[y, x])
+        gain = outer_k**2 / (outer_k**2 - inner_k**2)
+        _, top, _, (x, y) = cv2.minMaxLoc(cv2.subtract(outer, inner, dtype=cv2.CV_16S))
+        score = gain * top
         if best is None or score > best[0]:
-            best = (score, x, y, float(r), float(inner[y, x]), float(ring[y, x]))
+            pupil_level = float(inner[y, x])
+            best = (score, x, y, float(r), pupil_level, pupil_level + score)
     score, x, y, r, pupil_level, iris_level = best
     if score < params.min_contrast:
         return None
-    cx, cy, r = _coarse_blob(small, (x, y), r, 0.5 * (pupil_level + iris_level))
-    return _Seed((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, (r + 1.0) / scale, pupil_level, iris_level)
+    level = pupil_level + params.blob_level * (iris_level - pupil_level)
+    cx, cy, r = _coarse_blob(small, (x, y), r, level, params)
+    return _Seed((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, r / scale, pupil_level, iris_level)
 
 
-def _coarse_blob(small: np.ndarray, xy: tuple[int, int], radius: float, threshold: float) -> tuple[float, float, float]:
+def _median(image: np.ndarray) -> int:
+    """The median grey level of an 8-bit image, from its histogram (a sort is ten times slower)."""
+    cumulative = np.cumsum(cv2.calcHist([image], [0], None, [256], [0, 256]).ravel())
+    return int(np.searchsorted(cumulative, 0.5 * cumulative[-1]))
+
+
+def _coarse_blob(
+    small: np.ndarray, xy: tuple[int, int], radius: float, threshold: float, params: PupilParams
+) -> tuple[float, float, float]:
     """Centre and radius of the dark blob at ``xy`` in the coarse image (the box search's if none).
 
     The box filter finds *where* the pupil is; its outline on the coarse image tells how big it
     is, so the full-resolution region can be as tight as a tracked one.
     """
-    contour = dark_blob(small.astype(np.uint8), xy, threshold)
+    contour = dark_blob(small, xy, threshold, params.blob_opening)
     if contour is None:
         return float(xy[0]), float(xy[1]), radius
     (cx, cy), (w, h), _ = cv2.minAreaRect(contour.astype(np.float32))
-    if max(w, h) < 2 or math.hypot(cx - xy[0], cy - xy[1]) > 2 * radius:
+    if max(w, h) < params.min_axis or math.hypot(cx - xy[0], cy - xy[1]) > params.coarse_max_shift * radius:
         return float(xy[0]), float(xy[1]), radius
-    return float(cx), float(cy), 0.5 * max(w, h)
+    return float(cx), float(cy), 0.5 * max(w, h) + params.coarse_outline_pad
 
 
-# ---- 2–6. the full-resolution region ------------------------------------------------------------
-def region_of(seed: _Seed, shape: tuple[int, int], margin: float) -> Roi:
-    """The full-resolution box around a seed, clipped to the frame."""
-    half = margin * seed.radius + 4
+# ---- 2–7. the region, at the working scale --------------------------------------------------------
+def working_factor(radius: float, params: PupilParams) -> int:
+    """The whole reduction factor that brings a pupil of ``radius`` px nearest above ``work_radius``."""
+    return max(1, int(radius // params.work_radius))
+
+
+def region_of(seed: _Seed, shape: tuple[int, int], margin: float, factor: int = 1) -> Roi:
+    """The full-resolution box around a seed (half-size ``margin`` radii), clipped to the frame.
+
+    Its width and height are whole multiples of ``factor``, so the working image's pixel
+    ``(i, j)`` is exactly the mean of the frame's ``factor × factor`` block ``(x0 + i·factor, ...)``.
+    """
+    half = margin * seed.radius + factor
     h, w = shape
     x0, y0 = max(0, int(seed.cx - half)), max(0, int(seed.cy - half))
     x1, y1 = min(w, int(seed.cx + half) + 1), min(h, int(seed.cy + half) + 1)
-    return x0, y0, x1, y1
+    return x0, y0, x0 + (x1 - x0) // factor * factor, y0 + (y1 - y0) // factor * factor
 
 
 def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin: float | None = None) -> Pupil:
-    """Steps 2–6 in the region around ``seed`` (half-size ``margin`` × the seed's radius)."""
-    roi = region_of(seed, grey.shape, params.roi_margin if margin is None else margin)
+    """Steps 2–7 in the region around ``seed`` (half-size ``margin`` × the seed's radius)."""
+    factor = working_factor(seed.radius, params)
+    roi = region_of(seed, grey.shape, params.roi_margin if margin is None else margin, factor)
     x0, y0, x1, y1 = roi
-    patch = grey[y0:y1, x0:x1]
-    if patch.size == 0:
+    if min(x1 - x0, y1 - y0) <= factor * params.min_axis:  # the frame's edge cuts the region to nothing
         return Pupil(None, 0.0, True, roi)
-    levels = _refine_levels(patch, seed)
+    full = grey[y0:y1, x0:x1]
+    patch = full if factor == 1 else cv2.resize(full, None, fx=1 / factor, fy=1 / factor, interpolation=cv2.INTER_AREA)
+    glints = _glint_mask(full, seed.iris_level + params.glint_level * (255.0 - seed.iris_level), factor)
+    levels = _refine_levels(patch, seed, params)
     if levels is None:
         return Pupil(None, 0.0, True, roi)
     pupil_level, iris_level = levels
-    clean, glint_mask = remove_glints(patch, iris_level)
-    blob = dark_blob(clean, (seed.cx - x0, seed.cy - y0), 0.5 * (pupil_level + iris_level))
-    if blob is None:
-        return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
-    first = _ellipse_from_contour(blob)
+    clean, glint_mask = remove_glints(patch, glints, params)
+    local_seed = ((seed.cx - x0 + 0.5) / factor - 0.5, (seed.cy - y0 + 0.5) / factor - 0.5)
+    blob = dark_blob(clean, local_seed, pupil_level + params.blob_level * (iris_level - pupil_level), params.blob_opening)
+    first = None if blob is None else _ellipse_from_contour(blob, params)
     if first is None:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
     points = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
     fitted = ransac_ellipse(points, first, params) if len(points) >= 5 else None
     ellipse, inliers = fitted if fitted is not None else (first, np.empty((0, 2)))
-    confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level)
-    return Pupil(ellipse.shifted(x0, y0), confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
+    confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
+    found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
+    return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
 
 
-def _refine_levels(patch: np.ndarray, seed: _Seed) -> tuple[float, float] | None:
-    """Pupil and iris levels: the region's 5th percentile (+2 DN) and the seed's surround level.
+def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
+    """Working-scale pixels whose ``factor × factor`` block holds a pixel brighter than ``threshold``.
+
+    Thresholded at full resolution: averaged into the working image, a glint of a few pixels
+    would fall below the threshold and stay behind as a bright speck.
+    """
+    bright = cv2.threshold(full, threshold, 255, cv2.THRESH_BINARY)[1]
+    if factor > 1:  # one bright pixel of a block averages to 255/factor² ≥ 1 DN: the block is marked
+        bright = cv2.resize(bright, (full.shape[1] // factor, full.shape[0] // factor), interpolation=cv2.INTER_AREA)
+    return bright > 0
+
+
+def _refine_levels(patch: np.ndarray, seed: _Seed, params: PupilParams) -> tuple[float, float] | None:
+    """Pupil and iris levels: the region's ``dark_percentile`` (+ ``dark_offset``) and the seed's surround level.
 
     The coarse inner mean mixes pupil and iris at the border; the darkest pixels of the
-    full-resolution region are the pupil itself (capped at the coarse inner mean).
+    region are the pupil itself (capped at the coarse inner mean).
     """
     histogram = np.cumsum(cv2.calcHist([patch], [0], None, [256], [0, 256]).ravel())
-    pupil_level = float(np.searchsorted(histogram, 0.05 * histogram[-1])) + 2.0
+    pupil_level = float(np.searchsorted(histogram, params.dark_percentile / 100.0 * histogram[-1])) + params.dark_offset
     pupil_level = min(pupil_level, seed.pupil_level)
     iris_level = seed.iris_level
-    if iris_level - pupil_level < 8.0:
+    if iris_level - pupil_level < params.min_level_gap:
         return None
     return pupil_level, iris_level
 
 
-def remove_glints(patch: np.ndarray, iris_level: float) -> tuple[np.ndarray, np.ndarray]:
-    """Inpaint the glints of a region; returns the cleaned region and the (dilated) glint mask."""
-    threshold = 0.5 * (iris_level + 255.0)
-    mask = (patch > threshold).astype(np.uint8)
-    if not mask.any():
-        return patch, mask.astype(bool)
-    mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
+def _disc(radius: float) -> np.ndarray:
+    size = 2 * int(round(radius)) + 1
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+
+
+def remove_glints(patch: np.ndarray, glints: np.ndarray, params: PupilParams) -> tuple[np.ndarray, np.ndarray]:
+    """Inpaint the ``glints`` (a boolean mask) of a region; returns the cleaned region and the grown mask."""
+    if not glints.any():
+        return patch, glints
+    mask = cv2.dilate(glints.view(np.uint8), _disc(params.glint_margin))
     x, y, w, h = cv2.boundingRect(mask)
-    pad = 6  # inpainting reads a few pixels around the mask; the rest of the region is untouched
+    pad = int(math.ceil(2 * params.inpaint_radius))  # inpainting reads about its radius around the mask
     x0, y0 = max(0, x - pad), max(0, y - pad)
     x1, y1 = min(patch.shape[1], x + w + pad), min(patch.shape[0], y + h + pad)
     clean = patch.copy()
-    clean[y0:y1, x0:x1] = cv2.inpaint(patch[y0:y1, x0:x1], mask[y0:y1, x0:x1], 3, cv2.INPAINT_TELEA)
+    clean[y0:y1, x0:x1] = cv2.inpaint(patch[y0:y1, x0:x1], mask[y0:y1, x0:x1], params.inpaint_radius, cv2.INPAINT_TELEA)
     return clean, mask.astype(bool)
 
 
-def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float) -> np.ndarray | None:
-    """The filled outer contour (``(n, 2)`` points) of the dark component nearest the seed."""
+def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float, opening: int) -> np.ndarray | None:
+    """The outer contour (``(n, 2)`` points) of the dark component nearest the seed.
+
+    Pixels below ``threshold``, opened with an ``opening``-sized disc (lashes cut off).
+    """
     dark = (clean < threshold).astype(np.uint8)
-    dark = cv2.morphologyEx(dark, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
+    dark = cv2.morphologyEx(dark, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (opening, opening)))
     contours, _ = cv2.findContours(dark, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None
@@ -312,12 +468,12 @@ def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float)
     return contour.reshape(-1, 2) if len(contour) >= 5 else None
 
 
-def _ellipse_from_contour(points: np.ndarray) -> Ellipse | None:
+def _ellipse_from_contour(points: np.ndarray, params: PupilParams) -> Ellipse | None:
     hull = cv2.convexHull(points.astype(np.float32))
     if len(hull) < 5:
         return None
     ellipse = Ellipse.from_rotated_rect(cv2.fitEllipse(hull))
-    return ellipse if ellipse.minor > 2 else None
+    return ellipse if ellipse.minor > params.min_axis else None
 
 
 def outline_points(
@@ -334,11 +490,10 @@ def outline_points(
     gradient points outward (dark inside), not next to a glint, and whose outside is not far
     brighter than the iris (an eyelid crossing the pupil).
     """
-    sigma = max(1.0, first.minor / 120.0)
-    size = 2 * math.ceil(2.5 * sigma) + 1
-    smooth = cv2.GaussianBlur(clean, (size, size), sigma)
+    sigma = max(params.min_edge_sigma, params.edge_smoothing * first.minor)
+    smooth = cv2.GaussianBlur(clean, (0, 0), sigma)
     contrast = iris_level - pupil_level
-    edges = cv2.Canny(smooth, 0.2 * contrast, 0.4 * contrast, L2gradient=True)
+    edges = cv2.Canny(smooth, params.canny_low * contrast, params.canny_high * contrast, L2gradient=True)
     found = cv2.findNonZero(edges)
     if found is None:
         return np.empty((0, 2))
@@ -347,7 +502,9 @@ def outline_points(
     pts = found.astype(float)
     rel = first.normalised_radius(pts)
     keep = np.abs(rel - 1.0) < params.edge_band
-    keep &= ~cv2.dilate(glint_mask.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)[ys, xs]
+    if glint_mask.any():
+        near_glint = cv2.dilate(glint_mask.view(np.uint8), _disc(params.glint_clearance))
+        keep &= ~near_glint.view(bool)[ys, xs]
     pts, xs, ys = pts[keep], xs[keep], ys[keep]
     smooth_f = smooth.astype(np.float32)
     h, w = smooth_f.shape
@@ -356,9 +513,8 @@ def outline_points(
     radial = pts - first.centre
     radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
     gnorm = np.hypot(gx, gy) + 1e-9
-    outward = (gx * radial[:, 0] + gy * radial[:, 1]) / gnorm > 0.5
-    step = 2.5 * sigma + 1.0
-    outside = _sample(smooth_f, pts + radial * step)
+    outward = (gx * radial[:, 0] + gy * radial[:, 1]) / gnorm > params.min_outward
+    outside = _sample(smooth_f, pts + radial * params.lid_probe * sigma)
     not_lid = outside < iris_level + params.lid_margin * contrast
     keep = outward & not_lid
     pts = pts[keep]
@@ -383,65 +539,97 @@ def _sample(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def _subpixel_along(image: np.ndarray, pts: np.ndarray, direction: np.ndarray) -> np.ndarray:
-    """Move each edge pixel to the peak of the gradient magnitude along its gradient (parabola)."""
+    """Move each edge pixel to the peak of the gradient magnitude along its gradient.
+
+    Five samples one pixel apart give the gradient at four half-pixel offsets, hence three
+    central estimates around the pixel; a parabola through those places the peak, at most one
+    pixel away.
+    """
     if len(pts) == 0:
         return pts
     samples = np.stack([_sample(image, pts + k * direction) for k in (-2.0, -1.0, 0.0, 1.0, 2.0)], axis=1)
     slope = np.diff(samples, axis=1)  # at offsets -1.5, -0.5, 0.5, 1.5
     g_m, g_0, g_p = slope[:, 0] + slope[:, 1], slope[:, 1] + slope[:, 2], slope[:, 2] + slope[:, 3]
     denom = g_m - 2.0 * g_0 + g_p
-    offset = np.where(np.abs(denom) > 1e-6, 0.5 * (g_m - g_p) / np.where(denom == 0, 1.0, denom), 0.0)
+    flat = np.abs(denom) <= 1e-6
+    offset = np.where(flat, 0.0, 0.5 * (g_m - g_p) / np.where(flat, 1.0, denom))
     offset = np.clip(offset, -1.0, 1.0)
     return pts + offset[:, None] * direction
 
 
 def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> tuple[Ellipse, np.ndarray] | None:
-    """A robust ellipse through ``points``: RANSAC over 5-point fits, then a refit on the inliers.
+    """A robust ellipse through ``points``: a direct fit when they agree, else RANSAC.
 
-    Candidate ellipses are kept only when their axes lie within a factor 1.6 of the first
-    estimate, so a lid line or lash arc cannot win.
+    When a least-squares fit of all the points, refitted on its inliers, keeps at least
+    ``consensus`` of them (a clean outline: the usual tracked frame), it is the answer; otherwise
+    RANSAC over 5-point fits, then a refit on the inliers. Either way the ellipse must be
+    plausible next to the first estimate (``max_size_ratio``, ``min_aspect``,
+    ``max_centre_shift``), so a lid line or lash arc cannot win.
     """
+    threshold = max(params.inlier_px, params.inlier_fraction * first.minor)
+
+    def accept(candidate: Ellipse) -> bool:
+        return _plausible(candidate, first, params)
+
+    direct = _consensus_fit(points, threshold, params.consensus, accept)
+    if direct is not None:
+        return direct
     return Ellipse.ransac(
         points,
-        threshold_px=max(params.inlier_px, 0.01 * first.minor),
+        threshold_px=threshold,
         iterations=params.ransac_iterations,
         rng=np.random.default_rng(params.ransac_seed),
         max_points=params.ransac_points,
-        accept=lambda candidate: _plausible(candidate, first),
+        accept=accept,
     )
 
 
-def _plausible(candidate: Ellipse, first: Ellipse) -> bool:
-    if candidate.minor <= 2 or candidate.minor / candidate.major < 0.3:
+def _consensus_fit(
+    points: np.ndarray, threshold: float, consensus: float, accept: Callable[[Ellipse], bool]
+) -> tuple[Ellipse, np.ndarray] | None:
+    """A direct fit of all ``points`` refitted on its inliers, if ``consensus`` of them stay inliers."""
+    inliers = np.ones(len(points), bool)
+    for _ in range(3):  # fit all; refit without the outliers' pull; refit once more to settle
+        if inliers.sum() < 5:
+            return None
+        try:
+            ellipse = Ellipse.fit_direct(points[inliers])
+        except cv2.error:  # degenerate points (a line)
+            return None
+        if not ellipse.is_finite() or not accept(ellipse):
+            return None
+        inliers = ellipse.radial_distance(points) < threshold
+        if inliers.mean() < consensus:
+            return None
+    return ellipse, points[inliers]
+
+
+def _plausible(candidate: Ellipse, first: Ellipse, params: PupilParams) -> bool:
+    if candidate.minor <= params.min_axis or candidate.minor / candidate.major < params.min_aspect:
         return False
     ratio = candidate.major / first.major
     offset = math.hypot(candidate.cx - first.cx, candidate.cy - first.cy)
-    return 1 / 1.6 < ratio < 1.6 and offset < 0.5 * first.major
+    return 1 / params.max_size_ratio < ratio < params.max_size_ratio and offset < params.max_centre_shift * first.major
 
 
 def outline_confidence(
-    clean: np.ndarray, ellipse: Ellipse, inliers: np.ndarray, pupil_level: float, iris_level: float, n: int = 72
+    clean: np.ndarray, ellipse: Ellipse, inliers: np.ndarray, pupil_level: float, iris_level: float, params: PupilParams
 ) -> float:
     """How much the fitted outline looks like a pupil border, 0–1.
 
-    The mean of (a) the fraction of ``n`` outline directions where the image just outside is at
-    least half the pupil–iris contrast brighter than just inside, and (b) the fraction of those
-    directions with an edge inlier nearby.
+    The mean of (a) the fraction of ``confidence_directions`` outline directions where the
+    image just outside is at least ``confidence_contrast`` of the pupil–iris contrast brighter
+    than just inside, and (b) the fraction of those directions with an edge inlier nearby.
     """
-    theta = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
-    c, s = math.cos(math.radians(ellipse.angle)), math.sin(math.radians(ellipse.angle))
-    a, b = ellipse.width / 2.0, ellipse.height / 2.0
-    d = max(2.0, 0.08 * ellipse.minor)
-
-    def ring(offset: float) -> np.ndarray:
-        u, v = (a + offset) * np.cos(theta), (b + offset) * np.sin(theta)
-        return np.column_stack([ellipse.cx + u * c - v * s, ellipse.cy + u * s + v * c])
-
+    n = params.confidence_directions
+    d = max(params.min_confidence_offset, params.confidence_offset * ellipse.minor)
     img = clean.astype(np.float32)
-    inside, outside = _sample(img, ring(-d)), _sample(img, ring(d))
-    contrast = float(np.mean(outside - inside > 0.5 * (iris_level - pupil_level)))
+    inside, outside = _sample(img, ellipse.points(n, -d)), _sample(img, ellipse.points(n, d))
+    contrast = float(np.mean(outside - inside > params.confidence_contrast * (iris_level - pupil_level)))
     if len(inliers) == 0:
         return 0.5 * contrast
+    c, s = math.cos(math.radians(ellipse.angle)), math.sin(math.radians(ellipse.angle))
+    a, b = ellipse.width / 2.0, ellipse.height / 2.0
     rel = inliers - ellipse.centre
     u = rel[:, 0] * c + rel[:, 1] * s
     v = -rel[:, 0] * s + rel[:, 1] * c

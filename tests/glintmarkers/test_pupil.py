@@ -25,10 +25,30 @@ def test_real_eye_matches_published_pure_result():
     assert not pupil.blink
     error = math.dist(pupil.centre, PURE_CENTRE)
     print(f"centre error {error:.2f} px, axes {pupil.ellipse.minor:.2f}×{pupil.ellipse.major:.2f}")
-    assert error <= 2.0
+    assert error <= 1.2
     assert pupil.ellipse.minor == pytest.approx(PURE_AXES[0], rel=0.05)
     assert pupil.ellipse.major == pytest.approx(PURE_AXES[1], rel=0.05)
     assert pupil.confidence > 0.8
+
+
+def test_real_eye_gives_the_same_pupil_at_every_resolution():
+    """The fixture upscaled to 1280, 1920 and 3840 px wide (4K width): the same ellipse in the
+    original's pixels, since the fine steps run at one working scale; no setting changed."""
+    if not FIXTURE.exists():
+        pytest.skip(f"fixture {FIXTURE} not available")
+    grey = cv2.imread(str(FIXTURE), cv2.IMREAD_GRAYSCALE)
+    native = PupilDetector().detect(grey)
+    errors = []
+    for scale in (2, 3, 6):
+        big = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+        pupil = PupilDetector().detect(big)
+        assert not pupil.blink and pupil.confidence > 0.8
+        back = pupil.ellipse.scaled(scale)  # in the original's pixels
+        errors.append(math.dist(back.centre, PURE_CENTRE))
+        print(f"×{scale}: centre {back.cx:.2f}, {back.cy:.2f}; {math.dist(back.centre, native.centre):.2f} px from ×1")
+        assert math.dist(back.centre, native.centre) < 0.25
+        assert sorted(back.axes) == pytest.approx(sorted(native.ellipse.axes), rel=0.01)
+    assert np.median(errors) <= 1.2
 
 
 def _eye(centre, axes, angle, *, glints=(), lid_y=None, seed=0, size=(480, 640)):
@@ -97,3 +117,33 @@ def test_outline_sampling_handles_more_points_than_remap_rows():
     values = _sample(image, pts)
     # bilinear sampling of a plane is exact: value = 300·y + x
     assert values == pytest.approx(300 * pts[:, 1] + pts[:, 0], rel=1e-4)
+
+
+def test_a_4k_copy_of_a_drawn_eye_is_read_at_the_working_scale():
+    """Drawn at 640×480 and enlarged six times: the region is reduced by 6 (pupil radius ≈ 40 working
+    px), and the centre lands within 0.1 px (original pixels) of the truth."""
+    from glintmarkers.pipeline.pupil import PupilParams, working_factor
+
+    centre, axes = (320.3, 241.7), (80.0, 70.0)
+    small = _eye(centre, axes, 30.0, glints=[(330, 250)])
+    big = cv2.resize(small, None, fx=6, fy=6, interpolation=cv2.INTER_CUBIC)
+    pupil = PupilDetector().detect(big)
+    assert working_factor(pupil.ellipse.major / 2, PupilParams()) == 7  # 240 px radius: factor 7, 34 working px
+    assert math.dist(pupil.ellipse.scaled(6).centre, centre) < 0.1
+
+
+def test_the_tracked_region_follows_a_moving_pupil():
+    """A pupil moving 30 px a frame (0.75 radii): each region is centred where the last displacement
+    takes the pupil, so it never falls back to the coarse search."""
+    detector = PupilDetector()
+    centres = [(200.0 + 30.0 * i, 240.0 + 6.0 * i) for i in range(6)]
+    found = []
+    for i, c in enumerate(centres):
+        pupil = detector.detect(_eye(c, (80.0, 80.0), 0.0, seed=i))
+        assert not pupil.blink and math.dist(pupil.centre, c) < 0.5
+        found.append(pupil)
+        assert detector.tracking
+    for i in range(2, len(centres)):
+        x0, y0, x1, y1 = found[i].roi
+        predicted = 2 * np.array(found[i - 1].centre) - found[i - 2].centre
+        assert ((x0 + x1) / 2, (y0 + y1) / 2) == pytest.approx(predicted, abs=2.0)
