@@ -29,7 +29,6 @@ Examples
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -227,23 +226,47 @@ def refine_centres(patch: np.ndarray, peaks: np.ndarray, sigma: np.ndarray, para
 
 
 def _ring_median(values: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    """Median of each candidate's annulus; where crowding leaves no annulus, its window's 10th percentile."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows are handled below
-        median = np.nanmedian(np.where(ring, values, np.nan), axis=(1, 2))
-    fallback = np.percentile(values, 10, axis=(1, 2))
-    return np.where(np.isfinite(median), median, fallback)
+    """Median of each candidate's annulus; where crowding leaves no annulus, its window's 10th percentile.
+
+    One sort per candidate with the pixels outside the annulus pushed to the end (``np.nanmedian``
+    on these small rows goes through masked arrays and costs several times more); the median of
+    an even count is the mean of the two middle values, as ``np.median``'s.
+    """
+    n = len(values)
+    flat = np.sort(np.where(ring, values, np.inf).reshape(n, -1), axis=1)
+    count = ring.reshape(n, -1).sum(axis=1)
+    rows = np.arange(n)
+    low, high = flat[rows, np.maximum(count - 1, 0) // 2], flat[rows, np.maximum(count, 1) // 2]
+    median = 0.5 * (low + high)
+    empty = count == 0
+    if empty.any():
+        median[empty] = np.percentile(values[empty], 10, axis=(1, 2))
+    return median
 
 
 def _nearest_other_sq(px: np.ndarray, py: np.ndarray, peaks: np.ndarray) -> np.ndarray:
-    """For every window pixel of every candidate, the squared distance to the nearest *other* candidate."""
+    """For every window pixel of every candidate, the squared distance to the nearest *other* candidate.
+
+    Only the candidates that can matter are compared: a pixel of a square window of half-width
+    ``h`` is within ``√2·h`` of its own candidate, so another candidate more than ``2√2·h`` away
+    is farther from it than the window's corners (and than its ring, ``h + ½``), the limits this
+    distance is compared with; those get infinity. The cost grows with the crowding, not with
+    the square of the candidate count.
+    """
     n = len(peaks)
     if n == 1:
         return np.full(px.shape, np.inf)
-    dx = px[:, None] - peaks[None, :, 0, None, None]
-    dy = py[:, None] - peaks[None, :, 1, None, None]
+    half = float(px[0].max() - peaks[0, 0])
+    centre = peaks.astype(float)
+    apart = np.sum((centre[:, None, :] - centre[None, :, :]) ** 2, axis=-1)
+    np.fill_diagonal(apart, np.inf)
+    reach = 8.0 * half * half + 1.0  # (2√2·h)², plus a pixel for the ring's half-pixel margin
+    count = int(max(1, (apart <= reach).sum(axis=1).max()))
+    near = np.argsort(apart, axis=1, kind="stable")[:, :count]  # (n, k) the k nearest others
+    dx = px[:, None] - peaks[near][:, :, 0, None, None]
+    dy = py[:, None] - peaks[near][:, :, 1, None, None]
     d2 = (dx * dx + dy * dy).astype(float)
-    d2[np.arange(n), np.arange(n)] = np.inf
+    d2[~(np.take_along_axis(apart, near, axis=1) <= reach)] = np.inf
     return d2.min(axis=1)
 
 
