@@ -36,7 +36,8 @@ from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_gli
 from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, identify
 from glintmarkers.pipeline.pose import solve_raw_pose
 from glintmarkers.pipeline.pupil import PupilDetector, PupilParams, to_grey
-from glintmarkers.pipeline.results import FrameResult, Glint, Identification, MarkerResult, Pupil, RawPose
+from glintmarkers.pipeline.results import Cluster, FrameResult, Glint, Identification, MarkerResult, Pupil, RawPose
+from glintmarkers.pipeline.track import Tracker, TrackParams
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,7 @@ class DetectorParams(Params):
     clusters: ClusterParams = setting(ClusterParams(), "", "The clustering stage.")
     identify: IdentifyParams = setting(IdentifyParams(), "", "The identification stage.")
     gaze: GazeParams = setting(GazeParams(), "", "The gaze stage.")
+    track: TrackParams = setting(TrackParams(), "", "The tracking stage (identified markers followed between detections).")
     max_pose_error_px: float = setting(
         1.5, "px", "A marker whose IPPE reprojection error (RMS) exceeds both this and the fraction below is not reported."
     )
@@ -100,6 +102,7 @@ class Detector:
         self._camera_given = camera
         self._camera: Camera | None = None
         self._pupil = PupilDetector(self.params.pupil)
+        self.tracker = Tracker(self.params.track, self.params.glints, self.params.identify)
         self._vote = GazeVote(vote)
         self._poses: dict[int, tuple[int, RawPose]] = {}
         self._frame = 0
@@ -107,6 +110,7 @@ class Detector:
     def reset(self) -> None:
         """Forget the stream's state (pupil seed, poses, votes)."""
         self._pupil.reset()
+        self.tracker.reset()
         self._vote.reset()
         self._poses.clear()
         self._frame = 0
@@ -135,14 +139,16 @@ class Detector:
         pupil = self._pupil.detect(grey)
         lap("pupil")
         if pupil.blink:
+            self.tracker.reset("blink")
             return self._finish(t, index, pupil, (), 0, timings, (), camera)
-        glints = detect_glints(grey, pupil.ellipse, self.params.glints)
-        lap("glints")
-        clusters = cluster_glints(glints, self.params.clusters)
-        lap("clusters")
-        readable = ReadableRegion.of_pupil(grey, pupil)
-        identified = [identify(glints, c, self.index, readable, self.params.identify) for c in clusters]
-        lap("identify")
+        tracked = self.tracker.follow(grey, pupil, index) if self.params.track.enabled else None
+        if tracked is not None:
+            glints, identified = tracked.glints, list(tracked.identifications)
+            centroids = [tuple(np.mean([glints[i].xy for i in ident.glint_indices], axis=0)) for ident in identified]
+            lap("track")
+        else:
+            glints, clusters, identified = self._detect(grey, pupil, lap)
+            centroids = [c.centroid for c in clusters]
         posed = [None if ident is None else self._marker(glints, ident, camera, index) for ident in identified]
         markers = self._best_per_id([m for m in posed if m is not None])
         for marker in markers:  # remember only the poses kept, not a dropped duplicate's
@@ -150,10 +156,31 @@ class Detector:
         lap("pose")
         kept = {id(m) for m in markers}  # a cluster whose reading was dropped (pose, duplicate) has no ID
         candidates = tuple(
-            Candidate(c.centroid, m.id, m.error_px) if m is not None and id(m) in kept else Candidate(c.centroid, None)
-            for c, m in zip(clusters, posed)
+            Candidate(c, m.id, m.error_px) if m is not None and id(m) in kept else Candidate(c, None)
+            for c, m in zip(centroids, posed)
         )
+        if self.params.track.enabled:
+            reported = [ident for ident, m in zip(identified, posed) if m is not None and id(m) in kept]
+            lost = tracked is not None and len(reported) < len(tracked.identifications)
+            layouts = {ident.layout_id: self.index.layout(ident.layout_id) for ident in reported}
+            unread = tuple(c.centroid for c in candidates if c.marker_id is None) if tracked is None else ()
+            self.tracker.update(grey, pupil, index, glints, reported, layouts, detected=tracked is None, lost=lost, unread=unread)
+            if tracked is not None:  # the last detection's clusters without an ID, moved along: still candidates
+                candidates += tuple(Candidate(c, None) for c in tracked.unread)
         return self._finish(t, index, pupil, markers, len(glints), timings, candidates, camera)
+
+    def _detect(
+        self, grey: np.ndarray, pupil: Pupil, lap
+    ) -> tuple[tuple[Glint, ...], tuple[Cluster, ...], list[Identification | None]]:
+        """Glints, clusters and identification from scratch (no track held)."""
+        glints = detect_glints(grey, pupil.ellipse, self.params.glints)
+        lap("glints")
+        clusters = cluster_glints(glints, self.params.clusters)
+        lap("clusters")
+        readable = ReadableRegion.of_pupil(grey, pupil)
+        identified = [identify(glints, c, self.index, readable, self.params.identify) for c in clusters]
+        lap("identify")
+        return glints, clusters, identified
 
     def _marker(self, glints: tuple[Glint, ...], ident: Identification, camera: Camera, frame: int) -> MarkerResult | None:
         layout: MarkerLayout = self.index.layout(ident.layout_id)

@@ -12,7 +12,7 @@
    that is in *working pixels* means the same thing at any resolution.
 3. **Glint removal**: pixels brighter than ``glint_level`` of the way from the iris level to
    white (found at full resolution, so a small glint is not averaged away) are dilated and
-   inpainted (``cv2.inpaint``) before thresholding.
+   filled from their surroundings before thresholding.
 4. **Blob**: threshold between the pupil and iris levels, keep the dark component at the seed;
    its outer contour gives a first ellipse.
 5. **Edges**: Canny on the inpainted, smoothed region; keep edge pixels near the first ellipse
@@ -122,7 +122,11 @@ class PupilParams(Params):
     glint_margin: int = setting(
         2, "working px", "The glint mask is grown by this radius before inpainting (a glint's blurred rim is bright too)."
     )
-    inpaint_radius: float = setting(3.0, "working px", "Neighbourhood ``cv2.inpaint`` fills each glint pixel from.")
+    fill_radius: float = setting(
+        4.0,
+        "working px",
+        "A glint pixel is filled with the mean of the unmasked pixels this close (farther, doubling, where a large glint leaves none).",
+    )
     blob_level: float = setting(
         0.5, "", "The dark blob is thresholded this fraction of the way from the pupil level to the iris level."
     )
@@ -435,17 +439,30 @@ def _disc(radius: float) -> np.ndarray:
 
 
 def remove_glints(patch: np.ndarray, glints: np.ndarray, params: PupilParams) -> tuple[np.ndarray, np.ndarray]:
-    """Inpaint the ``glints`` (a boolean mask) of a region; returns the cleaned region and the grown mask."""
+    """Fill the ``glints`` (a boolean mask) of a region from their surroundings; returns the
+    cleaned region and the grown mask.
+
+    Each grown glint pixel takes the mean of the unmasked pixels within ``fill_radius`` (a
+    normalised box filter: two box blurs, a tenth of ``cv2.inpaint``'s cost), the radius doubling
+    until every glint pixel has unmasked neighbours; a glint on the pupil's border becomes the
+    border's mix of pupil and iris, as inpainting would make it.
+    """
     if not glints.any():
         return patch, glints
-    mask = cv2.dilate(glints.view(np.uint8), _disc(params.glint_margin))
-    x, y, w, h = cv2.boundingRect(mask)
-    pad = int(math.ceil(2 * params.inpaint_radius))  # inpainting reads about its radius around the mask
-    x0, y0 = max(0, x - pad), max(0, y - pad)
-    x1, y1 = min(patch.shape[1], x + w + pad), min(patch.shape[0], y + h + pad)
+    mask = cv2.dilate(glints.view(np.uint8), _disc(params.glint_margin)).view(bool)
+    keep = (~mask).astype(np.float32)
+    values = patch.astype(np.float32) * keep
     clean = patch.copy()
-    clean[y0:y1, x0:x1] = cv2.inpaint(patch[y0:y1, x0:x1], mask[y0:y1, x0:x1], params.inpaint_radius, cv2.INPAINT_TELEA)
-    return clean, mask.astype(bool)
+    todo = mask
+    radius = params.fill_radius
+    while todo.any() and radius < max(patch.shape):
+        size = (2 * int(round(radius)) + 1,) * 2
+        weight = cv2.blur(keep, size)
+        done = todo & (weight > 0)
+        clean[done] = np.round(cv2.blur(values, size)[done] / weight[done]).astype(np.uint8)
+        todo = todo & ~done
+        radius *= 2
+    return clean, mask
 
 
 def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float, opening: int) -> np.ndarray | None:
@@ -514,12 +531,13 @@ def outline_points(
     radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
     gnorm = np.hypot(gx, gy) + 1e-9
     outward = (gx * radial[:, 0] + gy * radial[:, 1]) / gnorm > params.min_outward
-    outside = _sample(smooth_f, pts + radial * params.lid_probe * sigma)
-    not_lid = outside < iris_level + params.lid_margin * contrast
+    direction = np.column_stack([gx, gy]) / gnorm[:, None]
+    # one bilinear pass for the lid probe and the five samples of the sub-pixel step
+    probes = np.concatenate([pts + radial * params.lid_probe * sigma, *(pts + k * direction for k in _STENCIL)])
+    samples = _sample(smooth_f, probes).reshape(1 + len(_STENCIL), -1)
+    not_lid = samples[0] < iris_level + params.lid_margin * contrast
     keep = outward & not_lid
-    pts = pts[keep]
-    direction = np.column_stack([gx[keep], gy[keep]]) / gnorm[keep, None]
-    return _subpixel_along(smooth_f, pts, direction)
+    return _subpixel_along(pts[keep], direction[keep], samples[1:, keep].T)
 
 
 def _sample(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -538,16 +556,19 @@ def _sample(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()[:n]
 
 
-def _subpixel_along(image: np.ndarray, pts: np.ndarray, direction: np.ndarray) -> np.ndarray:
+#: Offsets (px, along the gradient) of the five samples the sub-pixel edge step reads.
+_STENCIL = (-2.0, -1.0, 0.0, 1.0, 2.0)
+
+
+def _subpixel_along(pts: np.ndarray, direction: np.ndarray, samples: np.ndarray) -> np.ndarray:
     """Move each edge pixel to the peak of the gradient magnitude along its gradient.
 
-    Five samples one pixel apart give the gradient at four half-pixel offsets, hence three
-    central estimates around the pixel; a parabola through those places the peak, at most one
-    pixel away.
+    ``samples`` (n, 5) are the smoothed image at the :data:`_STENCIL` offsets along
+    ``direction``: they give the gradient at four half-pixel offsets, hence three central
+    estimates around the pixel; a parabola through those places the peak, at most one pixel away.
     """
     if len(pts) == 0:
         return pts
-    samples = np.stack([_sample(image, pts + k * direction) for k in (-2.0, -1.0, 0.0, 1.0, 2.0)], axis=1)
     slope = np.diff(samples, axis=1)  # at offsets -1.5, -0.5, 0.5, 1.5
     g_m, g_0, g_p = slope[:, 0] + slope[:, 1], slope[:, 1] + slope[:, 2], slope[:, 2] + slope[:, 3]
     denom = g_m - 2.0 * g_0 + g_p

@@ -1,0 +1,545 @@
+"""Tracking identified markers between detections: the paper's Lucas–Kanade step, verified.
+
+Once a marker is identified, its glints are followed instead of detected again:
+
+1. **Predict**: pyramidal Lucas–Kanade optical flow (``cv2.calcOpticalFlowPyrLK``) carries
+   every tracked glint from the previous frame to this one, on a crop around the tracked
+   glints only (never the whole frame), seeded with the pupil's displacement.
+2. **Re-measure**: at each prediction the brightest pixel within ``search_radius`` cell
+   spacings is the glint's peak, and the glint stage's own sub-pixel centre refinement
+   (:func:`~glintmarkers.pipeline.glints.refine_centres`: Voronoi-clipped, background-subtracted
+   centroid, Gaussian fit when clipped) measures it, as detection would.
+3. **Re-associate by the grid**: each glint keeps its patch; a least-squares homography from the
+   marker's cells to the re-measured glints must fit as well as identification demands
+   (``max_error_px`` / ``max_error_fraction`` of :class:`IdentifyParams`).
+4. **Verify the reading**: every cell read as empty at identification and still readable must
+   still be dark, and no cell that was erased (outside the readable region) may have come into
+   view. So the code read this frame is the code that was verified, on the same cells.
+
+Tracking gives up, and the detector runs the full detection on that very frame, after a blink
+(no pupil), fast motion (the pupil moved more than ``max_pupil_shift`` radii), a lost glint
+(no flow, no peak, too dim or too bright, outside the pupil), a glint off the grid, a bright
+spot on an empty cell, a cell coming into view, or every ``redetect_frames`` frames (markers that
+came into view are found then). A glint is never re-acquired by tracking: a marker whose glint
+was lost is identified afresh by detection, so identity is re-verified, never assumed.
+
+Examples
+--------
+>>> tracker = Tracker(TrackParams())
+>>> tracker.outcome  # nothing identified yet: the next frame is detected
+'no markers'
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import ClassVar
+
+import cv2
+import numpy as np
+
+from glintmarkers.layout import MarkerLayout, bit_cells, cell_centre
+from glintmarkers.params import Params, setting
+from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, refine_centres
+from glintmarkers.pipeline.identify import IdentifyParams
+from glintmarkers.pipeline.results import Glint, Identification, Pupil
+
+
+@dataclass(frozen=True)
+class TrackParams(Params):
+    """Settings of the tracking stage."""
+
+    title: ClassVar[str] = "The tracking stage (`glintmarkers.pipeline.track`)."
+
+    enabled: bool = setting(True, "", "Follow identified markers between detections; false detects every frame from scratch.")
+    redetect_frames: int = setting(
+        8,
+        "frames",
+        "Run the full detection at least this often even when every track holds, so markers that came into view are found.",
+    )
+    max_pupil_shift: float = setting(
+        0.25,
+        "pupil radii",
+        "Fast motion: when the pupil moved more than this since the previous frame (a saccade), the frame is detected.",
+    )
+    flow_window: float = setting(
+        1.0, "cell spacings", "Side of the Lucas–Kanade window around each glint (a glint and the dark pupil around it)."
+    )
+    min_flow_window: int = setting(7, "px", "Smallest Lucas–Kanade window, for markers seen very small.")
+    flow_levels: int = setting(2, "", "Pyramid levels of the flow: motion up to about 2^levels windows is followed.")
+    flow_iterations: int = setting(10, "", "Most Lucas–Kanade iterations per pyramid level.")
+    flow_epsilon: float = setting(0.03, "px", "Lucas–Kanade stops iterating when a step moves the glint less than this.")
+    search_radius: float = setting(
+        0.3,
+        "cell spacings",
+        "A glint's peak is looked for this far around its predicted position (half a cell would reach the next cell's glint).",
+    )
+    min_brightness: float = setting(
+        0.4, "", "A glint dimmer than this fraction of its brightness at identification is lost (it left the pupil or faded)."
+    )
+    max_brightness: float = setting(
+        2.5, "", "A glint brighter than this many times its brightness at identification has merged with another spot: lost."
+    )
+    empty_cell: float = setting(
+        0.3,
+        "",
+        "A spot on a cell read as empty, brighter than this fraction of the marker's dimmest glint, is a new glint: the marker is identified again.",
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    """One identified marker being followed.
+
+    ``glints`` are its glints in the order of ``patch_indices``, on the cells ``cells`` (row,
+    col). ``empty_cells`` were read as empty at identification and ``erased_cells`` were outside
+    the readable region; neither is followed, both are checked, at ``empty_px`` / ``erased_px``
+    (where the last homography put them). ``reference`` is each glint's brightness when the
+    marker was identified, in frame ``identified_frame``.
+    """
+
+    layout_id: int
+    layout_name: str
+    grid: int
+    patch_indices: tuple[int, ...]
+    cells: tuple[tuple[int, int], ...]
+    empty_cells: tuple[tuple[int, int], ...]
+    erased_cells: tuple[tuple[int, int], ...]
+    erasures: tuple[int, ...]
+    glints: tuple[Glint, ...]
+    reference: tuple[float, ...]
+    spacing_px: float
+    homography: tuple[tuple[float, ...], ...]
+    identified_frame: int
+    empty_px: np.ndarray
+    erased_px: np.ndarray
+
+
+@dataclass(frozen=True)
+class Tracked:
+    """What tracking found in one frame, in the shape identification gives the pose stage.
+
+    ``glints`` are the re-measured glints of every track; each identification's
+    ``glint_indices`` point into them.
+    """
+
+    glints: tuple[Glint, ...]
+    identifications: tuple[Identification, ...]
+
+
+class Tracker:
+    """Follows a stream's identified markers from frame to frame (one per stream, like the detector)."""
+
+    def __init__(
+        self, params: TrackParams, glint_params: GlintParams | None = None, identify_params: IdentifyParams | None = None
+    ):
+        self.params = params
+        self.glint_params = glint_params or GlintParams()
+        self.identify_params = identify_params or IdentifyParams()
+        self._tracks: tuple[Track, ...] = ()
+        self._previous: np.ndarray | None = None
+        self._pupil: Pupil | None = None
+        self._detected_frame = 0
+        self._refresh = False
+        #: Why the last :meth:`follow` tracked or gave up: ``"tracked"`` or the reason detection ran.
+        self.outcome = "no markers"
+
+    def reset(self, reason: str = "no markers") -> None:
+        """Forget every track (a blink, a new stream): the next frame is detected."""
+        self._tracks, self._previous, self._pupil = (), None, None
+        self.outcome = reason
+
+    @property
+    def tracks(self) -> tuple[Track, ...]:
+        return self._tracks
+
+    def follow(self, grey: np.ndarray, pupil: Pupil, frame: int) -> Tracked | None:
+        """The tracked markers in this frame, or ``None`` when the frame must be detected (see :attr:`outcome`)."""
+        self.outcome = self._why_not(pupil, frame)
+        if self.outcome:
+            return None
+        predicted = self._predict(grey, pupil)
+        if predicted is None:
+            self.outcome = "lost glint (no flow)"
+            return None
+        measured = self._remeasure(grey, pupil, predicted)
+        if isinstance(measured, str):
+            self.outcome = measured
+            return None
+        self.outcome = "tracked"
+        return measured
+
+    def _why_not(self, pupil: Pupil, frame: int) -> str:
+        if not self._tracks or self._previous is None or self._pupil is None:
+            return "no markers"
+        if self._refresh:
+            return "a track ended"
+        if frame - self._detected_frame >= self.params.redetect_frames:
+            return "refresh"
+        if pupil.ellipse is None or pupil.blink:
+            return "blink"
+        before = self._pupil.ellipse
+        if math.dist(pupil.centre, before.centre) > self.params.max_pupil_shift * before.major / 2.0:
+            return "fast motion"
+        return ""
+
+    def update(
+        self,
+        grey: np.ndarray,
+        pupil: Pupil,
+        frame: int,
+        glints: Sequence[Glint],
+        kept: Sequence[Identification],
+        layouts: dict[int, MarkerLayout],
+        *,
+        detected: bool,
+        lost: bool = False,
+    ) -> None:
+        """Start or continue the tracks of the markers the frame reported.
+
+        ``kept`` are the identifications whose markers were reported (their pose passed);
+        ``detected`` says whether they came from detection (new tracks, references and
+        counter) or from :meth:`follow`; ``lost`` that a followed marker was not reported
+        (its pose failed), which sends the next frame to detection.
+        """
+        if pupil.blink or pupil.ellipse is None:
+            self.reset("blink")
+            return
+        previous = {t.layout_id: t for t in self._tracks}
+        tracks = []
+        for ident in kept:
+            before = None if detected else previous.get(ident.layout_id)
+            tracks.append(
+                _track(ident, glints, layouts[ident.layout_id], frame) if before is None else _moved(before, ident, glints)
+            )
+        self._tracks = tuple(tracks)
+        self._previous, self._pupil = grey, pupil
+        if detected:
+            self._detected_frame = frame
+        self._refresh = lost and not detected
+
+    # ---- 1. predict -------------------------------------------------------------------------
+    def _predict(self, grey: np.ndarray, pupil: Pupil) -> np.ndarray | None:
+        """Every tracked glint's position in ``grey`` by pyramidal LK from the previous frame, ``(n, 2)``."""
+        params = self.params
+        before = np.array([g.xy for t in self._tracks for g in t.glints], np.float32)
+        spacing = min(t.spacing_px for t in self._tracks)
+        window = max(params.min_flow_window, 2 * int(params.flow_window * spacing / 2) + 1)
+        shift = np.subtract(pupil.centre, self._pupil.centre).astype(np.float32)
+        reach = window * 2**params.flow_levels + float(np.abs(shift).max())
+        x0, y0, x1, y1 = _box(np.vstack([before, before + shift]), reach, grey.shape)
+        origin = np.array([x0, y0], np.float32)
+        guess = (before + shift - origin).reshape(-1, 1, 2)
+        after, status, _ = cv2.calcOpticalFlowPyrLK(
+            self._previous[y0:y1, x0:x1],
+            grey[y0:y1, x0:x1],
+            (before - origin).reshape(-1, 1, 2),
+            guess.copy(),
+            winSize=(window, window),
+            maxLevel=params.flow_levels,
+            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, params.flow_iterations, params.flow_epsilon),
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        if after is None or not status.all():
+            return None
+        return after.reshape(-1, 2) + origin
+
+    # ---- 2–4. re-measure, re-associate, verify ----------------------------------------------
+    def _remeasure(self, grey: np.ndarray, pupil: Pupil, predicted: np.ndarray) -> Tracked | str:
+        """Steps 2–4 for every track at once: one refinement, one check, one fit per glint count."""
+        params, tracks = self.params, self._tracks
+        counts = np.array([len(t.glints) for t in tracks])
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        owner = np.repeat(np.arange(len(tracks)), counts)
+        spacing = np.array([t.spacing_px for t in tracks])
+        before = np.array([g.xy for t in tracks for g in t.glints])
+        shift = np.add.reduceat(predicted - before, starts[:-1], axis=0) / counts[:, None]  # each marker's mean flow
+        readable = ReadableRegion.of_pupil(grey, pupil)
+        erased, erased_owner = _cells_now(tracks, shift, "erased_px")
+        if len(erased) and _readable(readable, erased, spacing[erased_owner], _READ_RADIUS).any():
+            return "a cell came into view"
+        empty, empty_owner = _cells_now(tracks, shift, "empty_px")
+        if len(empty):
+            keep = _readable(readable, empty, spacing[empty_owner], _READ_RADIUS)
+            empty, empty_owner = empty[keep], empty_owner[keep]
+        radius = params.search_radius * spacing
+        sigma = np.array([g.scale for t in tracks for g in t.glints], np.float32)
+        crop = _Crop.around(grey, np.vstack([predicted, empty]), float(radius.max()), float(sigma.max()))
+        if crop is None:
+            return "lost glint (outside the frame)"
+        glints, contrast = crop.glints(predicted, radius[owner], sigma, self.glint_params, pupil.pupil_level)
+        pixels = np.array([g.xy for g in glints])
+        if np.any(np.hypot(*(pixels - predicted).T) > radius[owner]):
+            return "lost glint (no peak)"
+        if np.any(pupil.ellipse.normalised_radius(pixels) >= self.glint_params.inside):
+            return "lost glint (left the pupil)"
+        ratio = np.array([g.brightness for g in glints]) / np.concatenate([t.reference for t in tracks])
+        if np.any(ratio < params.min_brightness) or np.any(ratio > params.max_brightness):
+            return "lost glint (brightness)"
+        if len(empty):
+            spots = crop.spot_contrast(empty, radius[empty_owner], pupil.pupil_level)
+            dimmest = np.minimum.reduceat(contrast, starts[:-1])
+            if np.any(spots > params.empty_cell * dimmest[empty_owner]):
+                return "new glint on an empty cell"
+        fits = self._on_grid(tracks, pixels, starts)
+        if fits is None:
+            return "glint off the grid"
+        identifications = tuple(
+            _identification(t, H, error, spacing, range(starts[i], starts[i + 1]))
+            for i, (t, (H, error, spacing)) in enumerate(zip(tracks, fits))
+        )
+        return Tracked(tuple(glints), identifications)
+
+    def _on_grid(
+        self, tracks: Sequence[Track], pixels: np.ndarray, starts: np.ndarray
+    ) -> list[tuple[np.ndarray, float, float]] | None:
+        """Each track's least-squares homography, RMS residual and spacing, if every residual is
+        within identification's limit; ``None`` when a glint is off its marker's grid."""
+        cells = [_unit_cells(t.grid, t.cells) for t in tracks]
+        points = [pixels[starts[i] : starts[i + 1]] for i in range(len(tracks))]
+        fits = _grid_fits(cells, points, [t.grid for t in tracks])
+        limit = self.identify_params
+        for H, error, spacing in fits:
+            if H is None or error > max(limit.max_error_px, limit.max_error_fraction * spacing):
+                return None
+        return fits
+
+
+#: Radius (cell spacings) of the ring whose darkness makes a cell readable: identification's.
+_READ_RADIUS = 0.4
+
+
+def _cells_now(tracks: Sequence[Track], shift: np.ndarray, which: str) -> tuple[np.ndarray, np.ndarray]:
+    """Every track's empty (or erased) cells moved by its glints' flow, and the track of each."""
+    parts = [getattr(t, which) + shift[i] for i, t in enumerate(tracks)]
+    owner = np.concatenate([np.full(len(p), i) for i, p in enumerate(parts)]).astype(int)
+    return (np.vstack(parts) if parts else np.empty((0, 2))), owner
+
+
+def _readable(region: ReadableRegion, points: np.ndarray, spacing: np.ndarray, ring: float) -> np.ndarray:
+    """:meth:`ReadableRegion.contains` with each point's own ring (``ring`` × its marker's spacing),
+    one call per distinct spacing (one in the usual frame, where the markers share a range)."""
+    out = np.zeros(len(points), bool)
+    for value in np.unique(spacing):
+        mine = spacing == value
+        out[mine] = region.contains(points[mine], ring * float(value))
+    return out
+
+
+def _identification(track: Track, H: np.ndarray, error: float, spacing: float, indices: range) -> Identification:
+    return Identification(
+        layout_id=track.layout_id,
+        layout_name=track.layout_name,
+        glint_indices=tuple(indices),
+        patch_indices=track.patch_indices,
+        dropped=(),
+        erasures=track.erasures,
+        homography=tuple(tuple(float(v) for v in row) for row in H),
+        error_px=error,
+        spacing_px=spacing,
+    )
+
+
+def _grid_fits(
+    cells: Sequence[np.ndarray], points: Sequence[np.ndarray], grids: Sequence[int]
+) -> list[tuple[np.ndarray | None, float, float]]:
+    """For each marker: the homography from its cells to its glints, the RMS residual and the
+    cell spacing it implies; batched over markers with the same glint count and grid."""
+    out: list[tuple[np.ndarray | None, float, float]] = [(None, math.inf, 0.0)] * len(cells)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, (c, g) in enumerate(zip(cells, grids)):
+        groups.setdefault((len(c), g), []).append(i)
+    for (n, grid), which in groups.items():
+        if n < 4:
+            continue
+        src, dst = np.stack([cells[i] for i in which]), np.stack([points[i] for i in which])
+        H, ok = _dlt(src, dst)
+        residual = np.sqrt(np.mean(np.sum((_apply_many(H, src) - dst) ** 2, axis=2), axis=1))
+        corners = _unit_cells(grid, [(0, 0), (0, grid - 1), (grid - 1, grid - 1), (grid - 1, 0)])
+        px = _apply_many(H, np.broadcast_to(corners, (len(which), 4, 2)))
+        spacing = np.mean(np.linalg.norm(np.roll(px, -1, axis=1) - px, axis=2), axis=1) / (grid - 1)
+        for k, i in enumerate(which):
+            out[i] = (H[k] if ok[k] else None, float(residual[k]), float(spacing[k]))
+    return out
+
+
+def fit_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
+    """The least-squares homography taking ``src`` to ``dst`` (``(n, 2)``, n ≥ 4): normalised DLT.
+
+    Both point sets are centred and scaled to unit RMS radius (Hartley), the 2n × 9 system solved
+    by SVD: a tenth of ``cv2.findHomography``'s cost for a marker's handful of glints, and the same
+    fit to within its refinement for the small residuals of a marker on its grid. ``None`` for a
+    degenerate set (fewer than four points, collinear points).
+
+    Examples
+    --------
+    >>> src = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]], float)
+    >>> H = np.array([[20.0, 1.0, 100.0], [0.5, 18.0, 50.0], [1e-3, 2e-3, 1.0]])
+    >>> bool(np.allclose(fit_homography(src, _apply(H, src)), H))
+    True
+    """
+    src, dst = np.asarray(src, float), np.asarray(dst, float)
+    if len(src) < 4:
+        return None
+    H, ok = _dlt(src[None], dst[None])
+    return H[0] if ok[0] else None
+
+
+def _dlt(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised DLT for ``m`` sets of ``n`` points, ``(m, n, 2)``: ``(m, 3, 3)`` homographies
+    (scaled to ``H[2, 2] = 1``) and which of them are well defined (not from collinear points)."""
+    Ts, Td = _normalisers(src), _normalisers(dst)
+    a, b = _apply_many(Ts, src), _apply_many(Td, dst)
+    m, n, _ = a.shape
+    xy1 = np.concatenate([a, np.ones((m, n, 1))], axis=2)
+    zero = np.zeros((m, n, 3))
+    rows = np.concatenate(
+        [np.concatenate([xy1, zero, -b[..., :1] * xy1], axis=2), np.concatenate([zero, xy1, -b[..., 1:] * xy1], axis=2)], axis=1
+    )
+    _, singular, vt = np.linalg.svd(rows)
+    H = np.linalg.inv(Td) @ vt[:, -1].reshape(m, 3, 3) @ Ts
+    scale = H[:, 2, 2]
+    ok = (singular[:, -2] > 1e-9 * singular[:, 0]) & (np.abs(scale) > 1e-12)  # collinear points: many solutions
+    return H / np.where(ok, scale, 1.0)[:, None, None], ok
+
+
+def _normalisers(points: np.ndarray) -> np.ndarray:
+    """For ``(m, n, 2)`` point sets, the ``(m, 3, 3)`` similarities that centre each and scale it to RMS radius √2."""
+    mean = points.mean(axis=1)
+    rms = np.sqrt(np.mean(np.sum((points - mean[:, None]) ** 2, axis=2), axis=1))
+    scale = math.sqrt(2.0) / np.maximum(rms, 1e-12)
+    T = np.zeros((len(points), 3, 3))
+    T[:, 0, 0] = T[:, 1, 1] = scale
+    T[:, :2, 2] = -scale[:, None] * mean
+    T[:, 2, 2] = 1.0
+    return T
+
+
+def _apply_many(H: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``(m, n, 2)`` points through ``(m, 3, 3)`` homographies."""
+    p = points @ np.swapaxes(H[:, :, :2], 1, 2) + H[:, None, :, 2]
+    return p[..., :2] / p[..., 2:]
+
+
+def _apply(H: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``points`` (n, 2) through the homography ``H``."""
+    p = points @ H[:, :2].T + H[:, 2]
+    return p[:, :2] / p[:, 2:]
+
+
+#: Radius (cell spacings) of the ring whose darkness makes a cell readable: identification's.
+_READ_RADIUS = 0.4
+
+
+def _track(ident: Identification, glints: Sequence[Glint], layout: MarkerLayout, frame: int) -> Track:
+    """A new track from a detection's identification."""
+    patches = layout.patches()
+    cells = tuple((patches[i].row, patches[i].col) for i in ident.patch_indices)
+    bits = bit_cells(layout.grid)
+    erased = tuple(bits[b] for b in ident.erasures)
+    every = {(r, c) for r in range(layout.grid) for c in range(layout.grid)}
+    empty = tuple(sorted(every - set(cells) - set(erased)))
+    own = tuple(glints[i] for i in ident.glint_indices)
+    H = np.asarray(ident.homography)
+    return Track(
+        layout_id=ident.layout_id,
+        layout_name=ident.layout_name,
+        grid=layout.grid,
+        patch_indices=ident.patch_indices,
+        cells=cells,
+        empty_cells=empty,
+        erased_cells=erased,
+        erasures=ident.erasures,
+        glints=own,
+        reference=tuple(g.brightness for g in own),
+        spacing_px=ident.spacing_px,
+        homography=ident.homography,
+        identified_frame=frame,
+        empty_px=_project(H, layout.grid, empty),
+        erased_px=_project(H, layout.grid, erased),
+    )
+
+
+def _moved(track: Track, ident: Identification, glints: Sequence[Glint]) -> Track:
+    """The track after a followed frame: its glints, homography and cells where they are now."""
+    H = np.asarray(ident.homography)
+    return replace(
+        track,
+        glints=tuple(glints[i] for i in ident.glint_indices),
+        spacing_px=ident.spacing_px,
+        homography=ident.homography,
+        empty_px=_project(H, track.grid, track.empty_cells),
+        erased_px=_project(H, track.grid, track.erased_cells),
+    )
+
+
+def _unit_cells(grid: int, cells: Sequence[tuple[int, int]]) -> np.ndarray:
+    """Cell centres in cell units (unit pitch), the frame identification's homographies use."""
+    rows = np.array([r for r, _ in cells], float)
+    cols = np.array([c for _, c in cells], float)
+    return np.column_stack(cell_centre(grid, 1.0, rows, cols)).astype(np.float64)
+
+
+def _project(H: np.ndarray, grid: int, cells: Sequence[tuple[int, int]]) -> np.ndarray:
+    """Where cells (row, col) fall in the image under a cell-unit homography, ``(n, 2)``."""
+    return _apply(H, _unit_cells(grid, cells)) if cells else np.empty((0, 2))
+
+
+def _box(points: np.ndarray, margin: float, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    h, w = shape
+    x0, y0 = np.floor(points.min(axis=0) - margin).astype(int)
+    x1, y1 = np.ceil(points.max(axis=0) + margin).astype(int) + 1
+    return max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+
+
+@dataclass(frozen=True, eq=False)
+class _Crop:
+    """The part of the frame around the tracked glints, as floats, with its box-smoothed copy."""
+
+    patch: np.ndarray
+    smooth: np.ndarray
+    origin: np.ndarray
+
+    @classmethod
+    def around(cls, grey: np.ndarray, points: np.ndarray, radius: float, sigma: float) -> _Crop | None:
+        """The crop holding every search window and its refinement window (``None`` off the frame)."""
+        half = int(max(3, math.ceil(3.0 * sigma)))  # the refinement's window half-width (glints.refine_centres)
+        x0, y0, x1, y1 = _box(points, math.ceil(radius) + 2 * half + 1, grey.shape)
+        if x1 - x0 < 2 * half + 1 or y1 - y0 < 2 * half + 1:
+            return None
+        patch = grey[y0:y1, x0:x1].astype(np.float32)
+        size = 2 * int(math.ceil(sigma)) + 1  # a glint's core: noise averaged, the spot kept
+        return cls(patch, cv2.blur(patch, (size, size)), np.array([x0, y0], float))
+
+    def brightest(self, image: np.ndarray, at: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The brightest pixel of ``image`` within ``radius`` of each point (crop coordinates) and its value."""
+        local = at - self.origin
+        window = int(math.ceil(radius.max()))
+        offsets = np.arange(-window, window + 1)
+        ox, oy = np.meshgrid(offsets, offsets)
+        px = np.clip(np.round(local[:, 0, None, None]).astype(int) + ox[None], 0, image.shape[1] - 1)
+        py = np.clip(np.round(local[:, 1, None, None]).astype(int) + oy[None], 0, image.shape[0] - 1)
+        near = (px - local[:, 0, None, None]) ** 2 + (py - local[:, 1, None, None]) ** 2 <= radius[:, None, None] ** 2
+        values = np.where(near, image[py, px], -np.inf).reshape(len(at), -1)
+        best = values.argmax(axis=1)
+        rows = np.arange(len(at))
+        peaks = np.column_stack([px.reshape(len(at), -1)[rows, best], py.reshape(len(at), -1)[rows, best]])
+        return peaks, values[rows, best]
+
+    def glints(
+        self, at: np.ndarray, radius: np.ndarray, sigma: np.ndarray, params: GlintParams, background: float
+    ) -> tuple[list[Glint], np.ndarray]:
+        """The glint nearest each prediction, refined by the glint stage (frame coordinates), and
+        each one's smoothed peak above ``background`` (what an empty cell's spot is compared with)."""
+        peaks, _ = self.brightest(self.patch, at, radius)
+        refined = refine_centres(self.patch, peaks, sigma, params)
+        x0, y0 = self.origin
+        glints = [Glint(g.x + x0, g.y + y0, g.brightness, g.area, g.peak, g.scale, g.saturated) for g in refined]
+        return glints, self.smooth[peaks[:, 1], peaks[:, 0]] - background
+
+    def spot_contrast(self, at: np.ndarray, radius: np.ndarray, background: float) -> np.ndarray:
+        """The smoothed brightest value within each point's ``radius``, above ``background``."""
+        _, values = self.brightest(self.smooth, at, radius)
+        return values - background
