@@ -13,13 +13,16 @@ Once a marker is identified, its glints are followed instead of detected again:
    marker's cells to the re-measured glints must fit as well as identification demands
    (``max_error_px`` / ``max_error_fraction`` of :class:`IdentifyParams`).
 4. **Verify the reading**: every cell read as empty at identification and still readable must
-   still be dark, and no cell that was erased (outside the readable region) may have come into
-   view. So the code read this frame is the code that was verified, on the same cells.
+   still be dark, no cell that was erased (outside the readable region) may have come into
+   view, and the orientation anchor must still be a corner identification would try as the
+   anchor (within ``anchor_ratio`` of the brightest). So the code read this frame is the code
+   that was verified, on the same cells, in the same orientation.
 
 Tracking gives up, and the detector runs the full detection on that very frame, after a blink
 (no pupil), fast motion (the pupil moved more than ``max_pupil_shift`` radii), a lost glint
 (no flow, no peak, too dim or too bright, outside the pupil), a glint off the grid, a bright
-spot on an empty cell, a cell coming into view, or every ``redetect_frames`` frames (markers that
+spot on an empty cell, a cell coming into view, an anchor no longer the brightest, or every
+``redetect_frames`` frames (markers that
 came into view are found then). A glint is never re-acquired by tracking: a marker whose glint
 was lost is identified afresh by detection, so identity is re-verified, never assumed.
 
@@ -40,7 +43,7 @@ from typing import ClassVar
 import cv2
 import numpy as np
 
-from glintmarkers.layout import MarkerLayout, bit_cells, cell_centre
+from glintmarkers.layout import MarkerLayout, PatchRole, bit_cells, cell_centre
 from glintmarkers.params import Params, setting
 from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, refine_centres
 from glintmarkers.pipeline.identify import IdentifyParams
@@ -97,7 +100,8 @@ class Track:
     col). ``empty_cells`` were read as empty at identification and ``erased_cells`` were outside
     the readable region; neither is followed, both are checked, at ``empty_px`` / ``erased_px``
     (where the last homography put them). ``reference`` is each glint's brightness when the
-    marker was identified, in frame ``identified_frame``.
+    marker was identified, in frame ``identified_frame``. ``anchor`` and ``corners`` index the
+    orientation anchor's and the four corners' glints in ``glints``.
     """
 
     layout_id: int
@@ -115,6 +119,8 @@ class Track:
     identified_frame: int
     empty_px: np.ndarray
     erased_px: np.ndarray
+    anchor: int
+    corners: tuple[int, ...]
 
 
 @dataclass(frozen=True)
@@ -278,6 +284,11 @@ class Tracker:
         ratio = np.array([g.brightness for g in glints]) / np.concatenate([t.reference for t in tracks])
         if np.any(ratio < params.min_brightness) or np.any(ratio > params.max_brightness):
             return "lost glint (brightness)"
+        brightness = np.array([g.brightness for g in glints])
+        for track, start in zip(tracks, starts):
+            corners = brightness[start + np.array(track.corners)]
+            if brightness[start + track.anchor] * self.identify_params.anchor_ratio < corners.max():
+                return "anchor no longer the brightest corner"
         if len(empty):
             spots = crop.spot_contrast(empty, radius[empty_owner], pupil.pupil_level)
             dimmest = np.minimum.reduceat(contrast, starts[:-1])
@@ -459,6 +470,8 @@ def _track(ident: Identification, glints: Sequence[Glint], layout: MarkerLayout,
         identified_frame=frame,
         empty_px=_project(H, layout.grid, empty),
         erased_px=_project(H, layout.grid, erased),
+        anchor=next(k for k, i in enumerate(ident.patch_indices) if patches[i].role is PatchRole.ANCHOR),
+        corners=tuple(k for k, i in enumerate(ident.patch_indices) if patches[i].role is not PatchRole.BIT),
     )
 
 
