@@ -1,0 +1,208 @@
+"""Decode or capture frames on a second thread, so decoding overlaps detection on two cores.
+
+:class:`PrefetchSource` wraps any :class:`~glintmarkers.pipeline.sources.FrameSource`. A
+background thread pulls frames from it and reduces them to 8-bit grey
+(:func:`~glintmarkers.pipeline.pupil.to_grey`) while the detector works on the previous one;
+OpenCV's decoders and colour conversions release the interpreter lock, so the two really run
+at once.
+
+- **A file or a folder** is read ahead by at most ``depth`` frames and never loses one: when the
+  detector falls behind, the reader waits (back-pressure).
+- **A live camera** must not queue: a queued frame is an old frame, and latency would grow
+  without bound. The reader keeps capturing at the camera's rate and keeps only the newest
+  frame; a frame replaced before the detector took it is *dropped* and counted
+  (:attr:`PrefetchSource.dropped`), so a run reports how far behind it was.
+
+Examples
+--------
+>>> import numpy as np
+>>> from glintmarkers.pipeline.sources import FrameSource, SourceFrame
+>>> class Frames(FrameSource):
+...     def __iter__(self):
+...         for i in range(3):
+...             yield SourceFrame(i, i / 15.0, np.full((4, 4, 3), 10 * i, np.uint8), f"#{i}")
+>>> with PrefetchSource(Frames()) as source:
+...     [(f.index, f.image.shape) for f in source]
+[(0, (4, 4)), (1, (4, 4)), (2, (4, 4))]
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from collections.abc import Iterator
+from dataclasses import replace
+
+from glintmarkers.errors import GlintError
+from glintmarkers.pipeline.pupil import to_grey
+from glintmarkers.pipeline.sources import FrameSource, SourceFrame
+
+#: How long (s) a waiting thread sleeps before looking whether it was asked to stop.
+_POLL_S = 0.05
+
+
+class PrefetchSource(FrameSource):
+    """Frames of ``source``, read on a background thread (see the module docstring).
+
+    Parameters
+    ----------
+    source : FrameSource
+        What to read; closed with this source.
+    live : bool or None
+        Keep only the newest frame and count the dropped ones (a camera); ``None`` takes the
+        source's own ``live`` attribute (false when it has none).
+    depth : int
+        Frames read ahead of the detector for a file or folder.
+    grey : bool
+        Reduce frames to 8-bit grey on the reading thread (the detector's input).
+    """
+
+    def __init__(self, source: FrameSource, *, live: bool | None = None, depth: int = 2, grey: bool = True):
+        if depth < 1:
+            raise GlintError(f"prefetch depth must be at least 1, got {depth}")
+        self.source = source
+        self.live = bool(getattr(source, "live", False)) if live is None else live
+        self.depth = depth
+        self.grey = grey
+        self.total = source.total
+        self.fps = source.fps
+        #: Frames the reading thread produced (taken or not).
+        self.captured = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._channel: _Channel | None = None
+
+    @property
+    def dropped(self) -> int:
+        """Live frames replaced by a newer one before the detector took them (0 for files)."""
+        return 0 if self._channel is None else self._channel.dropped
+
+    def __iter__(self) -> Iterator[SourceFrame]:
+        if self._thread is not None:
+            raise GlintError("a prefetched source can be iterated once")
+        channel: _Channel = _Latest() if self.live else _Queue(self.depth)
+        self._channel = channel
+        self._thread = threading.Thread(target=self._read, args=(channel,), name="glintmarkers-prefetch", daemon=True)
+        self._thread.start()
+        try:
+            while True:
+                item = channel.take(self._stop)
+                if item is _END:
+                    break
+                if isinstance(item, _Failure):
+                    raise item.error
+                yield item
+        finally:
+            self._halt()
+
+    def _read(self, channel: _Channel) -> None:
+        """The reading thread: frames from the source into the channel until the end or a stop."""
+        try:
+            for item in self.source:
+                if self._stop.is_set():
+                    break
+                if self.grey and item.image is not None:
+                    item = replace(item, image=_grey_or_none(item.image))
+                self.captured += 1
+                channel.give(item, self._stop)
+        except BaseException as error:  # handed to the consuming thread, which raises it
+            channel.give(_Failure(error), self._stop)
+        finally:
+            channel.give(_END, self._stop, last=True)
+
+    def _halt(self) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread.is_alive():
+            self._thread.join()
+
+    def close(self) -> None:
+        """Stop the reading thread, then release the wrapped source (never while it is being read)."""
+        self._halt()
+        self.source.close()
+
+
+def _grey_or_none(image):
+    """Grey, or ``None`` (a corrupt frame, reported as such) when the frame has an unusable shape."""
+    try:
+        return to_grey(image)
+    except GlintError:
+        return None
+
+
+class _Failure:
+    """An exception raised on the reading thread, carried to the consuming one."""
+
+    def __init__(self, error: BaseException):
+        self.error = error
+
+
+_END = object()
+
+
+class _Channel:
+    """Hands items from the reading thread to the consuming one."""
+
+    dropped = 0
+
+    def give(self, item: object, stop: threading.Event, last: bool = False) -> None:
+        raise NotImplementedError
+
+    def take(self, stop: threading.Event) -> object:
+        raise NotImplementedError
+
+
+class _Queue(_Channel):
+    """At most ``depth`` items in flight; the reader waits for room (nothing is lost)."""
+
+    def __init__(self, depth: int):
+        self._items: queue.Queue = queue.Queue(maxsize=depth)
+
+    def give(self, item: object, stop: threading.Event, last: bool = False) -> None:
+        while not stop.is_set():
+            try:
+                self._items.put(item, timeout=_POLL_S)
+                return
+            except queue.Full:
+                continue
+
+    def take(self, stop: threading.Event) -> object:
+        while True:
+            try:
+                return self._items.get(timeout=_POLL_S)
+            except queue.Empty:
+                if stop.is_set():
+                    return _END
+
+
+class _Latest(_Channel):
+    """One slot holding the newest frame; a frame replaced before it was taken is dropped.
+
+    The end of the stream and a failure are never replaced: they wait for the consumer.
+    """
+
+    def __init__(self):
+        self._slot: object | None = None
+        self._final: list[object] = []
+        self._ready = threading.Condition()
+        self.dropped = 0
+
+    def give(self, item: object, stop: threading.Event, last: bool = False) -> None:
+        with self._ready:
+            if last or isinstance(item, _Failure):
+                self._final.append(item)
+            else:
+                if self._slot is not None:
+                    self.dropped += 1
+                self._slot = item
+            self._ready.notify()
+
+    def take(self, stop: threading.Event) -> object:
+        with self._ready:
+            while self._slot is None and not self._final:
+                if stop.is_set():
+                    return _END
+                self._ready.wait(_POLL_S)
+            if self._slot is not None:
+                item, self._slot = self._slot, None
+                return item
+            return self._final.pop(0)
