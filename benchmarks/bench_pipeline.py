@@ -1,4 +1,4 @@
-"""Speed and accuracy of the detection pipeline on rendered 3840×2160 frames (one core).
+"""Speed and accuracy of the detection pipeline on rendered 3840×2160 frames.
 
 Three benchmarks, one command each:
 
@@ -9,23 +9,32 @@ Three benchmarks, one command each:
 - ``study1``: the Study 1 replica — the 4×4 board at 2, 3 and 4 m; among frames with all 16
   glints visible over the pupil, the fraction in which the board is detected, per distance.
 
-``speed`` renders a Study 2 stream (six 3×3 markers at 2 m, participant 0) and times, over the same
-frames in the same run:
+``speed`` renders a Study 2 stream (six 3×3 markers at 2 m, participant 0) and times, on one
+core, in CPU time (``time.thread_time``: the machine is shared, wall time is not a measure),
+every variant on each frame in turn, so all of them see the same frames and the same noise:
 
-- ``ours (stream)``: one :class:`Detector` over consecutive frames (the pupil region of frame
-  n seeds frame n + 1, as live);
-- ``ours (cold)``: the detector reset before every frame (every stage from scratch);
+- ``blur``: one full-frame Gaussian blur (σ = 2 px) of the 4K frame, the yardstick;
+- ``tracking (stream)``: the detector as it runs live: identified markers tracked between
+  detections (``glintmarkers.pipeline.track``), the pupil region tracked;
+- ``detect every frame``: the same detector with tracking off, every frame detected (the
+  detector before tracking);
+- ``from scratch``: the detector reset before every frame (every stage from scratch, no seed);
 - ``plain``: the straightforward pipeline the design improves on — the same pupil stage, then
   DoG candidates over the whole pupil with a fixed threshold (no noise-relative threshold, no
   suppression), DBSCAN on every candidate, and IPPE on every subset reading (all anchors, up to
   two dropped glints, no homography check first, no early exit).
 
-Prints per-stage medians, the per-frame median of each variant and the ratios plain / ours.
-Optionally (``--video SECONDS``) writes a rendered 4K video and measures decode + detection fps.
+It prints each one's median, mean, 90th percentile and worst frame, and the ratio of its median
+to the blur's; per-stage medians of the tracking stream (tracked and detected frames apart);
+how often frames were tracked and why the others were detected. ``--video SECONDS`` also writes
+a rendered 4K video and measures decoding alone and decoding + detection, sequential (one
+thread) and prefetched (decoding on a second thread, ``glintmarkers.pipeline.prefetch``): the
+rate sustained (wall clock, so it depends on the machine's load) and, from the CPU time of the
+detecting thread and of the rest of the process, the rate two free cores would sustain.
 
 Run::
 
-    python benchmarks/bench_pipeline.py speed --frames 120 [--video 60]
+    python benchmarks/bench_pipeline.py speed --frames 120 [--video 60] [--fps 15]
     python benchmarks/bench_pipeline.py study2 --participants 10
     python benchmarks/bench_pipeline.py study1 --participants 10 --seconds 8
 """
@@ -38,6 +47,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections import Counter
 from itertools import combinations
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -47,18 +57,22 @@ import numpy as np
 
 from glintmarkers.bundled import open_library
 from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints
-from glintmarkers.pipeline.detector import Detector
+from glintmarkers.pipeline.detector import Detector, DetectorParams
 from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_glints
 from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, read_subset
 from glintmarkers.pipeline.pose import solve_raw_pose
+from glintmarkers.pipeline.prefetch import PrefetchSource
 from glintmarkers.pipeline.pupil import PupilDetector, to_grey
+from glintmarkers.pipeline.runner import run_stream
+from glintmarkers.pipeline.sources import open_source
+from glintmarkers.pipeline.track import TrackParams
 from glintmarkers.sim import render_frame, study2
 
 cv2.setNumThreads(1)
 
 
-def render_stream(frames: int, start_s: float) -> tuple[list[np.ndarray], object]:
-    scene, person = study2(participant=0, seed=1)
+def render_stream(frames: int, start_s: float, fps: float = 15.0) -> tuple[list[np.ndarray], object]:
+    scene, person = study2(participant=0, seed=1, fps=fps)
     rig = person.rig(0)
     images = []
     for i in range(frames):
@@ -109,14 +123,18 @@ def median_ms(values: list[float]) -> float:
     return statistics.median(values)
 
 
-def time_variant(name: str, run, images) -> list[float]:
-    times = []
-    for image in images:
-        start = time.perf_counter()
-        run(image)
-        times.append((time.perf_counter() - start) * 1000.0)
-    print(f"{name:<16} median {median_ms(times):7.2f} ms/frame  (p90 {np.percentile(times, 90):7.2f} ms)")
-    return times
+def cpu_ms(run, *args) -> float:
+    """CPU time (ms) of this thread running ``run(*args)``."""
+    start = time.thread_time()
+    run(*args)
+    return (time.thread_time() - start) * 1000.0
+
+
+def describe(name: str, times: list[float], yardstick: float) -> None:
+    print(
+        f"{name:<22} median {median_ms(times):7.2f} ms  mean {np.mean(times):7.2f}  p90 {np.percentile(times, 90):7.2f}  "
+        f"worst {max(times):7.2f}   = {median_ms(times) / yardstick:5.2f} × the blur"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -126,6 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     speed.add_argument("--frames", type=int, default=120, help="frames to render and time (≥ 100 for the Done-when figure)")
     speed.add_argument("--start", type=float, default=8.0, help="stream start time in the Study 2 scene, s")
     speed.add_argument("--video", type=float, default=0.0, metavar="SECONDS", help="also time a rendered 4K video of this length")
+    speed.add_argument("--fps", type=float, default=15.0, help="frame rate of the rendered stream (the paper's camera: 15)")
     s2 = sub.add_parser("study2", help="the Study 2 replica (object identification)")
     s2.add_argument("--participants", type=int, default=10)
     s2.add_argument("--sweeps", type=int, default=3)
@@ -146,41 +165,66 @@ def main(argv: list[str] | None = None) -> int:
 def bench_speed(args) -> int:
     library = open_library("paper-3x3")
     t0 = time.perf_counter()
-    images, camera = render_stream(args.frames, args.start)
-    print(f"rendered {len(images)} frames of {images[0].shape[1]}×{images[0].shape[0]} in {time.perf_counter() - t0:.1f} s")
+    images, camera = render_stream(args.frames, args.start, args.fps)
+    print(
+        f"rendered {len(images)} frames of {images[0].shape[1]}×{images[0].shape[0]} at {args.fps:g} fps in {time.perf_counter() - t0:.1f} s"
+    )
 
-    warm = Detector(library, camera)
-    warm.process(images[0], 0.0)  # imports and caches outside the timing
-
-    stream = Detector(library, camera)
-    stage_times: dict[str, list[float]] = {}
-    results = []
-
-    def run_stream(image):
-        result = stream.process(image, 0.0)
-        results.append(result)
-        for stage, ms in result.timings_ms.items():
-            stage_times.setdefault(stage, []).append(ms)
-
-    cold = Detector(library, camera)
-
-    def run_cold(image):
-        cold.reset()
-        cold.process(image, 0.0)
-
+    Detector.clock = staticmethod(time.thread_time)  # per-stage timings in CPU time too
+    tracking = Detector(library, camera)
+    every = Detector(library, camera, params=DetectorParams(track=TrackParams(enabled=False)))
+    scratch = Detector(library, camera)
     plain = PlainPipeline(library, camera)
-    ours = time_variant("ours (stream)", run_stream, images)
-    ours_cold = time_variant("ours (cold)", run_cold, images)
-    baseline = time_variant("plain", plain.process, images)
-    print("per-stage medians (ours, stream; blink frames stop after the pupil):")
-    for stage, values in stage_times.items():
-        print(f"  {stage:<10} {median_ms(values):7.2f} ms  over {len(values)} frames")
+    for warm in (tracking, every, scratch):  # imports and caches outside the timing
+        warm.process(images[0], 0.0)
+        warm.reset()
+    plain.process(images[0])
+    plain.pupil.reset()
+
+    def from_scratch(image, t):
+        scratch.reset()
+        scratch.process(image, t)
+
+    results, outcomes = [], []
+
+    def tracked(image, t):
+        results.append(tracking.process(image, t))
+        outcomes.append(tracking.tracker.outcome)
+
+    variants = {
+        "blur (4K, σ 2 px)": lambda image, t: cv2.GaussianBlur(image, (0, 0), 2.0),
+        "tracking (stream)": tracked,
+        "detect every frame": every.process,
+        "from scratch": from_scratch,
+        "plain": lambda image, t: plain.process(image),
+    }
+    times: dict[str, list[float]] = {name: [] for name in variants}
+    for i, image in enumerate(images):  # each variant on each frame in turn: the same frames, the same noise
+        for name, run in variants.items():
+            times[name].append(cpu_ms(run, image, i / args.fps))
+    yardstick = median_ms(times["blur (4K, σ 2 px)"])
+    print("CPU time per frame, one core:")
+    for name, values in times.items():
+        describe(name, values, yardstick)
+    print(
+        f"detect every frame / tracking: {median_ms(times['detect every frame']) / median_ms(times['tracking (stream)']):.2f}×;  "
+        f"plain / tracking: {median_ms(times['plain']) / median_ms(times['tracking (stream)']):.2f}×"
+    )
+    for kind, keep in (("tracked", lambda o: o == "tracked"), ("detected", lambda o: o != "tracked")):
+        chosen = [r for r, o in zip(results, outcomes) if keep(o) and not r.blink]
+        stages: dict[str, list[float]] = {}
+        for r in chosen:
+            for stage, ms in r.timings_ms.items():
+                stages.setdefault(stage, []).append(ms)
+        shown = ", ".join(f"{stage} {median_ms(v):.2f}" for stage, v in stages.items())
+        print(f"  {kind} frames ({len(chosen)}): per-stage medians (ms, CPU): {shown}")
+    counts = Counter(outcomes)
+    reasons = ", ".join(f"{reason}: {n}" for reason, n in counts.most_common() if reason != "tracked")
+    print(f"frames tracked: {counts['tracked']}/{len(outcomes)}; detected because: {reasons}")
     identified = sum(len(r.markers) for r in results)
-    print(f"markers identified per frame (mean): {identified / len(results):.2f}; blinks: {sum(r.blink for r in results)}")
-    print(f"ratio plain / ours (stream): {median_ms(baseline) / median_ms(ours):.2f}×")
-    print(f"ratio plain / ours (cold):   {median_ms(baseline) / median_ms(ours_cold):.2f}×")
+    print(f"markers reported per frame (mean): {identified / len(results):.2f}; blinks: {sum(r.blink for r in results)}")
     if args.video > 0:
-        time_video(library, camera, args.video, args.start)
+        time_video(library, camera, args.video, args.start, yardstick)
     return 0
 
 
@@ -249,8 +293,8 @@ def bench_study1(args) -> int:
     return 0
 
 
-def time_video(library, camera, seconds: float, start_s: float) -> None:
-    """Render ``seconds`` of 4K video to a temporary file, then time decode + detection."""
+def time_video(library, camera, seconds: float, start_s: float, yardstick: float) -> None:
+    """Render ``seconds`` of 4K video to a temporary file, then time decoding and decode + detection."""
     scene, person = study2(participant=0, seed=1)
     rig = person.rig(0)
     frames = int(seconds * scene.fps)
@@ -263,18 +307,41 @@ def time_video(library, camera, seconds: float, start_s: float) -> None:
             )
             writer.write(image)
         writer.release()
-        detector = Detector(library, camera)
-        capture = cv2.VideoCapture(path)
-        count, start = 0, time.perf_counter()
-        while True:
-            ok, image = capture.read()
-            if not ok:
-                break
-            detector.process(image, count / scene.fps)
-            count += 1
-        elapsed = time.perf_counter() - start
-        capture.release()
-    print(f"video: {count} frames ({seconds:g} s at {scene.fps:g} fps, 4K mp4v) decoded + detected at {count / elapsed:.1f} fps")
+        print(f"video: {frames} frames ({seconds:g} s at {scene.fps:g} fps, 4K mp4v)")
+        for name, prefetch in (("decode only (BGR, then grey)", False), ("decode only (luma plane)", True)):
+            source = PrefetchSource(open_source(path)) if prefetch else open_source(path)
+            start, count = time.process_time(), 0
+            for item in source:
+                if not prefetch:
+                    to_grey(item.image)
+                count += 1
+            source.close()
+            per = (time.process_time() - start) * 1000.0 / count
+            print(f"  {name:<34} {per:6.2f} ms CPU per frame (all threads)  = {per / yardstick:5.2f} × the blur")
+        for name, prefetch in (("decode + detect, one thread", False), ("decode + detect, prefetched", True)):
+            detector = Detector(library, camera)
+            detect_cpu = [0.0]
+            process = detector.process
+
+            def timed(image, t, process=process, detect_cpu=detect_cpu):
+                start = time.thread_time()
+                result = process(image, t)
+                detect_cpu[0] += time.thread_time() - start
+                return result
+
+            detector.process = timed
+            source = open_source(path)
+            cpu0 = time.process_time()
+            summary = run_stream(source, detector, [], prefetch=prefetch)
+            source.close()
+            total = (time.process_time() - cpu0) * 1000.0 / summary.frames
+            detect = detect_cpu[0] * 1000.0 / summary.frames
+            other = total - detect
+            bound = 1000.0 / max(detect, other) if prefetch else 1000.0 / total
+            print(
+                f"  {name:<34} {summary.fps:6.1f} fps sustained (wall clock, this machine now); CPU per frame: detect {detect:.2f} ms, "
+                f"decode and the rest {other:.2f} ms -> {bound:.0f} fps on {'two free cores' if prefetch else 'one free core'}"
+            )
 
 
 if __name__ == "__main__":

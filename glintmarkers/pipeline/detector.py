@@ -19,6 +19,7 @@ Examples
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
@@ -86,6 +87,10 @@ class Detector:
         Frames in the gazed-ID majority vote (the paper uses 5).
     """
 
+    #: The clock of the per-stage timings (``FrameResult.timings_ms``): wall time by default;
+    #: ``time.thread_time`` gives CPU time, which a benchmark on a shared machine wants.
+    clock: ClassVar[Callable[[], float]] = staticmethod(time.perf_counter)
+
     def __init__(
         self,
         library: LayoutLibrary,
@@ -124,11 +129,11 @@ class Detector:
     def process(self, frame: np.ndarray, t: float) -> FrameResult:
         """Run every stage on one frame (grey or BGR, 8-bit) taken at time ``t`` (seconds)."""
         timings: dict[str, float] = {}
-        clock = time.perf_counter()
+        clock = self.clock()
 
         def lap(stage: str) -> None:
             nonlocal clock
-            now = time.perf_counter()
+            now = self.clock()
             timings[stage] = (now - clock) * 1000.0
             clock = now
 

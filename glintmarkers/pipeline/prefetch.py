@@ -12,6 +12,11 @@ at once.
   without bound. The reader keeps capturing at the camera's rate and keeps only the newest
   frame; a frame replaced before the detector took it is *dropped* and counted
   (:attr:`PrefetchSource.dropped`), so a run reports how far behind it was.
+- **A video file** whose frames are planar YUV (MPEG-4, H.264, ... as ``cv2.VideoCapture``
+  decodes them) is decoded to its luma plane only, mapped to full range: the grey the detector
+  wants, without the colour conversion to BGR and back, which cost as much as the decoding.
+  The first frame is decoded both ways when the file is opened, and the luma path is used only
+  when the two agree within ``LUMA_TOLERANCE`` DN.
 
 Examples
 --------
@@ -32,13 +37,23 @@ import queue
 import threading
 from collections.abc import Iterator
 from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
 
 from glintmarkers.errors import GlintError
 from glintmarkers.pipeline.pupil import to_grey
-from glintmarkers.pipeline.sources import FrameSource, SourceFrame
+from glintmarkers.pipeline.sources import FrameSource, SourceFrame, VideoSource
 
 #: How long (s) a waiting thread sleeps before looking whether it was asked to stop.
 _POLL_S = 0.05
+#: Largest difference (DN) between luma-only and BGR-then-grey decoding of a file's first frame
+#: for which the luma path is used (rounding in the two conversions differs by one).
+LUMA_TOLERANCE = 2
+#: Video (MPEG, "limited") range luma 16–235 to full range 0–255, and full range unchanged.
+_LIMITED_TO_FULL = np.clip(np.round((np.arange(256) - 16) * 255.0 / 219.0), 0, 255).astype(np.uint8)
+_FULL = np.arange(256, dtype=np.uint8)
 
 
 class PrefetchSource(FrameSource):
@@ -80,6 +95,7 @@ class PrefetchSource(FrameSource):
     def __iter__(self) -> Iterator[SourceFrame]:
         if self._thread is not None:
             raise GlintError("a prefetched source can be iterated once")
+        self._luma = luma_table(self.source) if self.grey else None
         channel: _Channel = _Latest() if self.live else _Queue(self.depth)
         self._channel = channel
         self._thread = threading.Thread(target=self._read, args=(channel,), name="glintmarkers-prefetch", daemon=True)
@@ -102,13 +118,27 @@ class PrefetchSource(FrameSource):
                 if self._stop.is_set():
                     break
                 if self.grey and item.image is not None:
-                    item = replace(item, image=_grey_or_none(item.image))
+                    item = replace(item, image=self._grey(item.image))
                 self.captured += 1
                 channel.give(item, self._stop)
         except BaseException as error:  # handed to the consuming thread, which raises it
             channel.give(_Failure(error), self._stop)
         finally:
             channel.give(_END, self._stop, last=True)
+
+    def _grey(self, image: np.ndarray) -> np.ndarray | None:
+        """8-bit grey (luma mapped to full range on the luma path); ``None`` for an unusable frame."""
+        if self._luma is not None and image.ndim == 2:
+            return cv2.LUT(image, self._luma)
+        try:
+            return to_grey(image)
+        except GlintError:
+            return None
+
+    @property
+    def luma(self) -> bool:
+        """Whether the video is decoded to its luma plane only (known once iteration began)."""
+        return getattr(self, "_luma", None) is not None
 
     def _halt(self) -> None:
         self._stop.set()
@@ -121,12 +151,33 @@ class PrefetchSource(FrameSource):
         self.source.close()
 
 
-def _grey_or_none(image):
-    """Grey, or ``None`` (a corrupt frame, reported as such) when the frame has an unusable shape."""
-    try:
-        return to_grey(image)
-    except GlintError:
+def luma_table(source: FrameSource) -> np.ndarray | None:
+    """Switch a video file's decoder to luma only, if that gives the grey BGR decoding gives.
+
+    Returns the table mapping its luma to full-range grey (``cv2.LUT``), or ``None`` (and the
+    source untouched) for anything but a :class:`VideoSource` file not yet read whose first
+    frame decodes, both ways, to the same grey within :data:`LUMA_TOLERANCE` DN.
+    """
+    if not isinstance(source, VideoSource) or source.live or not Path(source.label).is_file():
         return None
+    if source.capture.get(cv2.CAP_PROP_POS_FRAMES) != 0:
+        return None
+    colour, plane = cv2.VideoCapture(source.label), cv2.VideoCapture(source.label)
+    try:
+        plane.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        ok_colour, bgr = colour.read()
+        ok_plane, y = plane.read()
+    finally:
+        colour.release()
+        plane.release()
+    if not (ok_colour and ok_plane) or y.ndim != 2 or y.shape != bgr.shape[:2]:
+        return None
+    grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.int16)
+    for table in (_LIMITED_TO_FULL, _FULL):
+        if np.abs(cv2.LUT(y, table).astype(np.int16) - grey).max() <= LUMA_TOLERANCE:
+            source.capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+            return table
+    return None
 
 
 class _Failure:
