@@ -154,6 +154,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_false",
         help="skip the per-participant gaze-offset calibration (offset 0)",
     )
+    s2.add_argument(
+        "--no-compare",
+        dest="compare",
+        action="store_false",
+        help="do not also score a detector with tracking off on the same frames",
+    )
     s1 = sub.add_parser("study1", help="the Study 1 replica (board detection per distance)")
     s1.add_argument("--participants", type=int, default=10)
     s1.add_argument("--seconds", type=float, default=8.0, help="seconds per session")
@@ -229,24 +235,44 @@ def bench_speed(args) -> int:
 
 
 def bench_study2(args) -> int:
-    from glintmarkers.evaluation.scoring import Study2Score, calibrate_gaze_study2, run_study2
+    from glintmarkers.evaluation.scoring import Study2Score, calibrate_gaze_study2, run_study2, score_trial, study2_scored_frames
     from glintmarkers.pipeline.calibration import UserCalibration
 
     library = open_library("paper-3x3")
-    total = Study2Score()
+    total, baseline = Study2Score(), Study2Score()
+    without = DetectorParams(track=TrackParams(enabled=False))
     for p in range(args.participants):
         start = time.perf_counter()
         offset = calibrate_gaze_study2(p, library) if args.calibrate else None
         calibration = None if offset is None else UserCalibration(gaze_offset_px=offset)
-        score = run_study2(p, lambda camera, calibration=calibration: Detector(library, camera, calibration), sweeps=args.sweeps)
+        # the same rendered frames also go through a detector with tracking off, scored the same way
+        scene, _ = study2(participant=p, seed=0, sweeps=args.sweeps)
+        targets = iter([target for _, target in study2_scored_frames(scene.trials, scene.fps, scene.duration_s)])
+        trials: list[tuple[Detector, int, list, list]] = []
+
+        def factory(camera, calibration=calibration, trials=trials, targets=targets):
+            trials.append((Detector(library, camera, calibration, params=without), next(targets), [], []))
+            return Detector(library, camera, calibration)
+
+        def beside(image, result, truth, trials=trials):
+            detector, _, results, truths = trials[-1]
+            results.append(detector.process(image, result.t))
+            truths.append(truth)
+
+        score = run_study2(p, factory, sweeps=args.sweeps, on_frame=beside if args.compare else None)
         total.merge(score)
+        for _, target, results, truths in trials if args.compare else ():
+            baseline.merge(score_trial(results, truths, target))
         shown = "none" if offset is None else f"({offset[0]:+.1f}, {offset[1]:+.1f}) px"
         print(
             f"participant {p}: gaze offset {shown}; {score.per_frame.describe('per-frame')}  ({time.perf_counter() - start:.0f} s)",
             flush=True,
         )
-    print(total.per_frame.describe("ALL per-frame"))
-    print(total.voted.describe("ALL voted (5)"))
+    print(total.per_frame.describe("ALL per-frame (tracking)"))
+    print(total.voted.describe("ALL voted (5) (tracking)"))
+    if args.compare:
+        print(baseline.per_frame.describe("ALL per-frame (detect every frame)"))
+        print(baseline.voted.describe("ALL voted (5) (detect every frame)"))
     pupil = total.to_dict()["pupil"]
     print(
         f"pupil: {pupil['open_frames']} open-eye frames, centre within 1 px in {100 * pupil['within_1px']:.2f}%, "

@@ -303,7 +303,9 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     For each radius, box means over the disc's square (side 2r + 1) and over a square twice as
     wide give the surround-minus-inside contrast ``(outer − inner)·A_outer/(A_outer − A_inner)``
     at every pixel (the ring's mean minus the inner mean, without forming the ring); 8-bit box
-    means are exact enough for a 12 DN threshold and several times faster than float ones.
+    means are exact enough for a 12 DN threshold and several times faster than float ones, and
+    a radius twice the smallest or more is searched on a copy halved as often (its boxes stay
+    as many pixels wide as the smallest disc's).
     Returns ``None`` when no candidate has a surround at least ``min_contrast`` DN brighter
     (a closed eye).
     """
@@ -315,24 +317,29 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     small = cv2.resize(grey, size, interpolation=cv2.INTER_NEAREST if scale * 2 < 1 else cv2.INTER_AREA)
     small = np.minimum(small, np.uint8(_median(small)))  # glints and bright skin weigh nothing
     sw = small.shape[1]
-    radii = np.geomspace(params.min_radius * sw, params.max_radius * sw, params.radius_steps)
+    radii = np.maximum(np.geomspace(params.min_radius * sw, params.max_radius * sw, params.radius_steps), 1.0)
+    levels = {1: small}  # larger discs are searched on halved copies: the same box sizes relative to the disc
     best = None
-    for r in np.maximum(radii, 1.0):
-        inner_k = 2 * round(r) + 1
+    for r in radii:
+        step = 2 ** int(math.log2(r / radii[0]))
+        if step not in levels:
+            levels[step] = cv2.resize(small, (max(1, sw // step), max(1, small.shape[0] // step)), interpolation=cv2.INTER_AREA)
+        image = levels[step]
+        inner_k = 2 * round(r / step) + 1
         outer_k = 2 * inner_k + 1
-        inner = cv2.blur(small, (inner_k, inner_k), borderType=cv2.BORDER_REFLECT)
-        outer = cv2.blur(small, (outer_k, outer_k), borderType=cv2.BORDER_REFLECT)
+        inner = cv2.blur(image, (inner_k, inner_k), borderType=cv2.BORDER_REFLECT)
+        outer = cv2.blur(image, (outer_k, outer_k), borderType=cv2.BORDER_REFLECT)
         gain = outer_k**2 / (outer_k**2 - inner_k**2)
         _, top, _, (x, y) = cv2.minMaxLoc(cv2.subtract(outer, inner, dtype=cv2.CV_16S))
         score = gain * top
         if best is None or score > best[0]:
             pupil_level = float(inner[y, x])
-            best = (score, x, y, float(r), pupil_level, pupil_level + score)
+            best = (score, (x + 0.5) * step - 0.5, (y + 0.5) * step - 0.5, float(r), pupil_level, pupil_level + score)
     score, x, y, r, pupil_level, iris_level = best
     if score < params.min_contrast:
         return None
     level = pupil_level + params.blob_level * (iris_level - pupil_level)
-    cx, cy, r = _coarse_blob(small, (x, y), r, level, params)
+    cx, cy, r = _coarse_blob(small, (round(x), round(y)), r, level, params)
     return _Seed((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, r / scale, pupil_level, iris_level)
 
 

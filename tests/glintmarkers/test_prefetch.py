@@ -99,10 +99,13 @@ def test_a_video_file_decodes_through_the_prefetcher(tmp_path):
     for i in range(5):
         writer.write(np.full((48, 64), 40 * i, np.uint8))
     writer.release()
+    colour = [cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY) for f in open_source(str(path))]  # the usual way
     with PrefetchSource(open_source(str(path))) as source:
         got = list(source)
+        assert source.luma  # an mp4v file is planar YUV: only its luma plane is decoded
     assert [f.index for f in got] == list(range(5))
-    assert all(f.image.ndim == 2 and abs(int(f.image.mean()) - 40 * f.index) <= 3 for f in got)
+    for frame, grey in zip(got, colour):  # and it is the grey the BGR decoding gives
+        assert frame.image.ndim == 2 and np.abs(frame.image.astype(int) - grey).max() <= 2
 
 
 class SlowDetector:
