@@ -30,7 +30,8 @@ how often frames were tracked and why the others were detected. ``--video SECOND
 a rendered 4K video and measures decoding alone and decoding + detection, sequential (one
 thread) and prefetched (decoding on a second thread, ``glintmarkers.pipeline.prefetch``): the
 rate sustained (wall clock, so it depends on the machine's load) and, from the CPU time of the
-detecting thread and of the rest of the process, the rate two free cores would sustain.
+detecting thread and of the rest of the process (decoding: FFmpeg's threads may use both cores),
+the rate two free cores would sustain, min(1 / detect, 2 / (detect + decode)).
 
 Run::
 
@@ -363,7 +364,8 @@ def time_video(library, camera, seconds: float, start_s: float, yardstick: float
             total = (time.process_time() - cpu0) * 1000.0 / summary.frames
             detect = detect_cpu[0] * 1000.0 / summary.frames
             other = total - detect
-            bound = 1000.0 / max(detect, other) if prefetch else 1000.0 / total
+            # detection is one thread; the decoder's (FFmpeg's frame threads) can use both cores
+            bound = min(1000.0 / detect, 2000.0 / total) if prefetch else 1000.0 / total
             print(
                 f"  {name:<34} {summary.fps:6.1f} fps sustained (wall clock, this machine now); CPU per frame: detect {detect:.2f} ms, "
                 f"decode and the rest {other:.2f} ms -> {bound:.0f} fps on {'two free cores' if prefetch else 'one free core'}"
