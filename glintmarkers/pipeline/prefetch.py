@@ -81,7 +81,7 @@ class PrefetchSource(FrameSource):
         self.grey = grey
         self.total = source.total
         self.fps = source.fps
-        #: Frames the reading thread produced (taken or not).
+        #: Frames the reading thread handed over (taken since, waiting, or dropped).
         self.captured = 0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -119,8 +119,8 @@ class PrefetchSource(FrameSource):
                     break
                 if self.grey and item.image is not None:
                     item = replace(item, image=self._grey(item.image))
-                self.captured += 1
                 channel.give(item, self._stop)
+                self.captured += 1
         except BaseException as error:  # handed to the consuming thread, which raises it
             channel.give(_Failure(error), self._stop)
         finally:

@@ -57,8 +57,9 @@ def test_a_file_is_read_ahead_in_order_as_grey_and_nothing_is_lost():
     source = PrefetchSource(frames, depth=2)
     items = iter(source)
     first = next(items)
-    _until(lambda: source.captured >= 3, "the reader to run ahead")  # 1 taken, 2 waiting in the queue
-    assert frames.read == [0, 1, 2, 3]  # and the fourth is read, waiting for room: back-pressure, not loss
+    _until(lambda: len(frames.read) == 4, "the reader to run ahead")  # 1 taken, 2 queued, the 4th read
+    time.sleep(0.05)  # room for a wrong reader to run on
+    assert frames.read == [0, 1, 2, 3] and source.captured == 3  # the 4th waits for room: back-pressure, not loss
     rest = list(items)
     assert [f.index for f in [first, *rest]] == list(range(6))
     assert all(f.image.shape == (6, 8) and f.image[0, 0] == f.index for f in [first, *rest])
