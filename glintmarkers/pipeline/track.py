@@ -22,8 +22,7 @@ Tracking gives up, and the detector runs the full detection on that very frame, 
 (no pupil), fast motion (the pupil moved more than ``max_pupil_shift`` radii), a lost glint
 (no flow, no peak, too dim or too bright, outside the pupil), a glint off the grid, a bright
 spot on an empty cell, a cell coming into view, an anchor no longer the brightest, or every
-``redetect_frames`` frames (markers that
-came into view are found then). A glint is never re-acquired by tracking: a marker whose glint
+``redetect_frames`` frames (markers that came into view are found then). A glint is never re-acquired by tracking: a marker whose glint
 was lost is identified afresh by detection, so identity is re-verified, never assumed.
 
 Examples
@@ -145,8 +144,9 @@ class Tracker:
         self.glint_params = glint_params or GlintParams()
         self.identify_params = identify_params or IdentifyParams()
         self._tracks: tuple[Track, ...] = ()
-        self._previous: np.ndarray | None = None
+        self._previous: tuple[np.ndarray, tuple[int, int, int, int]] | None = None
         self._pupil: Pupil | None = None
+        self._shape: tuple[int, ...] = ()
         self._detected_frame = 0
         self._refresh = False
         #: Why the last :meth:`follow` tracked or gave up: ``"tracked"`` or the reason detection ran.
@@ -164,6 +164,8 @@ class Tracker:
     def follow(self, grey: np.ndarray, pupil: Pupil, frame: int) -> Tracked | None:
         """The tracked markers in this frame, or ``None`` when the frame must be detected (see :attr:`outcome`)."""
         self.outcome = self._why_not(pupil, frame)
+        if not self.outcome and grey.shape != self._shape:
+            self.outcome = "new frame size"
         if self.outcome:
             return None
         predicted = self._predict(grey, pupil)
@@ -221,25 +223,37 @@ class Tracker:
                 _track(ident, glints, layouts[ident.layout_id], frame) if before is None else _moved(before, ident, glints)
             )
         self._tracks = tuple(tracks)
-        self._previous, self._pupil = grey, pupil
+        self._previous = self._keep(grey, pupil) if tracks else None
+        self._pupil, self._shape = pupil, grey.shape
         if detected:
             self._detected_frame = frame
         self._refresh = lost and not detected
+
+    def _window(self) -> int:
+        """The Lucas–Kanade window (odd, px) for the tracks' smallest cell spacing."""
+        spacing = min(t.spacing_px for t in self._tracks)
+        return max(self.params.min_flow_window, 2 * int(self.params.flow_window * spacing / 2) + 1)
+
+    def _keep(self, grey: np.ndarray, pupil: Pupil) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+        """A copy of the frame around the tracked glints, as far as the next frame's flow can reach
+        (the caller may reuse its frame buffer), and where it lies."""
+        points = np.array([g.xy for t in self._tracks for g in t.glints])
+        reach = self._window() * 2**self.params.flow_levels + self.params.max_pupil_shift * pupil.ellipse.major / 2.0
+        x0, y0, x1, y1 = box = _box(points, reach, grey.shape)
+        return grey[y0:y1, x0:x1].copy(), box
 
     # ---- 1. predict -------------------------------------------------------------------------
     def _predict(self, grey: np.ndarray, pupil: Pupil) -> np.ndarray | None:
         """Every tracked glint's position in ``grey`` by pyramidal LK from the previous frame, ``(n, 2)``."""
         params = self.params
         before = np.array([g.xy for t in self._tracks for g in t.glints], np.float32)
-        spacing = min(t.spacing_px for t in self._tracks)
-        window = max(params.min_flow_window, 2 * int(params.flow_window * spacing / 2) + 1)
-        shift = np.subtract(pupil.centre, self._pupil.centre).astype(np.float32)
-        reach = window * 2**params.flow_levels + float(np.abs(shift).max())
-        x0, y0, x1, y1 = _box(np.vstack([before, before + shift]), reach, grey.shape)
+        previous, (x0, y0, x1, y1) = self._previous
         origin = np.array([x0, y0], np.float32)
-        guess = (before + shift - origin).reshape(-1, 1, 2)
+        shift = np.subtract(pupil.centre, self._pupil.centre).astype(np.float32)
+        guess = np.clip(before + shift - origin, 0, [x1 - x0 - 1, y1 - y0 - 1]).astype(np.float32).reshape(-1, 1, 2)
+        window = self._window()
         after, status, _ = cv2.calcOpticalFlowPyrLK(
-            self._previous[y0:y1, x0:x1],
+            previous,
             grey[y0:y1, x0:x1],
             (before - origin).reshape(-1, 1, 2),
             guess.copy(),

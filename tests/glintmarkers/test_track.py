@@ -104,6 +104,22 @@ def test_tracking_gives_up_on_a_blink_and_on_fast_motion():
     assert tracking.tracker.outcome == "fast motion" and [m.id for m in result.markers] == [A.id]
 
 
+def test_a_reused_frame_buffer_and_a_new_frame_size_do_not_fool_the_tracker():
+    """Camera SDKs refill one buffer: the tracker keeps its own copy of what the flow needs. A
+    frame of another size (another camera) is detected, not tracked."""
+    frames = _drawn([_spots(drift=0.4 * i) for i in range(3)])
+    tracking, detecting = _pair(PAPER)
+    buffer = frames[0].copy()
+    for i, frame in enumerate(frames):
+        buffer[...] = frame
+        tracked, detected = tracking.process(buffer, i / 90), detecting.process(frame, i / 90)
+        _same_markers(tracked, detected, glint_px=0.1)
+    assert tracking.tracker.outcome == "tracked"
+    wider = np.pad(frames[2], ((0, 0), (0, 40)), mode="edge")
+    tracking.process(wider, 3 / 90)
+    assert tracking.tracker.outcome == "new frame size"
+
+
 def test_fit_homography_matches_opencv_on_a_marker_grid():
     cv2 = pytest.importorskip("cv2")
     rng = np.random.default_rng(4)
