@@ -33,6 +33,7 @@ Examples
 
 from __future__ import annotations
 
+import abc
 import queue
 import threading
 from collections.abc import Iterator
@@ -190,16 +191,18 @@ class _Failure:
 _END = object()
 
 
-class _Channel:
+class _Channel(abc.ABC):
     """Hands items from the reading thread to the consuming one."""
 
     dropped = 0
 
+    @abc.abstractmethod
     def give(self, item: object, stop: threading.Event, last: bool = False) -> None:
-        raise NotImplementedError
+        """Hand ``item`` over (``last``: the end of the stream), unless ``stop`` is set meanwhile."""
 
+    @abc.abstractmethod
     def take(self, stop: threading.Event) -> object:
-        raise NotImplementedError
+        """The next item, or the end once ``stop`` is set."""
 
 
 class _Queue(_Channel):
