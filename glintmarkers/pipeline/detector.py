@@ -1,10 +1,13 @@
 """The detector: wires the stages and keeps one stream's state.
 
 ``Detector(library, camera, calibration).process(frame, t)`` runs pupil → glints → clusters →
-identify → pose → gaze on one eye-camera frame and returns a :class:`FrameResult`. The state
-it keeps between frames is what the stages need from the past: the last pupil, which seeds
-the next search, each kept marker's last pose (to choose between IPPE's two solutions) and the
-gaze vote window. Use one detector per stream; :meth:`Detector.reset` starts over.
+identify → pose → gaze on one eye-camera frame and returns a :class:`FrameResult`; between
+detections, the markers it identified are tracked instead (pupil → track → pose → gaze,
+``glintmarkers.pipeline.track``; ``glint_count`` is then the tracked glints). The state it
+keeps between frames is what the stages need from the past: the last pupil, which seeds the
+next search, the tracks, each kept marker's last pose (to choose between IPPE's two
+solutions) and the gaze vote window. Use one detector per stream; :meth:`Detector.reset`
+starts over.
 
 Examples
 --------
