@@ -336,7 +336,7 @@ def time_video(library, camera, seconds: float, start_s: float, yardstick: float
         writer.release()
         print(f"video: {frames} frames ({seconds:g} s at {scene.fps:g} fps, 4K mp4v)")
         for name, prefetch in (("decode only (BGR, then grey)", False), ("decode only (luma plane)", True)):
-            source = PrefetchSource(open_source(path)) if prefetch else open_source(path)
+            source = PrefetchSource(open_source(path), luma=True) if prefetch else open_source(path)
             start, count = time.process_time(), 0
             for item in source:
                 if not prefetch:

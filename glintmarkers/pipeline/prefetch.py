@@ -13,10 +13,12 @@ at once.
   frame; a frame replaced before the detector took it is *dropped* and counted
   (:attr:`PrefetchSource.dropped`), so a run reports how far behind it was.
 - **A video file** whose frames are planar YUV (MPEG-4, H.264, ... as ``cv2.VideoCapture``
-  decodes them) is decoded to its luma plane only, mapped to full range: the grey the detector
-  wants, without the colour conversion to BGR and back, which cost as much as the decoding.
-  The first frame is decoded both ways when the file is opened, and the luma path is used only
-  when the two agree within ``LUMA_TOLERANCE`` DN.
+  decodes them) can be decoded to its luma plane only (``luma=True``), mapped to full range:
+  the grey the detector wants without the colour conversion to BGR and back. The first frame
+  is decoded both ways when the file is opened, and the luma path is used only when the two
+  agree within ``LUMA_TOLERANCE`` DN. It is off by default: its grey differs from the BGR
+  path's by rounding (±1 DN), so a run would not give exactly the frames another tool
+  (``glint-markers view``) decodes, and the saving is a few percent of the decoding.
 
 Examples
 --------
@@ -71,15 +73,18 @@ class PrefetchSource(FrameSource):
         Frames read ahead of the detector for a file or folder.
     grey : bool
         Reduce frames to 8-bit grey on the reading thread (the detector's input).
+    luma : bool
+        Decode a planar-YUV video file to its luma plane only (see the module docstring).
     """
 
-    def __init__(self, source: FrameSource, *, live: bool | None = None, depth: int = 2, grey: bool = True):
+    def __init__(self, source: FrameSource, *, live: bool | None = None, depth: int = 2, grey: bool = True, luma: bool = False):
         if depth < 1:
             raise GlintError(f"prefetch depth must be at least 1, got {depth}")
         self.source = source
         self.live = bool(getattr(source, "live", False)) if live is None else live
         self.depth = depth
         self.grey = grey
+        self.use_luma = luma
         self.total = source.total
         self.fps = source.fps
         #: Frames the reading thread handed over (taken since, waiting, or dropped).
@@ -96,7 +101,7 @@ class PrefetchSource(FrameSource):
     def __iter__(self) -> Iterator[SourceFrame]:
         if self._thread is not None:
             raise GlintError("a prefetched source can be iterated once")
-        self._luma = luma_table(self.source) if self.grey else None
+        self._luma = luma_table(self.source) if self.grey and self.use_luma else None
         channel: _Channel = _Latest() if self.live else _Queue(self.depth)
         self._channel = channel
         self._thread = threading.Thread(target=self._read, args=(channel,), name="glintmarkers-prefetch", daemon=True)

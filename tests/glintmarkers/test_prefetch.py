@@ -102,6 +102,9 @@ def test_a_video_file_decodes_through_the_prefetcher(tmp_path):
     writer.release()
     colour = [cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY) for f in open_source(str(path))]  # the usual way
     with PrefetchSource(open_source(str(path))) as source:
+        assert [np.array_equal(f.image, g) for f, g in zip(source, colour)] == [True] * 5  # by default: the same grey
+        assert not source.luma
+    with PrefetchSource(open_source(str(path)), luma=True) as source:
         got = list(source)
         assert source.luma  # an mp4v file is planar YUV: only its luma plane is decoded
     assert [f.index for f in got] == list(range(5))
