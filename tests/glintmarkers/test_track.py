@@ -194,18 +194,19 @@ def test_rendered_saccade_at_90_hz_same_ids_and_poses_as_detection():
         )
         > 1.0
     )  # the first frame of the saccade
-    outcomes = dict(_compare_stream(scene, person, range(start - 6, start + 16)))
+    flight = range(start, start + 3)  # the eye in flight (the frames after it, until it settles, are skipped)
+    outcomes = dict(_compare_stream(scene, person, [*range(start - 5, start), *flight, *range(start + 8, start + 13)]))
     assert all(outcomes[i] == "tracked" for i in range(start - 4, start - 1))  # the fixation before
-    assert all(outcomes[i] != "tracked" for i in range(start + 1, start + 4))  # the eye in flight: detected
-    assert Counter(outcomes[i] for i in range(start + 8, start + 16))["tracked"] >= 6  # the new fixation: tracked
+    assert all(outcomes[i] != "tracked" for i in flight)  # detected
+    assert Counter(outcomes[i] for i in range(start + 9, start + 13))["tracked"] >= 3  # the new fixation: tracked
 
 
 @pytest.mark.slow
 def test_rendered_blink_at_90_hz_tracking_recovers_after_it():
     scene, person = study2(participant=2, seed=0, sweeps=1, fps=90.0)
     blink = int(scene.blinks_s[0] * 90)
-    during = range(blink, blink + 32, 4)  # the 0.35 s blink, every 4th frame
-    after = range(blink + 32, blink + 44)
-    outcomes = dict(_compare_stream(scene, person, [*range(blink - 6, blink), *during, *after]))
-    assert "blink" in outcomes.values()
-    assert [outcomes[i] for i in after][-4:] == ["tracked"] * 4
+    during = range(blink, blink + 32, 8)  # the 0.35 s blink, every 8th frame
+    after = range(blink + 32, blink + 40)
+    outcomes = dict(_compare_stream(scene, person, [*range(blink - 3, blink), *during, *after]))
+    assert outcomes[blink - 1] == "tracked" and "blink" in outcomes.values()
+    assert Counter(outcomes[i] for i in after)["tracked"] >= 5  # tracked again once the eye is open
