@@ -127,11 +127,14 @@ class Tracked:
     """What tracking found in one frame, in the shape identification gives the pose stage.
 
     ``glints`` are the re-measured glints of every track; each identification's
-    ``glint_indices`` point into them.
+    ``glint_indices`` point into them. ``unread`` are the centroids of the clusters the last
+    detection could not identify, moved with the tracked glints: the gaze stage must still see
+    that the wearer may be looking at something unidentified.
     """
 
     glints: tuple[Glint, ...]
     identifications: tuple[Identification, ...]
+    unread: tuple[tuple[float, float], ...] = ()
 
 
 class Tracker:
@@ -147,6 +150,7 @@ class Tracker:
         self._previous: tuple[np.ndarray, tuple[int, int, int, int]] | None = None
         self._pupil: Pupil | None = None
         self._shape: tuple[int, ...] = ()
+        self._unread = np.empty((0, 2))
         self._detected_frame = 0
         self._refresh = False
         #: Why the last :meth:`follow` tracked or gave up: ``"tracked"`` or the reason detection ran.
@@ -177,7 +181,9 @@ class Tracker:
             self.outcome = measured
             return None
         self.outcome = "tracked"
-        return measured
+        before = np.array([g.xy for t in self._tracks for g in t.glints])
+        self._unread = self._unread + np.mean(predicted - before, axis=0)  # moved as the glints moved
+        return replace(measured, unread=tuple((float(x), float(y)) for x, y in self._unread))
 
     def _why_not(self, pupil: Pupil, frame: int) -> str:
         if not self._tracks or self._previous is None or self._pupil is None:
@@ -204,13 +210,15 @@ class Tracker:
         *,
         detected: bool,
         lost: bool = False,
+        unread: Sequence[tuple[float, float]] = (),
     ) -> None:
         """Start or continue the tracks of the markers the frame reported.
 
         ``kept`` are the identifications whose markers were reported (their pose passed);
         ``detected`` says whether they came from detection (new tracks, references and
         counter) or from :meth:`follow`; ``lost`` that a followed marker was not reported
-        (its pose failed), which sends the next frame to detection.
+        (its pose failed), which sends the next frame to detection; ``unread`` (after a
+        detection) the centroids of the clusters it could not identify.
         """
         if pupil.blink or pupil.ellipse is None:
             self.reset("blink")
@@ -227,6 +235,7 @@ class Tracker:
         self._pupil, self._shape = pupil, grey.shape
         if detected:
             self._detected_frame = frame
+            self._unread = np.array(unread, float).reshape(-1, 2)
         self._refresh = lost and not detected
 
     def _window(self) -> int:
