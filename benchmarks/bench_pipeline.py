@@ -5,9 +5,14 @@ Three benchmarks, one command each:
 - ``speed`` (below);
 - ``study2``: the Study 2 replica — six 15 cm 3×3 markers at 2 m, the paper's protocol (18
   trials, frames ≥ 3 s after target onset), per-frame and 5-frame-voted gazed-ID accuracy per
-  marker, wrong valid IDs reported apart, pupil centre errors and blink flags on the way;
-- ``study1``: the Study 1 replica — the 4×4 board at 2, 3 and 4 m; among frames with all 16
-  glints visible over the pupil, the fraction in which the board is detected, per distance.
+  marker, wrong valid IDs reported apart, the failure stage of each wrong frame, pupil centre
+  errors and blink flags on the way;
+- ``study1``: the Study 1 replica — the 4×4 board at 2, 3 and 4 m, head aligned and turned 20°;
+  among frames with all 16 glints visible over the pupil, the fraction in which the board is
+  detected.
+
+Both run the evaluation's one render → detect loop (``glintmarkers.evaluation.studies``, the
+same as ``glint-markers evaluate``) under an imaging condition (``--condition``, default clean).
 
 ``speed`` renders a Study 2 stream (six 3×3 markers at 2 m, participant 0) and times, on one
 core, in CPU time (``time.thread_time``: the machine is shared, wall time is not a measure),
@@ -36,8 +41,8 @@ the rate two free cores would sustain, min(1 / detect, 2 / (detect + decode)).
 Run::
 
     python benchmarks/bench_pipeline.py speed --frames 120 [--video 60] [--fps 15]
-    python benchmarks/bench_pipeline.py study2 --participants 10
-    python benchmarks/bench_pipeline.py study1 --participants 10 --seconds 8
+    python benchmarks/bench_pipeline.py study2 --participants 10 [--condition realistic]
+    python benchmarks/bench_pipeline.py study1 --participants 10 --seconds 8 [--condition realistic]
 """
 
 from __future__ import annotations
@@ -149,22 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     s2 = sub.add_parser("study2", help="the Study 2 replica (object identification)")
     s2.add_argument("--participants", type=int, default=10)
     s2.add_argument("--sweeps", type=int, default=3)
-    s2.add_argument(
-        "--no-calibration",
-        dest="calibrate",
-        action="store_false",
-        help="skip the per-participant gaze-offset calibration (offset 0)",
-    )
-    s2.add_argument(
-        "--no-compare",
-        dest="compare",
-        action="store_false",
-        help="do not also score a detector with tracking off on the same frames",
-    )
+    s2.add_argument("--condition", default="clean", choices=("clean", "realistic", "hard"), help="imaging condition")
     s1 = sub.add_parser("study1", help="the Study 1 replica (board detection per distance)")
     s1.add_argument("--participants", type=int, default=10)
     s1.add_argument("--seconds", type=float, default=8.0, help="seconds per session")
-    s1.add_argument("--step", type=int, default=2, help="process every N-th frame")
+    s1.add_argument("--condition", default="clean", choices=("clean", "realistic", "hard"), help="imaging condition")
     args = parser.parse_args(argv)
     return {"speed": bench_speed, "study2": bench_study2, "study1": bench_study1}[args.bench](args)
 
@@ -235,88 +229,58 @@ def bench_speed(args) -> int:
     return 0
 
 
-def bench_study2(args) -> int:
-    from glintmarkers.evaluation.scoring import Study2Score, calibrate_gaze_study2, run_study2, score_trial, study2_scored_frames
-    from glintmarkers.pipeline.calibration import UserCalibration
+def _evaluate(study: str, args):
+    """One study through the evaluation's render → detect loop (``glintmarkers.evaluation``)."""
+    from dataclasses import replace
 
-    library = open_library("paper-3x3")
-    total, baseline = Study2Score(), Study2Score()
-    without = DetectorParams(track=TrackParams(enabled=False))
-    for p in range(args.participants):
+    from glintmarkers.evaluation.studies import Protocol, plan, run_unit
+
+    protocol = replace(Protocol(), participants=args.participants, study3_participants=args.participants)
+    if study == "2":
+        protocol = replace(protocol, sweeps=args.sweeps)
+    else:
+        protocol = replace(protocol, session_s=args.seconds)
+    done = []
+    for unit in plan([study], [args.condition], protocol):
         start = time.perf_counter()
-        offset = calibrate_gaze_study2(p, library) if args.calibrate else None
-        calibration = None if offset is None else UserCalibration(gaze_offset_px=offset)
-        # the same rendered frames also go through a detector with tracking off, scored the same way
-        scene, _ = study2(participant=p, seed=0, sweeps=args.sweeps)
-        targets = iter([target for _, target in study2_scored_frames(scene.trials, scene.fps, scene.duration_s)])
-        trials: list[tuple[Detector, int, list, list]] = []
+        done.append(run_unit(unit))
+        print(f"{unit.recording.label}: {done[-1].extra['frames']} frames in {time.perf_counter() - start:.0f} s", flush=True)
+    return done, protocol
 
-        def factory(camera, calibration=calibration, trials=trials, targets=targets):
-            trials.append((Detector(library, camera, calibration, params=without), next(targets), [], []))
-            return Detector(library, camera, calibration)
 
-        def beside(image, result, truth, trials=trials):
-            detector, _, results, truths = trials[-1]
-            results.append(detector.process(image, result.t))
-            truths.append(truth)
+def bench_study2(args) -> int:
+    from glintmarkers.evaluation.studies import score_study2
 
-        score = run_study2(p, factory, sweeps=args.sweeps, on_frame=beside if args.compare else None)
-        total.merge(score)
-        for _, target, results, truths in trials if args.compare else ():
-            baseline.merge(score_trial(results, truths, target))
+    done, protocol = _evaluate("2", args)
+    scores = score_study2(done, protocol)
+    for p, entry in scores["participants"].items():
+        offset = entry["gaze_offset_px"]
         shown = "none" if offset is None else f"({offset[0]:+.1f}, {offset[1]:+.1f}) px"
-        print(
-            f"participant {p}: gaze offset {shown}; {score.per_frame.describe('per-frame')}  ({time.perf_counter() - start:.0f} s)",
-            flush=True,
-        )
-    print(total.per_frame.describe("ALL per-frame (tracking)"))
-    print(total.voted.describe("ALL voted (5) (tracking)"))
-    if args.compare:
-        print(baseline.per_frame.describe("ALL per-frame (detect every frame)"))
-        print(baseline.voted.describe("ALL voted (5) (detect every frame)"))
-    pupil = total.to_dict()["pupil"]
+        per = "  ".join(f"{t}: {100 * (v['accuracy'] or 0):5.1f}%" for t, v in entry["per_frame"]["per_target"].items())
+        print(f"participant {p}: gaze offset {shown}; per-frame {per}")
+    for key, label in (("per_frame", "ALL per-frame"), ("voted_5", "ALL voted (5)")):
+        t = scores["pooled"][key]
+        per = "  ".join(f"{k}: {100 * (v['accuracy'] or 0):5.1f}%" for k, v in t["per_target"].items())
+        print(f"{label}: {per}  | wrong valid ID {100 * (t['wrong_valid_id_rate'] or 0):.2f}% of answers, "
+              f"no ID {100 * (t['no_id_rate'] or 0):.2f}% of scored; not correct by stage: {t['failure_stages']}")  # fmt: skip
+    pupil = scores["pooled"]["pupil"]
     print(
-        f"pupil: {pupil['open_frames']} open-eye frames, centre within 1 px in {100 * pupil['within_1px']:.2f}%, "
-        f"median error {pupil['median_error_px']:.3f} px, {pupil['open_frames_flagged_blink']} flagged as blinks; "
-        f"{total.blinks_flagged}/{total.blink_frames} frames with the pupil mostly hidden flagged as blinks"
+        f"pupil: {pupil['open_frames']} open-eye frames, centre within 1 px in {100 * (pupil['within_1px'] or 0):.2f}%, "
+        f"median error {pupil['median_error_px']} px, {pupil['open_frames_flagged_blink']} flagged as blinks; "
+        f"{pupil['hidden_frames_flagged_blink']}/{pupil['hidden_frames']} frames with the pupil mostly hidden flagged as blinks"
     )
     return 0
 
 
 def bench_study1(args) -> int:
-    from glintmarkers.evaluation.scoring import board_detection_rate, is_open
-    from glintmarkers.sim import study1
+    from glintmarkers.evaluation.studies import score_board_study
 
-    library = open_library("paper-board-4x4")
-    board_id = library.layouts[0].id
-    errors = []
-    for distance in (2.0, 3.0, 4.0):
-        detected = eligible = 0
-        for p in range(args.participants):
-            for head_turn in (0.0, 20.0):
-                scene, person = study1(participant=p, distance_m=distance, head_turn_deg=head_turn, seconds=args.seconds)
-                rig = person.rig(0)
-                detector = Detector(library, rig.camera)
-                pairs = []
-                for i in range(0, scene.frame_count, args.step):
-                    image, truth = render_frame(
-                        scene, rig, scene.frame_time(i), np.random.default_rng([p, i]), appearance=person.appearance, frame=i
-                    )
-                    result = detector.process(image, scene.frame_time(i))
-                    pairs.append((result, truth))
-                    if is_open(truth) and result.pupil.centre is not None and not result.blink:
-                        errors.append(float(np.hypot(*np.subtract(result.pupil.centre, truth.pupil.ellipse.centre))))
-                d, e = board_detection_rate(pairs, board_id)
-                detected += d
-                eligible += e
-        rate = 100 * detected / eligible if eligible else float("nan")
-        print(
-            f"{distance:.0f} m: board detected in {detected}/{eligible} frames with all 16 glints over the pupil ({rate:.2f}%)",
-            flush=True,
-        )
-    print(
-        f"pupil centre within 1 px in {100 * np.mean(np.array(errors) <= 1.0):.2f}% of {len(errors)} open-eye frames with a pupil"
-    )
+    done, protocol = _evaluate("1", args)
+    scores = score_board_study(done, protocol, "1")
+    for name, d in scores["detection"].items():
+        rate = 100 * d["rate"] if d["rate"] is not None else float("nan")
+        print(f"{name}: board detected in {d['reported']}/{d['readable_frames']} frames with all 16 glints over the pupil "
+              f"({rate:.2f}%); open-eye frames without it, by stage: {d['failure_stages']}")  # fmt: skip
     return 0
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from glintmarkers.commands.evaluate import CONDITION_NAMES
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -27,6 +29,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--settle", type=float, default=1.0, metavar="S", help="score frames this long after each target onset (default 1)"
     )
     parser.add_argument("--seed", type=int, default=0, metavar="N", help="random seed of the scene and sensor noise (0 or more)")
+    parser.add_argument(
+        "--condition",
+        choices=CONDITION_NAMES,
+        default="clean",
+        help="imaging condition: clean, realistic (noise, MJPEG, lashes, stray lights, blur, head and pupil motion) or hard",
+    )
     parser.add_argument("--force", action="store_true", help="write into an existing, non-empty output folder")
     parser.add_argument("--json", action="store_true", help="print the summary as JSON")
     parser.set_defaults(handler=run)
@@ -51,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
         seconds_per_target=args.seconds_per_target,
         settle_s=args.settle,
         seed=args.seed,
+        condition=args.condition,
         overwrite=args.force,
         progress=sys.stderr if sys.stderr.isatty() else None,
     )

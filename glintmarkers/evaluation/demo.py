@@ -13,14 +13,16 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import IO, Any
 
-import numpy as np
-
 from glintmarkers.bundled import open_library
 from glintmarkers.errors import GlintError
-from glintmarkers.evaluation.scoring import Study2Score, calibrate_gaze_study2, score_trial, study2_scored_frames
+from glintmarkers.evaluation.calibrate import study2_gaze_offset
+from glintmarkers.evaluation.loop import Recording, run_recording
+from glintmarkers.evaluation.records import FrameRecord
+from glintmarkers.evaluation.scoring import IdScore, score_ids, trial_frames
 from glintmarkers.fileio import atomic_write_text
 from glintmarkers.pipeline.calibration import UserCalibration
 from glintmarkers.pipeline.detector import Detector
@@ -28,6 +30,8 @@ from glintmarkers.pipeline.runner import print_progress
 from glintmarkers.pipeline.sinks import JsonlSink, OverlaySink
 
 OUTPUTS = ("overlay.mp4", "results.jsonl", "truth.jsonl", "summary.json")
+#: Seconds of the gaze-calibration fixation (after a 1 s settle).
+GAZE_CALIBRATION_S = 2.0
 
 
 def run_demo(
@@ -37,47 +41,43 @@ def run_demo(
     seconds_per_target: float = 2.0,
     settle_s: float = 1.0,
     seed: int = 0,
+    condition: str = "clean",
     overwrite: bool = False,
     progress: IO[str] | None = None,
 ) -> dict[str, Any]:
     """Run the demo into ``folder`` (created); returns the summary of ``summary.json`` plus its
-    human-readable ``text``."""
-    from glintmarkers.sim import render_frame, study2
-    from glintmarkers.sim.truth import truth_header, truth_line
+    human-readable ``text``. ``condition`` is an imaging condition of
+    :data:`glintmarkers.sim.realism.CONDITIONS` (``clean``, ``realistic``, ``hard``)."""
+    from glintmarkers.sim.output import session_header
+    from glintmarkers.sim.truth import truth_line
 
     if seed < 0 or participant < 0:
         raise GlintError(f"demo: seed and participant must be ≥ 0, got {seed} and {participant}")
+    recording = Recording("study2", participant, condition, seed, sweeps=1, fixation_s=seconds_per_target)
     _prepare(folder, overwrite)
     library = open_library("paper-3x3")
-    offset = calibrate_gaze_study2(participant, library, seed=seed)
+    gaze_recording = replace(recording, kind="study2-calibration", seed=seed + 1000, fixation_s=1.0 + GAZE_CALIBRATION_S)
+    offset, _ = study2_gaze_offset(gaze_recording, library, GAZE_CALIBRATION_S)
     calibration = None if offset is None else UserCalibration(gaze_offset_px=offset)
-    scene, person = study2(participant=participant, sweeps=1, fixation_s=seconds_per_target, seed=seed)
-    rig = person.rig(0)
+    built = recording.build()
+    scene, rig, appearance = built[0], built[1], built[2]
     detector = Detector(library, rig.camera, calibration)
     sinks = [
         JsonlSink(folder / "results.jsonl", overwrite=True),
         OverlaySink(folder / "overlay.mp4", scene.fps, overwrite=True, max_width=1280),
     ]
-    results, truths, lines = [], [], [json.dumps(truth_header(scene.name, participant, scene.fps, scene.frame_count))]
-    render_s = detect_s = 0.0
+    lines = [json.dumps(session_header(scene, participant, rig, appearance, scene.frame_count))]
+    start = time.perf_counter()
+
+    def on_frame(image, result, truth) -> None:
+        for sink in sinks:
+            sink.write(result, image)
+        lines.append(truth_line(truth))
+        if progress is not None:
+            print_progress(progress, truth.frame + 1, scene.frame_count, time.perf_counter() - start)
+
     try:
-        for i in range(scene.frame_count):
-            t = scene.frame_time(i)
-            start = time.perf_counter()
-            image, truth = render_frame(
-                scene, rig, t, np.random.default_rng([seed, participant, i]), appearance=person.appearance, frame=i
-            )
-            middle = time.perf_counter()
-            result = detector.process(image, t)
-            detect_s += time.perf_counter() - middle
-            render_s += middle - start
-            for sink in sinks:
-                sink.write(result, image)
-            results.append(result)
-            truths.append(truth)
-            lines.append(truth_line(truth))
-            if progress is not None:
-                print_progress(progress, i + 1, scene.frame_count, render_s + detect_s)
+        run = run_recording(recording, detector, on_frame=on_frame, built=built)
     except BaseException:
         for sink in sinks:
             sink.abort()
@@ -87,18 +87,20 @@ def run_demo(
     if progress is not None:
         progress.write("\n")
     atomic_write_text(folder / "truth.jsonl", "\n".join(lines) + "\n")
-    score = Study2Score()
-    for frames, target in study2_scored_frames(scene.trials, scene.fps, scene.duration_s, settle_s):
-        score.merge(score_trial([results[i] for i in frames], [truths[i] for i in frames], target))
+    records = {t.frame: FrameRecord.from_dict({**r.to_dict(), "frame": t.frame}) for r, t in zip(run.results, run.truths)}
+    truths = {t.frame: t for t in run.truths}
+    score = score_ids(records, truths, trial_frames(scene.trials, scene.fps, scene.duration_s, settle_s))
+    frames = len(run.results)
     summary = {
         "folder": str(folder),
-        "frames": len(results),
+        "frames": frames,
         "resolution": [rig.camera.width, rig.camera.height],
         "participant": participant,
+        "condition": condition,
         "gaze_offset_px": None if offset is None else [round(offset[0], 2), round(offset[1], 2)],
         "settle_s": settle_s,
-        "detector_ms_per_frame": round(1000.0 * detect_s / max(1, len(results)), 2),
-        "render_ms_per_frame": round(1000.0 * render_s / max(1, len(results)), 2),
+        "detector_ms_per_frame": round(1000.0 * run.detect_s / max(1, frames), 2),
+        "render_ms_per_frame": round(1000.0 * run.render_s / max(1, frames), 2),
         **score.to_dict(),
     }
     atomic_write_text(folder / "summary.json", json.dumps(summary, indent=2) + "\n")
@@ -120,19 +122,19 @@ def _px(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.3f} px"
 
 
-def _describe(summary: dict[str, Any], score: Study2Score) -> str:
+def _describe(summary: dict[str, Any], score: IdScore) -> str:
     pupil = summary["pupil"]
     return "\n".join(
         [
             f"Demo: {summary['frames']} frames of {summary['resolution'][0]}×{summary['resolution'][1]} "
-            f"(six paper-3x3 markers at 2 m, participant {summary['participant']}) → {summary['folder']}/",
+            f"(six paper-3x3 markers at 2 m, participant {summary['participant']}, {summary['condition']} imaging) → {summary['folder']}/",
             f"  detector {summary['detector_ms_per_frame']:.1f} ms/frame, renderer {summary['render_ms_per_frame']:.1f} ms/frame; "
             f"gaze offset from a 2 s calibration fixation: {summary['gaze_offset_px']} px",
             f"  scored frames: ≥ {summary['settle_s']:g} s after each target onset",
             "  " + score.per_frame.describe("gazed-ID accuracy per frame"),
             "  " + score.voted.describe("with 5-frame votes"),
             f"  pupil centre within 1 px in {100 * (pupil['within_1px'] or 0):.1f}% of {pupil['open_frames']} open-eye frames "
-            f"(median {_px(pupil['median_error_px'])}); {score.blinks_flagged}/{score.blink_frames} hidden-pupil frames flagged as blinks",
+            f"(median {_px(pupil['median_error_px'])}); {score.pupil.hidden_flagged}/{score.pupil.hidden_frames} hidden-pupil frames flagged as blinks",
             "  files: " + ", ".join(OUTPUTS),
         ]
     )

@@ -24,7 +24,7 @@ import numpy as np
 from glintmarkers.errors import GlintError, UsageError
 from glintmarkers.fileio import StagedFiles
 from glintmarkers.optics import Rig
-from glintmarkers.sim.participants import Participant
+from glintmarkers.sim.participants import Appearance, Participant
 from glintmarkers.sim.render import RenderSettings, render_session
 from glintmarkers.sim.scene import Scene
 from glintmarkers.sim.truth import FrameTruth, truth_header, truth_line
@@ -95,7 +95,7 @@ def write_session(
     targets = [*media, folder / TRUTH_NAME, folder / RIG_NAME] + ([preview] if preview is not None else [])
     with StagedFiles(targets, overwrite=overwrite, inputs=inputs) as staged:
         video = None if as_frames else _open_video(staged.path(folder / VIDEO_NAME), folder / VIDEO_NAME, scene.fps, rig)
-        lines = [json.dumps(_header(scene, person, rig, count))]
+        lines = [json.dumps(session_header(scene, person.number, rig, person.appearance, count))]
         sheet = []
         picks = set(np.linspace(0, count - 1, min(PREVIEW_FRAMES, count)).round().astype(int).tolist())
 
@@ -168,10 +168,12 @@ def _open_video(staged: Path, target: Path, fps: float, rig: Rig) -> cv2.VideoWr
     return writer
 
 
-def _header(scene: Scene, person: Participant, rig: Rig, count: int) -> dict:
-    header = truth_header(scene.name, person.number, scene.fps, count)
+def session_header(scene: Scene, participant: int, rig: Rig, appearance: Appearance, count: int) -> dict:
+    """The first line of a session's ``truth.jsonl``: scenario, participant, eye, appearance,
+    image size, markers, blinks and (Study 2) the announced trials."""
+    header = truth_header(scene.name, participant, scene.fps, count)
     header["eye"] = asdict(rig.eye)
-    header["appearance"] = asdict(person.appearance)
+    header["appearance"] = asdict(appearance)
     header["image_size"] = [rig.camera.width, rig.camera.height]
     header["markers"] = [
         {"id": t.layout.id, "code": t.layout.code, "grid": t.layout.grid, "name": t.layout.name, "pitch_mm": t.layout.pitch}

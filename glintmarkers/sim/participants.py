@@ -39,7 +39,12 @@ from glintmarkers.optics import Camera, EyeModel, Rig
 
 @dataclass(frozen=True)
 class Appearance:
-    """Grey levels (8-bit DN before noise) and texture of one face, eye and lashes."""
+    """Grey levels (8-bit DN before noise) and texture of one face, eye and lashes.
+
+    ``lash_count`` lashes are drawn along the lids (outward, in the low-resolution layer);
+    ``cornea_lashes`` more hang in front of the cornea, drawn at full resolution, where they
+    can hide glints (``glintmarkers.sim.realism`` sets them per participant; 0 by default).
+    """
 
     skin_level: float = 130.0
     sclera_level: float = 145.0
@@ -48,6 +53,7 @@ class Appearance:
     lash_level: float = 35.0
     lash_count: int = 60
     texture_seed: int = 0
+    cornea_lashes: int = 0
 
 
 @dataclass(frozen=True)

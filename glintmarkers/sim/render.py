@@ -38,7 +38,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -47,7 +47,7 @@ from glintmarkers.ellipse import Ellipse
 from glintmarkers.errors import GlintError
 from glintmarkers.frames import marker_points_in_head
 from glintmarkers.layout import PatchRole
-from glintmarkers.optics import EyePose, Rig
+from glintmarkers.optics import EyePose, Rig, intersect_cornea, surface_normals
 from glintmarkers.photometry import SHEETINGS, angle_between_deg, observation_angle_deg, patch_glint_energy
 from glintmarkers.sim.participants import Appearance
 from glintmarkers.sim.scene import MarkerPose, MarkerTrack, Scene
@@ -59,6 +59,10 @@ _RIM_POINTS = 8
 _CIRCLE_POINTS = 72
 #: Extra length of the noise bank beyond one frame: the range of per-frame offsets.
 _NOISE_SLACK = 1 << 20
+#: Refractive index of cornea and aqueous at 850 nm (Le Grand's reduced eye, 1.3375).
+AQUEOUS_INDEX = 1.3375
+#: Depth of the iris plane (the real pupil) behind the corneal apex, mm (``optics.md``: 3.6–3.9).
+PUPIL_PLANE_DEPTH_MM = 3.6
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,15 @@ class RenderSettings:
         Switch the optional effects.
     base_scale : int
         Down-scaling of the low-frequency layers.
+    pupil_refraction : bool
+        Trace the pupil's rim through the cornea (Snell's law at the anterior surface, aqueous
+        index ``AQUEOUS_INDEX``, the iris plane ``PUPIL_PLANE_DEPTH_MM`` behind the apex) instead
+        of projecting the paraxial entrance pupil straight. Seen from 35° below, the refracted
+        pupil is displaced and distorted by up to a few tens of pixels at 4K.
+    jpeg_quality : int
+        0 for none; otherwise every frame is JPEG-encoded at this quality and decoded again,
+        as a UVC eye camera streaming MJPEG delivers it (8-bit only; the eye region is coded,
+        see ``_compress``).
     """
 
     bit_depth: int = 8
@@ -106,6 +119,8 @@ class RenderSettings:
     corneal_background: bool = True
     spurious: bool = True
     base_scale: int = 4
+    pupil_refraction: bool = False
+    jpeg_quality: int = 0
 
     def __post_init__(self) -> None:
         if self.bit_depth not in (8, 16):
@@ -116,6 +131,10 @@ class RenderSettings:
             raise GlintError(f"render settings: base_scale must be 1, 2, 4 or 8, got {self.base_scale}")
         if min(self.psf_sigma_px, self.read_noise_dn, self.defocus_radius_px, self.exposure_s) < 0 or self.electrons_per_dn <= 0:
             raise GlintError("render settings: noise, blur and exposure parameters must be non-negative")
+        if not 0 <= self.jpeg_quality <= 100:
+            raise GlintError(f"render settings: jpeg_quality must be 0 (off) to 100, got {self.jpeg_quality}")
+        if self.jpeg_quality and self.bit_depth != 8:
+            raise GlintError("render settings: JPEG compression needs bit_depth 8")
 
     @property
     def blur_sigma_px(self) -> float:
@@ -182,18 +201,66 @@ def _lid_margins(rig: Rig, gaze: np.ndarray, closure: float, n: int = 41) -> tup
     return rig.project_head_points(lift(upper)), rig.project_head_points(lift(lower))
 
 
-def _frame_geometry(scene: Scene, rig: Rig, t: float) -> _Geometry:
-    gaze = scene.gaze.direction_at(t)
+def _frame_geometry(scene: Scene, rig: Rig, t: float, refraction: bool) -> _Geometry:
+    gaze = scene.gaze_at(t)
     pose = rig.eye_pose(gaze)
     eye = rig.eye
     o = pose.optical_axis_head
-    pupil = Ellipse.fit(rig.project_head_points(_circle_points(pose.pupil_centre_head_mm, o, eye.entrance_pupil_radius_mm)))
+    straight = rig.project_head_points(_circle_points(pose.pupil_centre_head_mm, o, eye.entrance_pupil_radius_mm))
+    pupil = Ellipse.fit(_refracted_pupil(rig, pose, straight) if refraction else straight)
     limbus_centre = pose.apex_head_mm - eye.limbus_depth_mm * o
     limbus = Ellipse.fit(rig.project_head_points(_circle_points(limbus_centre, o, eye.iris_radius_mm)))
     closure = scene.eyelid_closure(t)
     upper, lower = _lid_margins(rig, gaze, closure)
     ends = rig.project_head_points(np.array([pose.cornea_centre_head_mm, pose.cornea_centre_head_mm + [1.0, 0, 0]]))
     return _Geometry(gaze, pose, pupil, limbus, upper, lower, closure, float(np.linalg.norm(ends[1] - ends[0])))
+
+
+def _trace_into_eye(rig: Rig, pose: EyePose, pixels: np.ndarray, plane_point: np.ndarray) -> np.ndarray:
+    """Where the camera rays through ``pixels`` meet the iris plane after refraction at the
+    anterior cornea (head frame, mm; NaN where a ray misses the cornea)."""
+    xy = rig.camera.undistort_points(pixels).reshape(-1, 2)
+    v = np.column_stack([xy, np.ones(len(xy))]) @ rig.rotation.T
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    S = intersect_cornea(rig.camera_position, v, pose, rig.eye)
+    n = surface_normals(S, pose, rig.eye)
+    eta = 1.0 / AQUEOUS_INDEX
+    cos_i = -np.einsum("ij,ij->i", n, v)
+    k = np.sqrt(np.maximum(1.0 - eta**2 * (1.0 - cos_i**2), 0.0))
+    refracted = eta * v + (eta * cos_i - k)[:, None] * n
+    o = pose.optical_axis_head
+    lam = ((plane_point - S) @ o) / (refracted @ o)
+    return S + lam[:, None] * refracted
+
+
+def _refracted_pupil(rig: Rig, pose: EyePose, straight_px: np.ndarray, iterations: int = 5) -> np.ndarray:
+    """Image of the real pupil's rim seen through the cornea (Snell's law), by Gauss–Newton on
+    each rim point's pixel, starting from the straight projection of the entrance pupil."""
+    o = pose.optical_axis_head
+    centre = pose.apex_head_mm - PUPIL_PLANE_DEPTH_MM * o
+    rim = _circle_points(centre, o, 0.5 * rig.eye.pupil_diameter_mm, len(straight_px))
+    helper = np.array([1.0, 0.0, 0.0]) if abs(o[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(o, helper)
+    e1 /= np.linalg.norm(e1)
+    basis = np.stack([e1, np.cross(o, e1)], axis=1)  # (3, 2): in-plane coordinates
+
+    def residual(px):
+        return (_trace_into_eye(rig, pose, px, centre) - rim) @ basis
+
+    px = straight_px.astype(float).copy()
+    step = 0.5
+    for _ in range(iterations):
+        r = residual(px)
+        jx = (residual(px + [step, 0.0]) - r) / step
+        jy = (residual(px + [0.0, step]) - r) / step
+        J = np.stack([jx, jy], axis=2)  # (n, 2 residual, 2 pixel)
+        ok = np.all(np.isfinite(J), axis=(1, 2)) & np.all(np.isfinite(r), axis=1)
+        if not ok.any():
+            break
+        delta = np.zeros_like(px)
+        delta[ok] = np.linalg.solve(J[ok], -r[ok][:, :, None])[:, :, 0]
+        px += np.clip(delta, -200.0, 200.0)
+    return np.where(np.all(np.isfinite(px), axis=1, keepdims=True), px, straight_px)
 
 
 # --------------------------------------------------------------------------------------------
@@ -209,6 +276,7 @@ class _StaticFields:
     cornea_polar: np.ndarray
     lash_params: np.ndarray
     lower_lash_params: np.ndarray
+    cornea_lash_params: np.ndarray
 
 
 def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], cells: tuple[int, int]) -> np.ndarray:
@@ -266,8 +334,27 @@ def _static_fields(rig: Rig, appearance: Appearance, scale: int) -> _StaticField
     lower = np.column_stack(
         [rng.uniform(0.25, 0.9, m), rng.uniform(1.2, 3.0, m), rng.normal(0.0, 0.4, m), rng.uniform(0.0, 0.3, m)]
     )
+    # Lashes in front of the cornea (upper ones hanging down, lower ones standing up, as a camera
+    # below the eye sees them): lid (0 upper, 1 lower), position, length mm, tilt, curl, width mm.
+    k = appearance.cornea_lashes
+    cornea_lashes = np.column_stack(
+        [
+            (rng.uniform(0, 1, k) < 0.4).astype(float),
+            rng.uniform(0.3, 0.7, k),
+            rng.uniform(3.0, 7.0, k),
+            rng.normal(0.0, 0.35, k),
+            rng.uniform(-0.3, 0.3, k),
+            rng.uniform(0.06, 0.12, k),
+        ]
+    )
     return _StaticFields(
-        skin.astype(np.float32), sclera.astype(np.float32), iris.astype(np.float32), cornea.astype(np.float32), lashes, lower
+        skin.astype(np.float32),
+        sclera.astype(np.float32),
+        iris.astype(np.float32),
+        cornea.astype(np.float32),
+        lashes,
+        lower,
+        cornea_lashes,
     )
 
 
@@ -439,7 +526,7 @@ def _marker_glints(
     track: MarkerTrack, scene: Scene, rig: Rig, t: float, gaze: np.ndarray, settings: RenderSettings
 ) -> tuple[MarkerPose, _Glints, float]:
     layout = track.layout
-    pose = track.pose_at(t)
+    pose = scene.marker_pose(track, t)
     patches = layout.patches()
     n = len(patches)
     centres = np.array([[p.x, p.y] for p in patches])
@@ -456,8 +543,8 @@ def _marker_glints(
         half = settings.exposure_s / 2.0
         ends = []
         for dt in (-half, half):
-            p = track.pose_at(t + dt)
-            ends.append(rig.project_to_glints(track.patch_points_head_m(p), scene.gaze.direction_at(t + dt)).pixels)
+            p = scene.marker_pose(track, t + dt)
+            ends.append(rig.project_to_glints(track.patch_points_head_m(p), scene.gaze_at(t + dt)).pixels)
         streak = ends[1] - ends[0]
         streak = np.where(np.isfinite(streak), streak, 0.0)  # a glint appearing or vanishing mid-exposure
         cov = cov + np.einsum("ni,nj->nij", streak, streak) / 12.0
@@ -569,7 +656,10 @@ def render_frame(
     cam = rig.camera
     scale = settings.base_scale
     static = _static_fields(rig, appearance, scale)
-    geo = _frame_geometry(scene, rig, t)
+    if scene.pupil is not None:  # the pupil's size at t (the static fields stay the base rig's)
+        eye_t = replace(rig.eye, pupil_diameter_mm=scene.pupil.diameter_mm(rig.eye.pupil_diameter_mm, t))
+        rig = replace(rig, eye=eye_t)
+    geo = _frame_geometry(scene, rig, t, settings.pupil_refraction)
     low_shape = static.skin.shape
     opening = _opening_mask(geo, low_shape, scale)
     eye_layer = static.sclera.copy()
@@ -584,21 +674,34 @@ def render_frame(
         canvas.sigma = _upsample(sigma_low, cam.width, cam.height)
     edge = settings.blur_sigma_px
     pupil_visible = _paint_pupil(canvas, geo.pupil, appearance.pupil_level, opening, scale, edge)
+    lashes = _paint_cornea_lashes(canvas, geo, static, appearance, edge) if settings.lashes else None
+
+    def clear(pixels: np.ndarray) -> np.ndarray:
+        """The fraction of light from ``pixels`` that neither the lids nor the lashes block."""
+        out = _lid_openness(opening, pixels, scale)
+        return out if lashes is None else out * (1.0 - lashes.coverage(pixels))
 
     psf = np.eye(2) * edge**2
     markers = []
     for track in scene.markers:
         pose, glints, observation = _marker_glints(track, scene, rig, t, geo.gaze, settings)
-        open_at = _lid_openness(opening, glints.pixels, scale)
+        open_at = clear(glints.pixels)
         visible = glints.visible & (open_at > 0.5)
+        over_pupil = glints.over_pupil
+        if settings.pupil_refraction:  # over the pupil as the camera sees it through the cornea
+            over_pupil = np.all(np.isfinite(glints.pixels), axis=1) & (
+                geo.pupil.normalised_radius(np.nan_to_num(glints.pixels)) < 1.0
+            )
         peaks = np.zeros(len(glints.energy))
         for i in np.flatnonzero(glints.visible & (open_at > 0.02)):
             peaks[i] = _splat(canvas, glints.pixels[i], glints.cov[i] + psf, glints.energy[i] * open_at[i])
-        markers.append(_marker_truth(track, pose, glints, visible, peaks, observation))
+        markers.append(_marker_truth(track, pose, replace(glints, over_pupil=over_pupil), visible, peaks, observation))
 
-    spurious = _draw_spurious(canvas, scene, rig, geo, opening, scale, settings, psf) if settings.spurious else ()
+    spurious = _draw_spurious(canvas, scene, rig, geo, clear, settings, psf) if settings.spurious else ()
     floor = min(float(low.min()), appearance.pupil_level)
     image = _finish(canvas, floor, rng)
+    if settings.jpeg_quality:
+        _compress(image, geo.limbus, settings.jpeg_quality)
     truth = FrameTruth(
         frame=frame,
         time_s=float(t),
@@ -629,6 +732,30 @@ def render_session(
         yield render_frame(
             scene, rig, scene.frame_time(i), np.random.default_rng([seed, i]), appearance=appearance, settings=settings, frame=i
         )
+
+
+#: Margin around the limbus that JPEG compression covers, px.
+_JPEG_MARGIN_PX = 96
+
+
+def _compress(image: np.ndarray, limbus: Ellipse, quality: int) -> None:
+    """JPEG-encode and decode, in place, the 8×8-block-aligned window around the eye.
+
+    Baseline JPEG codes every 8×8 block of a grey image on its own (the DC prediction between
+    blocks is lossless), so the window's pixels are exactly those that compressing the whole
+    frame would give; the skin far from the eye, which no detector stage reads, is left as
+    rendered (a 4K frame costs ≈ 60 ms to code, the window ≈ 8 ms).
+    """
+    h, w = image.shape
+    x0, y0, x1, y1 = limbus.bbox(_JPEG_MARGIN_PX, w, h)
+    x0, y0 = (x0 // 8) * 8, (y0 // 8) * 8
+    x1, y1 = min(w, -(-x1 // 8) * 8), min(h, -(-y1 // 8) * 8)
+    if x1 <= x0 or y1 <= y0:
+        return
+    ok, data = cv2.imencode(".jpg", image[y0:y1, x0:x1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise GlintError("render: OpenCV could not JPEG-encode the frame")
+    image[y0:y1, x0:x1] = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
 
 
 def _upsample(low: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -686,30 +813,95 @@ def _marker_truth(
 def _gazed_marker(scene: Scene, t: float, gaze: np.ndarray) -> int | None:
     best, best_angle = None, scene.gaze_tolerance_deg
     for track in scene.markers:
-        position = track.pose_at(t).position_m
+        position = scene.marker_pose(track, t).position_m
         angle = float(angle_between_deg(position, gaze))
         if angle <= best_angle:
             best, best_angle = (-1 if track.layout.id is None else int(track.layout.id)), angle
     return best
 
 
-def _draw_spurious(canvas: _Canvas, scene: Scene, rig: Rig, geo: _Geometry, opening, scale, settings: RenderSettings, psf):
+def _draw_spurious(canvas: _Canvas, scene: Scene, rig: Rig, geo: _Geometry, clear, settings: RenderSettings, psf):
+    """Draw the scene's spurious sources; ``clear(pixels)`` is the unoccluded fraction there."""
     records = []
+    h, w = canvas.img.shape
     for source in scene.spurious:
         energy = source.strength * settings.glint_energy_ref
         if source.kind == "lens":
-            h, w = canvas.img.shape
             pixel = np.array([source.image_xy[0] * w - 0.5, source.image_xy[1] * h - 0.5])
             cov = psf * 4.0
-            visible = 0 <= pixel[0] < canvas.img.shape[1] and 0 <= pixel[1] < canvas.img.shape[0]
+            visible = 0 <= pixel[0] < w and 0 <= pixel[1] < h
             open_at = 1.0
         else:
-            proj = rig.project_to_glints(np.array([source.position_m]), geo.gaze)
+            where = rig.led_position / 1000.0 if source.kind == "led" else np.asarray(source.position_m, float)
+            points = [where]
+            if source.kind == "lamp":
+                points += list(_disc_rim(where, 0.5 * source.size_m))
+            proj = rig.project_to_glints(np.array(points), geo.gaze)
             pixel = proj.pixels[0]
             cov = psf
-            open_at = float(_lid_openness(opening, proj.pixels, scale)[0])
+            if source.kind == "lamp":
+                delta = np.nan_to_num(proj.pixels[1:] - pixel)
+                cov = psf + delta.T @ delta / (2.0 * len(delta))
+                energy = source.strength * 255.0 * 2.0 * math.pi * math.sqrt(float(np.linalg.det(cov)))
+            open_at = float(clear(proj.pixels[:1])[0])
             visible = bool(proj.visible[0]) and open_at > 0.5
         if visible:
             _splat(canvas, pixel, cov, energy * open_at)
         records.append(SpuriousTruth(source.kind, (float(pixel[0]), float(pixel[1])), bool(visible)))
     return tuple(records)
+
+
+def _disc_rim(centre_m: np.ndarray, radius_m: float, n: int = _RIM_POINTS) -> np.ndarray:
+    """Rim points of a disc of ``radius_m`` at ``centre_m`` facing the head origin."""
+    normal = -centre_m / np.linalg.norm(centre_m)
+    return _circle_points(centre_m, normal, radius_m, n)
+
+
+@dataclass(frozen=True, eq=False)
+class _LashCover:
+    """Full-resolution coverage (0..1) of the lashes in front of the cornea, over one window."""
+
+    x0: int
+    y0: int
+    alpha: np.ndarray
+
+    def coverage(self, pixels: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(pixels))
+        h, w = self.alpha.shape
+        for i, (x, y) in enumerate(np.asarray(pixels, float)):
+            if np.isfinite(x) and np.isfinite(y):
+                c, r = int(round(x)) - self.x0, int(round(y)) - self.y0
+                if 0 <= r < h and 0 <= c < w:
+                    out[i] = self.alpha[r, c]
+        return out
+
+
+def _paint_cornea_lashes(canvas: _Canvas, geo: _Geometry, static: _StaticFields, appearance: Appearance, edge_px: float):
+    """Lashes that hang in front of the cornea, drawn at full resolution (so they can hide glints,
+    which lie behind them); returns their coverage, or ``None`` without such lashes."""
+    params = static.cornea_lash_params
+    if len(params) == 0:
+        return None
+    curves, widths = [], []
+    for lid, margin, sign in ((0.0, geo.upper_lid_px, 1.0), (1.0, geo.lower_lid_px, -1.0)):
+        mine = params[params[:, 0] == lid]
+        if len(mine):
+            curves.append(_lash_curves(margin, mine[:, 1:5], sign, geo.px_per_mm, steps=9))
+            widths.append(mine[:, 5] * geo.px_per_mm)
+    curves, widths = np.concatenate(curves), np.concatenate(widths)
+    h, w = canvas.img.shape
+    pad = int(math.ceil(widths.max() + 3.0 * edge_px)) + 2
+    x0, y0 = (int(max(0, math.floor(np.nanmin(curves[..., k])) - pad)) for k in (0, 1))
+    x1 = int(min(w, math.ceil(np.nanmax(curves[..., 0])) + pad))
+    y1 = int(min(h, math.ceil(np.nanmax(curves[..., 1])) + pad))
+    if x1 <= x0 or y1 <= y0:
+        return None
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    for curve, width in zip(curves, widths):
+        pts = np.round((curve - (x0, y0)) * 16.0).astype(np.int32)
+        cv2.polylines(mask, [pts], False, 255, max(1, int(round(width))), cv2.LINE_AA, 4)
+    alpha = mask.astype(np.float32) * (0.92 / 255.0)
+    if edge_px > 0:
+        alpha = cv2.GaussianBlur(alpha, (0, 0), edge_px)
+    canvas.blend(y0, x0, alpha, appearance.lash_level)
+    return _LashCover(x0, y0, alpha)
