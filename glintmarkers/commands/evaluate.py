@@ -23,7 +23,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--study", default="all", choices=("1", "2", "3", "all"), help="which study (default all)")
     parser.add_argument(
-        "--participants", type=int, metavar="N", help="simulated participants (default 10, Study 3: 6; --quick: 2)"
+        "--participants",
+        type=int,
+        metavar="N",
+        help="simulated participants per study (default 10; Study 3 at most 6, as the paper; --quick: 2)",
     )
     parser.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
     parser.add_argument(
@@ -73,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     if args.participants is not None:
         if args.participants < 1:
             raise UsageError(f"--participants must be 1 or more, got {args.participants}")
-        protocol = replace(protocol, participants=args.participants, study3_participants=args.participants)
+        protocol = replace(protocol, participants=args.participants, study3_participants=min(args.participants, 6))
     if args.seconds is not None:
         if not args.seconds > protocol.orientation_calibration_s + protocol.orientation_skip_s:
             raise UsageError(

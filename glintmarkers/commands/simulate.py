@@ -96,6 +96,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="retroreflective sheeting of the patches (default diamond-grade)",
     )
     parser.add_argument("--bit-depth", type=int, choices=(8, 16), default=8, help="8 (default) or 16 (needs --frames)")
+    parser.add_argument(
+        "--condition",
+        choices=("clean", "realistic", "hard"),
+        default="clean",
+        help="imaging condition (glintmarkers.sim.realism): realistic adds noise and MJPEG fitted to real eye images, "
+        "pupil refraction, lashes over the cornea, room lights, the LED's glint, defocus, head and pupil motion",
+    )
     parser.add_argument("--no-noise", action="store_true", help="render without shot and read noise")
     parser.add_argument("--frames", action="store_true", help="write numbered PNGs instead of eye.mp4")
     parser.add_argument("--preview", metavar="FILE.png", help="also write a contact sheet with the true glints marked")
@@ -212,6 +219,8 @@ def _progress_printer():
 
 
 def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from glintmarkers.optics import Rig
     from glintmarkers.sim.output import write_session
     from glintmarkers.sim.render import RenderSettings
@@ -222,6 +231,15 @@ def run(args: argparse.Namespace) -> int:
     if args.resolution:
         rig = rig.with_camera(rig.camera.scaled(*parse_resolution(args.resolution)))
     settings = RenderSettings(bit_depth=args.bit_depth, noise=not args.no_noise, sheeting=args.sheeting)
+    appearance = person.appearance
+    if args.condition != "clean":
+        from glintmarkers.errors import UsageError
+        from glintmarkers.sim.realism import CONDITIONS, apply_conditions
+
+        if args.bit_depth == 16:
+            raise UsageError(f"--condition {args.condition} compresses frames as MJPEG, which is 8-bit: drop --bit-depth 16")
+        scene, appearance, realistic = apply_conditions(scene, person, CONDITIONS[args.condition], session=args.session or 0)
+        settings = realistic if not args.no_noise else replace(realistic, noise=False)
     out = write_session(
         scene,
         rig,
@@ -229,6 +247,7 @@ def run(args: argparse.Namespace) -> int:
         args.output,
         seed=args.seed,
         settings=settings,
+        appearance=appearance,
         as_frames=args.frames,
         preview=args.preview,
         overwrite=args.force,

@@ -64,6 +64,7 @@ def write_session(
     *,
     seed: int = 0,
     settings: RenderSettings = RenderSettings(),
+    appearance: Appearance | None = None,
     as_frames: bool = False,
     preview: str | os.PathLike[str] | None = None,
     overwrite: bool = False,
@@ -72,8 +73,9 @@ def write_session(
 ) -> SessionOutput:
     """Render every frame of ``scene`` and write the session into ``folder`` (created if missing).
 
-    Every output is checked before the first frame is rendered (folders, the overwrite rule, no
-    output that is one of ``inputs``, pairs of a label and a path such as ``("--rig", path)``).
+    ``appearance`` defaults to the participant's (``glintmarkers.sim.realism.apply_conditions``
+    gives one with its lashes over the cornea). Every output is checked before the first frame
+    is rendered (folders, the overwrite rule, no output that is one of ``inputs``, pairs of a label and a path such as ``("--rig", path)``).
     Everything is written into a hidden staging folder and moved into place as a set once the
     whole session has rendered; an error, Ctrl-C or SIGTERM leaves none of this run's files
     behind, and a new ``folder`` appears complete even when the process is killed.
@@ -95,7 +97,8 @@ def write_session(
     targets = [*media, folder / TRUTH_NAME, folder / RIG_NAME] + ([preview] if preview is not None else [])
     with StagedFiles(targets, overwrite=overwrite, inputs=inputs) as staged:
         video = None if as_frames else _open_video(staged.path(folder / VIDEO_NAME), folder / VIDEO_NAME, scene.fps, rig)
-        lines = [json.dumps(session_header(scene, person.number, rig, person.appearance, count))]
+        appearance = person.appearance if appearance is None else appearance
+        lines = [json.dumps(session_header(scene, person.number, rig, appearance, count))]
         sheet = []
         picks = set(np.linspace(0, count - 1, min(PREVIEW_FRAMES, count)).round().astype(int).tolist())
 
@@ -109,7 +112,7 @@ def write_session(
             # Encoding runs in a worker thread (OpenCV releases the GIL), overlapping the next render.
             with ThreadPoolExecutor(max_workers=1) as pool:
                 pending: deque = deque()
-                for image, truth in render_session(scene, rig, seed, appearance=person.appearance, settings=settings):
+                for image, truth in render_session(scene, rig, seed, appearance=appearance, settings=settings):
                     pending.append(pool.submit(sink, image, truth.frame))
                     while len(pending) > 2:
                         pending.popleft().result()

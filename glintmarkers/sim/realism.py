@@ -264,28 +264,37 @@ def eye_image_statistics(image: np.ndarray, pupil) -> dict[str, float]:
     ``pupil`` is the image's pupil ellipse (:class:`~glintmarkers.ellipse.Ellipse`). Returns
     ``pupil_level`` (median DN inside 0.6 of the pupil), ``pupil_noise_dn`` (robust σ of the
     high-pass residual there: 1.4826 · MAD of the image minus its σ = 2 px Gaussian blur),
-    ``iris_level`` (median DN in the ring 1.4–2.2 pupil radii) and ``blockiness`` (mean
-    horizontal gradient across 8-pixel column boundaries over that inside the blocks: 1 for an
-    uncompressed image, above 1 for JPEG/MPEG block artefacts).
+    ``iris_level`` (median DN in the ring 1.4–2.2 pupil radii), ``iris_texture_dn`` (robust σ
+    there of a band-pass between 0.05 and 0.25 pupil radii: the iris texture at a scale that
+    does not depend on the resolution) and ``blockiness`` (mean
+    horizontal gradient across 8-pixel column boundaries over that inside the blocks, around the
+    eye: 1 for an uncompressed image, above 1 for JPEG/MPEG block artefacts).
     """
     import cv2
 
     img = np.asarray(image, dtype=np.float32)
     if img.ndim == 3:
         img = img.mean(axis=2)
-    radius = pupil.normalised_radius(np.column_stack([c.ravel() for c in np.mgrid[0 : img.shape[1], 0 : img.shape[0]]]))
-    radius = radius.reshape(img.shape[1], img.shape[0]).T
+    x0, y0, x1, y1 = pupil.bbox(1.2 * max(pupil.axes), img.shape[1], img.shape[0])
+    x0, y0 = (x0 // 8) * 8, (y0 // 8) * 8  # keep the JPEG block grid
+    img = img[y0:y1, x0:x1]
+    ys, xs = np.mgrid[y0:y1, x0:x1]
+    radius = pupil.normalised_radius(np.column_stack([xs.ravel(), ys.ravel()])).reshape(img.shape)
     inner = radius < 0.6
     ring = (radius > 1.4) & (radius < 2.2)
     residual = img - cv2.GaussianBlur(img, (0, 0), 2.0)
     dark = inner & (img < np.median(img[inner]) + 30.0)  # leave glints out
     noise = 1.4826 * float(np.median(np.abs(residual[dark] - np.median(residual[dark]))))
+    radius_px = 0.25 * (pupil.axes[0] + pupil.axes[1])
+    band = cv2.GaussianBlur(img, (0, 0), 0.05 * radius_px) - cv2.GaussianBlur(img, (0, 0), 0.25 * radius_px)
+    texture = 1.4826 * float(np.median(np.abs(band[ring] - np.median(band[ring]))))
     gradient = np.abs(np.diff(img, axis=1))
     boundary = float(gradient[:, 7::8].mean())
-    inside = float(np.mean([gradient[:, k::8].mean() for k in range(7) if k != 7]))
+    inside = float(np.mean([gradient[:, k::8].mean() for k in range(7)]))
     return {
         "pupil_level": float(np.median(img[inner])),
         "pupil_noise_dn": noise,
         "iris_level": float(np.median(img[ring])),
+        "iris_texture_dn": texture,
         "blockiness": boundary / inside,
     }

@@ -900,7 +900,7 @@ def _paint_cornea_lashes(canvas: _Canvas, geo: _Geometry, static: _StaticFields,
     for curve, width in zip(curves, widths):
         pts = np.round((curve - (x0, y0)) * 16.0).astype(np.int32)
         cv2.polylines(mask, [pts], False, 255, max(1, int(round(width))), cv2.LINE_AA, 4)
-    alpha = mask.astype(np.float32) * (0.92 / 255.0)
+    alpha = mask.astype(np.float32) * (0.97 / 255.0)  # dark lashes are nearly opaque at 850 nm
     if edge_px > 0:
         alpha = cv2.GaussianBlur(alpha, (0, 0), edge_px)
     canvas.blend(y0, x0, alpha, appearance.lash_level)

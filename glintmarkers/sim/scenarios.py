@@ -328,6 +328,7 @@ def _spurious_from_dict(s, where: str, path) -> SpuriousSource:
             float(strength),
             tuple(_vector(s.get("image_xy", (0.5, 0.5)), 2)),
             tuple(_vector(s.get("position_m", (0.0, 0.0, 3.0)), 3)),
+            float(s.get("size_m", 0.0)),
         )
     except KeyError as error:
         raise FormatError(path, f"{where}.{error.args[0]}", "missing") from None
