@@ -151,7 +151,7 @@ def test_conditions_are_seeded_per_participant_and_clean_is_the_plain_renderer()
 def test_compressing_the_eye_window_equals_compressing_the_whole_frame():
     scene, person = study2(participant=1, sweeps=1)
     image, truth = render_frame(scene, person.rig(), 3.5, np.random.default_rng(0), appearance=person.appearance)
-    ok, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 80])
+    _, data = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, 80])
     whole = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
     window = image.copy()
     limbus = Ellipse(*truth.pupil.ellipse.centre, 900.0, 700.0, 0.0)
