@@ -22,6 +22,7 @@ from glintmarkers.errors import GlintError
 from glintmarkers.evaluation.calibrate import study2_gaze_offset
 from glintmarkers.evaluation.loop import Recording, run_recording
 from glintmarkers.evaluation.records import FrameRecord
+from glintmarkers.evaluation.report import prepare_folder
 from glintmarkers.evaluation.scoring import IdScore, score_ids, trial_frames
 from glintmarkers.fileio import atomic_write_text
 from glintmarkers.pipeline.calibration import UserCalibration
@@ -54,7 +55,7 @@ def run_demo(
     if seed < 0 or participant < 0:
         raise GlintError(f"demo: seed and participant must be ≥ 0, got {seed} and {participant}")
     recording = Recording("study2", participant, condition, seed, sweeps=1, fixation_s=seconds_per_target)
-    _prepare(folder, overwrite)
+    prepare_folder(folder, overwrite)
     library = open_library("paper-3x3")
     gaze_recording = replace(recording, kind="study2-calibration", seed=seed + 1000, fixation_s=1.0 + GAZE_CALIBRATION_S)
     offset, _ = study2_gaze_offset(gaze_recording, library, GAZE_CALIBRATION_S)
@@ -105,17 +106,6 @@ def run_demo(
     }
     atomic_write_text(folder / "summary.json", json.dumps(summary, indent=2) + "\n")
     return {**summary, "text": _describe(summary, score)}
-
-
-def _prepare(folder: Path, overwrite: bool) -> None:
-    if folder.exists() and not folder.is_dir():
-        raise GlintError(f"{folder}: exists and is not a folder")
-    if folder.is_dir() and any(folder.iterdir()) and not overwrite:
-        raise GlintError(f"{folder}: folder is not empty; use --force to write into it")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise GlintError(f"{folder}: cannot create the folder ({error.strerror})") from None
 
 
 def _px(value: float | None) -> str:

@@ -50,12 +50,13 @@ STAGE_NOTES = {
 
 
 def prepare_folder(output, overwrite: bool) -> Path:
-    """The report folder, created; a non-empty one needs ``overwrite``."""
+    """``output`` as a folder to write into, created; a non-empty one needs ``overwrite``
+    (the report and the demo both write a folder of outputs)."""
     folder = Path(output)
     if folder.exists() and not folder.is_dir():
         raise GlintError(f"{folder}: exists and is not a folder")
     if folder.is_dir() and any(folder.iterdir()) and not overwrite:
-        raise GlintError(f"{folder}: folder is not empty; pass overwrite=True (--force) to write into it")
+        raise GlintError(f"{folder}: folder is not empty; write into it with overwrite=True (--force)")
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as error:
