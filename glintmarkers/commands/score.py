@@ -31,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from glintmarkers.cli_support import print_json
     from glintmarkers.errors import UsageError
-    from glintmarkers.evaluation.records import read_results
+    from glintmarkers.evaluation.records import read_frame_records
     from glintmarkers.evaluation.scoring import score_recording
     from glintmarkers.sim.truth import read_truth
 
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--settle must be 0 or more, got {args.settle}")
     if args.vote < 1:
         raise UsageError(f"--vote must be 1 or more, got {args.vote}")
-    records = read_results(args.results)
+    records = read_frame_records(args.results)
     header, truths = read_truth(args.truth)
     scores = score_recording(records, header, truths, settle_s=args.settle, window=args.vote)
     if scores["frames"]["matched"] == 0:

@@ -3,7 +3,7 @@
 Scoring never sees a :class:`~glintmarkers.pipeline.results.FrameResult` directly: it reads the
 same JSON document that ``glint-markers run --jsonl`` writes (``FrameResult.to_dict()``), so
 ``glint-markers score`` on files and the evaluation's own scoring run the same code on the same
-numbers. :func:`read_results` reads a file; :meth:`FrameRecord.from_dict` one line.
+numbers. :func:`read_frame_records` reads a file; :meth:`FrameRecord.from_dict` one line.
 """
 
 from __future__ import annotations
@@ -101,7 +101,7 @@ def _optional_int(value) -> int | None:
     return None if value is None else int(value)
 
 
-def read_results(path: str | os.PathLike[str]) -> list[FrameRecord]:
+def read_frame_records(path: str | os.PathLike[str]) -> list[FrameRecord]:
     """Read a ``results.jsonl`` (one ``FrameResult.to_dict()`` per line) as :class:`FrameRecord` s."""
     path = Path(path)
     try:
