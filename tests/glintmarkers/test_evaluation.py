@@ -214,3 +214,51 @@ def test_a_pose_calibrator_fills_the_orientation_and_distance_tables(quick_repor
     assert scores["orientation"]["0"]["2"]["participants"] == 2
     assert math.isfinite(scores["distance"]["mae_m"]) and scores["distance"]["frames"] > 100
     assert scores["orientation"] == scores["sizes"][24]["orientation"]
+
+
+def test_score_reads_files_and_prints_a_summary(tmp_path, capsys):
+    """A tiny recording: two trials, the second read as another ID once."""
+    header = {"format": "glintmarkers.sim.truth", "version": 1, "fps": 15.0, "frames": 20,
+              "trials": [{"onset_s": 0.0, "marker_id": 1}, {"onset_s": 0.6, "marker_id": 2}]}  # fmt: skip
+    truths = [truth(i, 1 if i < 9 else 2) for i in range(20)]
+    answers = [1] * 9 + [2, 2, 2, 5, 2, 2, 2, 2, 2, 2, 2]
+    results = [{**_result_dict(record(i, a)), "frame": i} for i, a in enumerate(answers)]
+    (tmp_path / "truth.jsonl").write_text("\n".join([json.dumps(header)] + [json.dumps(t.to_dict()) for t in truths]) + "\n")
+    (tmp_path / "results.jsonl").write_text("\n".join(json.dumps(r) for r in results) + "\n")
+    assert main(["score", str(tmp_path / "results.jsonl"), str(tmp_path / "truth.jsonl"), "--settle", "0.2", "--json"]) == 0
+    scores = json.loads(capsys.readouterr().out)
+    assert scores["scored_frames"] == 6 + 8  # frames 3–8 and 12–19
+    assert scores["per_frame"]["per_target"]["2"] == {
+        "correct": 7,
+        "wrong": 1,
+        "none": 0,
+        "accuracy": 0.875,
+        "strict_accuracy": 0.875,
+    }
+    assert scores["voted_5"]["confusion"] == {"1": {"1": 1}, "2": {"2": 1}}
+    assert main(["score", str(tmp_path / "results.jsonl"), str(tmp_path / "truth.jsonl"), "--settle", "0.2"]) == 0
+    assert "gazed ID per frame: 92.9% of answered" in capsys.readouterr().out
+
+
+def _result_dict(r: FrameRecord) -> dict:
+    return {
+        "t": r.t, "frame": r.frame, "blink": r.blink, "gazed_id": r.gazed_id, "gazed_id_voted": r.gazed_id_voted,
+        "pupil": {"ellipse": {"centre": list(r.pupil_centre), "axes": [40, 30], "angle_deg": 0}, "confidence": 1.0},
+        "markers": [{"id": m.id, "gazed": m.gazed, "centroid": list(m.centroid), "glints": [], "error_px": m.error_px,
+                     "pose": None, "yaw_pitch_roll_deg": None, "distance_m": None} for m in r.markers],
+    }  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--conditions", "foggy"], "--conditions"),
+        (["--jobs", "0"], "--jobs"),
+        (["--participants", "0"], "--participants"),
+        (["--seconds", "10"], "--seconds must exceed the calibration prefix (15 s)"),
+    ],
+)
+def test_evaluate_refuses_bad_options_before_rendering(tmp_path, capsys, argv, message):
+    assert main(["evaluate", *argv, "-o", str(tmp_path / "r"), "--no-cache"]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
