@@ -100,8 +100,8 @@ def evaluate(
                     finished(future.result())
     if progress is not None:
         progress.write("\n")
-    order = {id(u): i for i, u in enumerate(units)}
-    done.sort(key=lambda item: order.get(id(item.unit), 0))
+    order = {u: i for i, u in enumerate(units)}  # results come back from the workers as copies
+    done.sort(key=lambda item: order[item.unit])
     scores = {}
     for condition in conditions:
         for method in methods:
