@@ -14,9 +14,9 @@ appearance and the render settings. Three presets, ``CONDITIONS``:
 ======================  ===========================================  ===================================================
 knob                    realistic (per participant)                  source
 ======================  ===========================================  ===================================================
-sensor noise            read 1.3 DN, 25 e⁻/DN                        fitted to ``shared/fixtures/nir-eyes`` (pupil σ ≈ 1.4 DN)
+sensor noise            read 1.3 DN, 25 e⁻/DN                        fitted to ``shared/fixtures/nir-eyes`` (pupil σ 1.24 DN)
 compression             MJPEG quality U(90, 94)                      UVC 4K cameras stream MJPEG; the fixture shows 8×8
-                                                                     block edges (boundary/inside gradient ≈ 1.5)
+                                                                     block edges (boundary/inside gradient 1.36)
 pupil refraction        on                                           Snell at the cornea, aqueous 1.3375 (Le Grand)
 lashes over the cornea  Poisson(2)                                   eye-camera images from below (lashes cross the cornea)
 room lights             Poisson(1) lamps, 0.3–1.2 m, 1.5–4 m away,   halogen/incandescent and windows carry NIR through
