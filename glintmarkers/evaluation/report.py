@@ -251,7 +251,7 @@ def index_markdown(summary: dict, plots: dict, gallery: dict) -> str:
         f"Command: `{summary['command']}`  ",
         f"glintmarkers {glintmarkers.__version__}, Python {platform.python_version()}, NumPy {np.__version__}, "
         f"OpenCV {_cv2_version()}; {summary['recordings']} recordings ({summary['cached_recordings']} from the cache), "
-        f"{summary['frames']} frames; render {summary['render_s']:.0f} s and detect {summary['detect_s']:.0f} s of CPU, "
+        f"{summary['frames']} frames; render {summary['render_s']:.0f} s and detect {summary['detect_s']:.0f} s (summed over the workers), "
         f"{summary['wall_s']:.0f} s wall on {summary['jobs']} job(s).",
         "",
         "Protocol: " + ", ".join(f"{k} {v}" for k, v in summary["protocol"].items()) + ".",
