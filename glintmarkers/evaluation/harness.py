@@ -7,6 +7,7 @@ the paper's protocol and writes the report (:mod:`~glintmarkers.evaluation.repor
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import time
 from collections.abc import Sequence
@@ -92,7 +93,10 @@ def evaluate(
         for unit in units:
             finished(run_unit(unit, cache_root))
     else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
+        # Spawned, not forked: a fork copies OpenCV's thread pool mid-state and the worker's first
+        # threaded OpenCV call can wait forever on a lock no thread will release (seen after a
+        # camera calibration in the same process); spawned workers start clean on every platform.
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
             pending = {pool.submit(run_unit, unit, cache_root) for unit in units}
             while pending:
                 ready, pending = wait(pending, return_when=FIRST_COMPLETED)

@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from glintmarkers.evaluation.records import FrameRecord
-from glintmarkers.pipeline.gaze import majority
+from glintmarkers.pipeline.gaze import BLINK, majority, vote_of
 
 #: Open-eye pupil centre error above which a frame's failure is blamed on the pupil, px.
 PUPIL_FAIL_PX = 5.0
@@ -175,12 +175,15 @@ def _order(item) -> tuple:
 
 
 def vote_windows(records: Sequence[FrameRecord | None], window: int = 5) -> list[int | None]:
-    """Majority gazed ID over consecutive, non-overlapping windows of ``window`` frames (``None``
-    entries are frames without a result); ties go to the lowest mean reprojection error."""
+    """Majority gazed ID over consecutive, non-overlapping windows of ``window`` frames, by the
+    runtime's rule (:func:`~glintmarkers.pipeline.gaze.vote_of`): a frame without a gazed ID votes
+    for "no ID", a blink or a frame without a result abstains; ties go to the lowest mean
+    reprojection error."""
     out = []
     for start in range(0, len(records) - window + 1, window):
         chunk = [r for r in records[start : start + window] if r is not None]
-        out.append(majority([r.gazed_id for r in chunk], [r.gazed_error_px for r in chunk]))
+        votes = [vote_of(r.gazed_id, BLINK if r.blink else None) for r in chunk]
+        out.append(majority(votes, [r.gazed_error_px for r in chunk]))
     return out
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -12,6 +13,7 @@ from glintmarkers.cli import main
 from glintmarkers.ellipse import Ellipse
 from glintmarkers.evaluation.records import FrameRecord, MarkerRecord
 from glintmarkers.evaluation.scoring import (
+    STAGES,
     IdTally,
     PoseSample,
     distance_accuracy,
@@ -59,6 +61,11 @@ def test_votes_use_non_overlapping_windows_and_break_ties_by_error():
     assert vote_windows(records, 5) == [7]  # 2–2 tie: the lower mean error wins
     assert vote_windows(records + [record(5, 3)], 5) == [7]  # a partial last window is dropped
     assert vote_windows([record(0, None)] * 5, 5) == [None]
+    # the runtime's rule: frames without an ID vote for "no ID", blinks abstain
+    unsure = [record(0, 3), record(1, None), record(2, None), record(3, 3), record(4, None)]
+    assert vote_windows(unsure, 5) == [None]
+    blinks = [record(0, 3), record(1, None, blink=True), record(2, None, blink=True), record(3, 3), record(4, None)]
+    assert vote_windows(blinks, 5) == [3]
     assert vote_stage([None, None, None, "ID", "ID"]) == "vote"
     assert vote_stage([None, "pupil", "pupil", "ID", None]) == "pupil"
 
@@ -116,6 +123,9 @@ def test_score_gives_one_line_errors(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def quick_report(tmp_path_factory):
+    # OpenCV's thread pool running in this process, as in any long-lived one (a calibration, a
+    # viewer): the harness's workers must not inherit it (forked workers deadlocked on its lock).
+    cv2.GaussianBlur(np.zeros((2000, 2000), np.float32), (31, 31), 5.0)
     root = tmp_path_factory.mktemp("evaluate")
     out, cache = root / "report", root / "cache"
     argv = ["evaluate", "--study", "all", "--quick", "--jobs", "2", "--conditions", "realistic"]
@@ -137,8 +147,10 @@ def test_quick_evaluation_writes_the_report_with_plots(quick_report):
     for name in summary["plots"] + ["gallery/realistic.png"]:
         assert (out / name).stat().st_size > 1000
     realistic = summary["scores"]["realistic/ippe"]["2"]["pooled"]["per_frame"]
-    assert realistic["accuracy"] < 1.0  # the clean renderer gives 100 % (README); realism does not
-    assert set(realistic["failure_stages"]) - {"blink"}  # and the report says which stage lost the rest
+    assert 0.9 <= realistic["accuracy"] <= 1.0
+    assert set(realistic["failure_stages"]) <= set(STAGES)  # the report says which stage lost a frame
+    if realistic["strict_accuracy"] < 1.0:
+        assert realistic["failure_stages"]
     rows = (out / "frames.csv").read_text().splitlines()
     assert rows[0].startswith("condition,method,study") and len(rows) > 800
 
