@@ -45,6 +45,8 @@ CASES = {
         ["calibrate", "missing.mp4", "-o", "c.yaml"],
     ),
     ("markers", "demo"): (["--participant", "x"], None),
+    ("markers", "score"): (["r.jsonl", "t.jsonl", "--vote", "0"], ["missing.jsonl", "t.jsonl"]),
+    ("markers", "evaluate"): (["--jobs", "0", "-o", "report"], None),
     ("markers", "simulate"): (
         ["--scenario", "study1", "--seconds", "-1", "-o", "sim"],
         ["--scenario", "custom", "--scene", "missing.json", "-o", "sim"],
