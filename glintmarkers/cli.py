@@ -14,7 +14,7 @@ from glintmarkers import __version__
 from glintmarkers.cli_support import run_cli
 
 #: Subcommand modules, in the order ``--help`` lists them.
-COMMANDS = ("templates", "run", "view", "params", "camera", "demo", "simulate", "evaluate", "score")
+COMMANDS = ("templates", "run", "calibrate", "fit_shared", "view", "params", "camera", "demo", "simulate", "evaluate", "score")
 
 
 def build_parser() -> argparse.ArgumentParser:

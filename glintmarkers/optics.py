@@ -52,6 +52,9 @@ from glintmarkers.errors import FormatError, GlintError
 _BISECTION_STEPS = 40
 #: Newton refinements on an aspheric cornea, started from the sphere's exact solution.
 _CONIC_NEWTON_STEPS = 8
+#: Newton steps from a start near the answer (a back-projected glint): quadratic convergence from
+#: ~1e-3 mm (a 0.1 px residual) reaches ~1e-10 mm in two.
+_START_NEWTON_STEPS = 2
 #: Newton polish of OpenCV's iterative undistortion.
 _UNDISTORT_NEWTON_STEPS = 3
 
@@ -487,10 +490,7 @@ class Rig:
         """
         pts = np.asarray(points_head_m, dtype=float).reshape(-1, 3) * 1000.0
         pose = self.eye_pose(gaze_dir_head)
-        O = self.camera_position
-        S = reflection_points_sphere(O, pose.cornea_centre_head_mm, self.eye.cornea_radius_mm, pts)
-        if self.eye.asphericity != 0.0:
-            S = _refine_on_conic(O, pts, pose, self.eye, S)
+        S = reflection_points(self.camera_position, pose, self.eye, pts)
         pixels, visible, over_pupil = self._image_reflection_points(S, pts, pose)
         return GlintProjection(pixels=pixels, visible=visible, reflection_points_head_mm=S, over_pupil=over_pupil)
 
@@ -544,14 +544,8 @@ class Rig:
             Unit directions of the reflected rays in the head frame: the scene point that made
             the glint lies on ``origin + λ · direction``, λ > 0.
         """
-        norm = self.camera.undistort_points(pixels)
-        rays_cam = np.column_stack([norm, np.ones(len(norm))])
-        v = _unit_rows(rays_cam @ self.rotation.T)
-        pose = self.eye_pose(gaze_dir_head)
-        S = intersect_cornea(self.camera_position, v, pose, self.eye)
-        n = surface_normals(S, pose, self.eye)
-        w = v - 2.0 * np.einsum("ij,ij->i", v, n)[:, None] * n
-        return S, _unit_rows(w)
+        v = camera_rays(self.camera, pixels) @ self.rotation.T
+        return reflect_camera_rays(self.camera_position, v, self.eye_pose(gaze_dir_head), self.eye)
 
     # ---- files ---------------------------------------------------------------------------
 
@@ -633,6 +627,102 @@ def optical_axis_at_calibration(eye: EyeModel) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def reflection_points(
+    O: np.ndarray, pose: EyePose, eye: EyeModel, P: np.ndarray, start: np.ndarray | None = None, steps: int | None = None
+) -> np.ndarray:
+    """Exact mirror reflection points on the anterior cornea (sphere or conic) for a camera at O
+    and scene points P (n, 3), in whatever frame ``pose``, O and P share (mm).
+
+    Without ``start``: bisection on the sphere's great circle (:func:`reflection_points_sphere`),
+    then Newton steps on the conic when the eye is aspheric. With ``start`` (points on the cornea
+    near the answer, e.g. the back-projections of observed glints): Newton steps from there,
+    which is what a pose solver scoring hypotheses near the data needs (a few steps instead of
+    forty halvings); the result is the same reflection point to ~1e-10 mm (``steps``, default 2:
+    one step from within 0.01 mm already lands within ~1e-6 mm, 1e-4 px).
+    """
+    P = np.asarray(P, dtype=float).reshape(-1, 3)
+    if start is None:
+        S = reflection_points_sphere(O, pose.cornea_centre_head_mm, eye.cornea_radius_mm, P)
+        return S if eye.asphericity == 0.0 else _refine_on_conic(O, P, pose, eye, S)
+    start = np.asarray(start, dtype=float).reshape(-1, 3)
+    return _refine_on_conic(O, P, pose, eye, start, steps=_START_NEWTON_STEPS if steps is None else steps)
+
+
+def camera_rays(camera: Camera, pixels: np.ndarray) -> np.ndarray:
+    """Unit rays (n, 3) in the camera frame through pixels (n, 2), distortion removed."""
+    norm = camera.undistort_points(pixels)
+    return _unit_rows(np.column_stack([norm, np.ones(len(norm))]))
+
+
+def reflect_camera_rays(O: np.ndarray, v: np.ndarray, pose: EyePose, eye: EyeModel) -> tuple[np.ndarray, np.ndarray]:
+    """Camera rays from O along unit directions v (n, 3) reflected by the anterior cornea.
+
+    Returns the reflection points S (n, 3; NaN where a ray misses the cornea) and the unit
+    reflected directions w: the scene point that made the glint lies on ``S + λ·w``, λ > 0. Any
+    frame works as long as O, v and ``pose`` share it (the rig uses the head frame, the
+    model-based pose the camera frame with O = 0).
+    """
+    S = intersect_cornea(np.asarray(O, dtype=float), v, pose, eye)
+    n = surface_normals(S, pose, eye)
+    w = v - 2.0 * np.einsum("ij,ij->i", v, n)[:, None] * n
+    return S, _unit_rows(w)
+
+
+def virtual_camera(directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A virtual pinhole camera looking along the mean of a bundle of rays, and their bearings in it.
+
+    ``directions`` are unit ray directions, (n, 3) for one bundle or (m, n, 3) for m bundles.
+    Returns R (3×3 or (m, 3, 3)) whose columns are the virtual camera's axes in the rays' frame
+    (+z along the mean ray, +x perpendicular to it and to the frame's +y), and the rays'
+    normalised image coordinates (x/z, y/z) in that camera, (n, 2) or (m, n, 2). At 2–4 m the
+    reflected rays of one marker leave the cornea within 0.5 mm of each other, so a central
+    camera at their mean origin is exact to far below the glint noise (``optics.md``); IPPE on
+    these bearings then sees the marker unmirrored and at its true scale.
+    """
+    d = np.asarray(directions, dtype=float)
+    if d.ndim == 2:  # one bundle: the same steps without the batch axis (this runs per marker per frame)
+        z = d.sum(axis=0)
+        z /= math.sqrt(z @ z)
+        x = _cross3(np.array([0.0, 1.0, 0.0]), z)
+        x /= math.sqrt(x @ x)
+        R = np.column_stack([x, _cross3(z, x), z])
+        local = d @ R
+        return R, np.ascontiguousarray(local[:, :2] / local[:, 2:3])
+    z = d.mean(axis=1)
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    x = np.cross(np.array([0.0, 1.0, 0.0]), z)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z], axis=2)
+    local = np.einsum("mni,mij->mnj", d, R)
+    return R, np.ascontiguousarray(local[:, :, :2] / local[:, :, 2:3])
+
+
+def circle_image(centre, normal, radius: float) -> tuple[float, float, float, float]:
+    """The image ellipse of a 3-D circle seen by a pinhole at the origin, in normalised coordinates:
+    (centre x, centre y, semi-major, semi-minor).
+
+    Exact, from the circle's dual conic ``C* = ρ²(I − n nᵀ) − c cᵀ`` (the image of the dual of the
+    circle's plane conic through H = [ρ·e1, ρ·e2, c]): normalised by −C*₃₃ it is
+    ``[[S − m mᵀ, −m], [−mᵀ, −1]]`` for the ellipse of centre m and shape S. The centre is where an
+    ellipse fitted to the imaged circle lies, not the image of the circle's centre (under
+    perspective they differ). Plain floats: this runs for every frame's pupil.
+    """
+    cx, cy, cz = (float(v) for v in centre)
+    nx, ny, nz = (float(v) for v in normal)
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx, ny, nz = nx / norm, ny / norm, nz / norm
+    r2 = radius * radius
+    k = cz * cz - r2 * (1.0 - nz * nz)
+    mx, my = (r2 * nx * nz + cx * cz) / k, (r2 * ny * nz + cy * cz) / k
+    s00 = (r2 * (1.0 - nx * nx) - cx * cx) / k + mx * mx
+    s01 = (-r2 * nx * ny - cx * cy) / k + mx * my
+    s11 = (r2 * (1.0 - ny * ny) - cy * cy) / k + my * my
+    half, det = 0.5 * (s00 + s11), s00 * s11 - s01 * s01
+    spread = math.sqrt(max(half * half - det, 0.0))
+    return mx, my, math.sqrt(half + spread), math.sqrt(max(half - spread, 0.0))
+
+
 def reflection_points_sphere(O: np.ndarray, C: np.ndarray, r: float, P: np.ndarray) -> np.ndarray:
     """Exact mirror reflection points on a sphere (centre C, radius r) for camera O and points P (n, 3).
 
@@ -710,37 +800,41 @@ def _conic_depth(r2, R, Q):
     return r2 / (R + np.sqrt(np.maximum(R * R - (1.0 + Q) * r2, 0.0)))
 
 
-def _refine_on_conic(O, P, pose: EyePose, eye: EyeModel, S0: np.ndarray) -> np.ndarray:
-    """Newton iterations on the conic's lateral coordinates from the sphere solution S0."""
+def _refine_on_conic(O, P, pose: EyePose, eye: EyeModel, S0: np.ndarray, steps: int = _CONIC_NEWTON_STEPS) -> np.ndarray:
+    """Newton iterations on the (conic) surface's lateral coordinates from points S0 near the answer.
+
+    Works in the eye's lateral frame (ea, eb, optical axis o; origin at the apex), where the
+    surface point at lateral (x, y) is (x, y, −z(x² + y²)) and its outward normal (x, y, R − (1+Q)z).
+    The law of reflection says the bisector c of the unit directions to the camera and to the
+    scene point is parallel to the normal: c × n = 0, two independent components. The Jacobian is
+    by forward differences, evaluated in one vectorised pass with the residual.
+    """
     o = pose.optical_axis_head
     A = pose.apex_head_mm
     ea = _any_perpendicular(o)
-    eb = np.cross(o, ea)
+    basis = np.stack([ea, _cross3(o, ea), o])  # rows: the lateral frame's axes
+    O_local = basis @ (np.asarray(O, float) - A)
+    n = len(S0)
+    P_local = np.tile((np.asarray(P, float).reshape(-1, 3) - A) @ basis.T, (3, 1))
     R, Q = eye.cornea_radius_mm, eye.asphericity
-    xy = np.column_stack([(S0 - A) @ ea, (S0 - A) @ eb])
-
-    def surface(q):
-        z = _conic_depth(q[:, 0] ** 2 + q[:, 1] ** 2, R, Q)
-        return A + q[:, :1] * ea + q[:, 1:] * eb - z[:, None] * o
-
-    def residual(q):
-        S = surface(q)
-        bis = _unit_rows(O - S) + _unit_rows(P - S)
-        n = surface_normals(S, pose, eye)
-        # Tangential part of the bisector, in the lateral basis.
-        tang = bis - np.einsum("ij,ij->i", bis, n)[:, None] * n
-        return np.column_stack([tang @ ea, tang @ eb])
-
+    q = (S0 - A) @ basis[:2].T
     h = 1e-7
-    for _ in range(_CONIC_NEWTON_STEPS):
-        f = residual(xy)
-        J = np.empty((len(xy), 2, 2))
-        for k in range(2):
-            step = np.zeros(2)
-            step[k] = h
-            J[:, :, k] = (residual(xy + step) - f) / h
-        xy = xy - np.linalg.solve(J, f[:, :, None])[:, :, 0]
-    return surface(xy)
+    offsets = np.repeat(np.array([[0.0, 0.0], [h, 0.0], [0.0, h]]), n, axis=0)
+    for _ in range(steps):
+        x, y = (np.tile(q, (3, 1)) + offsets).T
+        z = _conic_depth(x * x + y * y, R, Q)
+        ax, ay, az = O_local[0] - x, O_local[1] - y, O_local[2] + z
+        bx, by, bz = P_local[:, 0] - x, P_local[:, 1] - y, P_local[:, 2] + z
+        na, nb = np.sqrt(ax * ax + ay * ay + az * az), np.sqrt(bx * bx + by * by + bz * bz)
+        cx, cy, cz = ax / na + bx / nb, ay / na + by / nb, az / na + bz / nb
+        w = R - (1.0 + Q) * z
+        f1, f2 = cx * w - cz * x, cy * w - cz * y
+        j11, j21 = (f1[n : 2 * n] - f1[:n]) / h, (f2[n : 2 * n] - f2[:n]) / h
+        j12, j22 = (f1[2 * n :] - f1[:n]) / h, (f2[2 * n :] - f2[:n]) / h
+        det = j11 * j22 - j12 * j21
+        q = q - np.column_stack([(j22 * f1[:n] - j12 * f2[:n]) / det, (j11 * f2[:n] - j21 * f1[:n]) / det])
+    z = _conic_depth(q[:, 0] ** 2 + q[:, 1] ** 2, R, Q)
+    return A + q @ basis[:2] - z[:, None] * o
 
 
 def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -766,9 +860,14 @@ def _unit_rows(v: np.ndarray) -> np.ndarray:
         return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (``np.cross`` costs ~50× more on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _any_perpendicular(v: np.ndarray) -> np.ndarray:
     helper = np.array([1.0, 0.0, 0.0]) if abs(v[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    p = np.cross(v, helper)
+    p = _cross3(v, helper)
     return p / np.linalg.norm(p)
 
 

@@ -66,9 +66,22 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
 def add_detector_arguments(parser: argparse.ArgumentParser) -> None:
     """The detector's options (shared with ``view``)."""
     parser.add_argument(
-        "--camera", metavar="CAM.yaml", help="eye-camera calibration (OpenCV YAML); default: the paper's 4K camera"
+        "--camera",
+        metavar="CAM.yaml",
+        help="eye-camera calibration or rig file (OpenCV YAML; a rig.yaml also places the camera and the nominal eye); "
+        "default: the paper's 4K prototype",
     )
-    parser.add_argument("--calibration", metavar="USER.json", help="per-user calibration (gaze offset, orientation, distance)")
+    parser.add_argument(
+        "--calibration",
+        metavar="USER.json",
+        help="per-user calibration from 'glint-markers calibrate' (gaze, orientation, distance, eye model)",
+    )
+    parser.add_argument(
+        "--pose",
+        choices=("planar", "cornea"),
+        help="pose method: 'cornea' (model-based, the default) or 'planar' (the paper's IPPE on the glints, needs a "
+        "calibration for orientation and distance)",
+    )
     parser.add_argument(
         "--params", metavar="PARAMS.json", help="detector settings (write the defaults with 'glint-markers params -o FILE')"
     )
@@ -218,21 +231,27 @@ class _open_source:
 
 
 def detector_from_args(args: argparse.Namespace):
-    """The detector for ``--library``, ``--camera``, ``--calibration``, ``--vote`` and ``--as-printed``."""
+    """The detector for ``--library``, ``--camera``, ``--calibration``, ``--pose``, ``--vote`` and ``--as-printed``.
+
+    ``--camera`` may be a rig file (``rig.yaml``): it then also places the camera and gives the
+    nominal eye of the ``cornea`` pose; a plain calibration gets the paper prototype's placement.
+    """
     from dataclasses import replace
 
+    from glintmarkers.optics import Rig
     from glintmarkers.params import load_params
     from glintmarkers.pipeline.calibration import load_calibration
-    from glintmarkers.pipeline.camera import load_camera
     from glintmarkers.pipeline.detector import Detector, DetectorParams
 
     library = open_libraries(args.library)
-    camera = load_camera(args.camera)
+    rig = None if args.camera is None else Rig.from_yaml(args.camera)
     calibration = None if args.calibration is None else load_calibration(args.calibration)
     params = DetectorParams() if args.params is None else load_params(DetectorParams, args.params)
     if args.as_printed:
         params = replace(params, identify=replace(params.identify, mirrored=False))
-    return Detector(library, camera, calibration, vote=args.vote, params=params)
+    if args.pose:
+        params = replace(params, pose=replace(params.pose, method=args.pose))
+    return Detector(library, None, calibration, vote=args.vote, params=params, rig=rig)
 
 
 def stream_sinks(args: argparse.Namespace, fps: float) -> list:

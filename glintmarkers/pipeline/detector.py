@@ -5,9 +5,9 @@ identify → pose → gaze on one eye-camera frame and returns a :class:`FrameRe
 detections, the markers it identified are tracked instead (pupil → track → pose → gaze,
 ``glintmarkers.pipeline.track``; ``glint_count`` is then the tracked glints). The state it
 keeps between frames is what the stages need from the past: the last pupil, which seeds the
-next search, the tracks, each kept marker's last pose (to choose between IPPE's two
-solutions) and the gaze vote window. Use one detector per stream; :meth:`Detector.reset`
-starts over.
+next search, the tracks, each marker's two pose hypotheses and the sequential test between
+them (``pipeline.pose``; tracked and detected frames feed the same test), and the gaze vote
+window. Use one detector per stream; :meth:`Detector.reset` starts over.
 
 Examples
 --------
@@ -30,17 +30,18 @@ import numpy as np
 
 from glintmarkers.layout import MarkerLayout
 from glintmarkers.library import LayoutLibrary
-from glintmarkers.optics import Camera
+from glintmarkers.optics import Camera, Rig
 from glintmarkers.params import Params, setting
-from glintmarkers.pipeline.calibration import UserCalibration
+from glintmarkers.pipeline.calibration import UserCalibration, reported
 from glintmarkers.pipeline.camera import camera_for_frames
 from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints
+from glintmarkers.pipeline.cornea import EyeRig
 from glintmarkers.pipeline.gaze import Candidate, GazeParams, GazeVote, choose_gazed, gaze_point, vote_of
 from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_glints
 from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, identify
-from glintmarkers.pipeline.pose import solve_raw_pose
+from glintmarkers.pipeline.pose import Measurement, PoseParams, PoseStage
 from glintmarkers.pipeline.pupil import PupilDetector, PupilParams, to_grey
-from glintmarkers.pipeline.results import Cluster, FrameResult, Glint, Identification, MarkerResult, Pupil, RawPose
+from glintmarkers.pipeline.results import Cluster, FrameResult, Glint, Identification, MarkerResult, Pupil
 from glintmarkers.pipeline.track import Tracker, TrackParams
 
 
@@ -66,11 +67,11 @@ class DetectorParams(Params):
     max_pose_error_fraction: float = setting(
         0.12, "cell spacings", "The same limit relative to the marker's cell spacing in the image."
     )
-    switch_ratio: float = setting(
-        2.0, "", "Keep IPPE's solution nearest the previous frame's unless its error is this many times the other's."
-    )
+    pose: PoseParams = setting(PoseParams(), "", "The pose stage.")
     pose_memory_frames: int = setting(
-        15, "frames", "Forget a marker's previous pose after this many frames without it (1 s at 15 fps)."
+        15,
+        "frames",
+        "A marker unseen for more than this many frames starts its choice between IPPE's solutions afresh (1 s at 15 fps).",
     )
 
 
@@ -82,12 +83,18 @@ class Detector:
     library : LayoutLibrary
         The registered markers (``glintmarkers.bundled.open_library``).
     camera : Camera or None
-        Eye-camera intrinsics; ``None`` uses the paper prototype's camera scaled to the frames.
+        Eye-camera intrinsics; ``None`` uses the rig's camera, else the paper prototype's,
+        scaled to the frames.
     calibration : UserCalibration or None
-        Per-user corrections; without one the gaze offset is zero and orientation and
-        distance are not reported (only the raw pose).
+        Per-user corrections: the gaze offset, the paper's map of ``planar`` poses to
+        orientation and distance, the wearer's eye model for ``cornea`` poses. Without one the
+        gaze offset is zero, ``planar`` poses report only the raw pose, and ``cornea`` poses use
+        the rig's nominal eye.
     vote : int
         Frames in the gazed-ID majority vote (the paper uses 5).
+    rig : Rig or None
+        The eye camera's placement and the nominal eye (``Rig.from_yaml``); ``None``: the paper
+        prototype's placement with ``camera``.
     """
 
     #: The clock of the per-stage timings (``FrameResult.timings_ms``): wall time by default;
@@ -102,26 +109,41 @@ class Detector:
         *,
         vote: int = 5,
         params: DetectorParams | None = None,
+        rig: Rig | None = None,
     ):
         self.params = params or DetectorParams()
         self.library = library
         self.index = LayoutIndex(library)
         self.calibration = calibration
-        self._camera_given = camera
+        self._camera_given = camera or (None if rig is None else rig.camera)
         self._camera: Camera | None = None
+        self._rig = rig
         self._pupil = PupilDetector(self.params.pupil)
         self.tracker = Tracker(self.params.track, self.params.glints, self.params.identify)
         self._vote = GazeVote(vote)
-        self._poses: dict[int, tuple[int, RawPose]] = {}
+        self._stage: PoseStage | None = None
         self._frame = 0
 
     def reset(self) -> None:
-        """Forget the stream's state (pupil seed, poses, votes)."""
+        """Forget the stream's state (pupil seed, pose hypotheses, votes)."""
         self._pupil.reset()
         self.tracker.reset()
         self._vote.reset()
-        self._poses.clear()
+        if self._stage is not None:
+            self._stage.reset()
         self._frame = 0
+
+    def eye_model(self, camera: Camera) -> EyeRig:
+        """The eye/rig model the pose stage uses: the calibration's eye fit, else the rig's nominal eye."""
+        if self.calibration is not None and self.calibration.eye is not None:
+            return self.calibration.eye.rig(camera)
+        rig = self._rig or Rig.paper_prototype(camera=camera)
+        return EyeRig.from_rig(rig).with_camera(camera)
+
+    def _pose_stage(self, camera: Camera) -> PoseStage:
+        if self._stage is None:
+            self._stage = PoseStage(self.params.pose, self.eye_model(camera), camera, self.params.pose_memory_frames)
+        return self._stage
 
     def camera_for(self, width: int, height: int) -> Camera:
         """The camera model used for frames of this size."""
@@ -157,18 +179,21 @@ class Detector:
         else:
             glints, clusters, identified = self._detect(grey, pupil, lap)
             centroids = [c.centroid for c in clusters]
-        posed = [None if ident is None else self._marker(glints, ident, camera, index) for ident in identified]
-        markers = self._best_per_id([m for m in posed if m is not None])
-        for marker in markers:  # remember only the poses kept, not a dropped duplicate's
-            self._poses[marker.id] = (index, marker.pose)
+        stage = self._pose_stage(camera)
+        stage.begin_frame(pupil.ellipse, camera)
+        measured = [None if ident is None else self._measure(glints, ident, stage) for ident in identified]
+        kept = self._best_per_id(identified, measured)  # a cluster whose reading was dropped (pose, duplicate) has no ID
+        posed = [
+            self._marker(glints, ident, m, stage, t, index) if i in kept else None
+            for i, (ident, m) in enumerate(zip(identified, measured))
+        ]
+        markers = tuple(sorted((m for m in posed if m is not None), key=lambda m: m.centroid[0]))
         lap("pose")
-        kept = {id(m) for m in markers}  # a cluster whose reading was dropped (pose, duplicate) has no ID
         candidates = tuple(
-            Candidate(c, m.id, m.error_px) if m is not None and id(m) in kept else Candidate(c, None)
-            for c, m in zip(centroids, posed)
+            Candidate(c, m.id, m.error_px) if m is not None else Candidate(c, None) for c, m in zip(centroids, posed)
         )
         if self.params.track.enabled:
-            reported = [ident for ident, m in zip(identified, posed) if m is not None and id(m) in kept]
+            reported = [ident for ident, m in zip(identified, posed) if m is not None]
             lost = tracked is not None and len(reported) < len(tracked.identifications)
             layouts = {ident.layout_id: self.index.layout(ident.layout_id) for ident in reported}
             unread = tuple(c.centroid for c in candidates if c.marker_id is None) if tracked is None else ()
@@ -190,19 +215,24 @@ class Detector:
         lap("identify")
         return glints, clusters, identified
 
-    def _marker(self, glints: tuple[Glint, ...], ident: Identification, camera: Camera, frame: int) -> MarkerResult | None:
+    def _measure(self, glints: tuple[Glint, ...], ident: Identification, stage: PoseStage) -> Measurement | None:
+        """Both pose solutions of one identified cluster, if its error is within the limit."""
         layout: MarkerLayout = self.index.layout(ident.layout_id)
         patches = layout.patches()
-        obj = np.array([[patches[i].x / 1000.0, patches[i].y / 1000.0, 0.0] for i in ident.patch_indices])
+        obj = np.array([[patches[i].x, patches[i].y] for i in ident.patch_indices])
         pixels = np.array([glints[i].xy for i in ident.glint_indices])
-        previous = self._poses.get(ident.layout_id)
-        if previous is not None and frame - previous[0] > self.params.pose_memory_frames:
-            previous = None
-        pose = solve_raw_pose(obj, pixels, camera, None if previous is None else previous[1], self.params.switch_ratio)
+        measurement = stage.measure(obj, pixels)
         limit = max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
-        if pose is None or pose.error_px > limit:
+        if measurement is None or measurement.error_px > limit:
             return None
-        calibration = self.calibration
+        return measurement
+
+    def _marker(
+        self, glints: tuple[Glint, ...], ident: Identification, measurement: Measurement, stage: PoseStage, t: float, frame: int
+    ) -> MarkerResult:
+        pose = stage.choose(ident.layout_id, measurement, t, frame)
+        pixels = np.array([glints[i].xy for i in ident.glint_indices])
+        ypr, distance = reported(pose, self.calibration)
         return MarkerResult(
             id=ident.layout_id,
             name=ident.layout_name,
@@ -211,20 +241,24 @@ class Detector:
             pose=pose,
             error_px=pose.error_px,
             gazed=False,
-            yaw_pitch_roll_deg=None if calibration is None else calibration.orientation(pose),
-            distance_m=None if calibration is None else calibration.distance(pose),
+            yaw_pitch_roll_deg=ypr,
+            distance_m=distance,
             erasures=ident.erasures,
             dropped=len(ident.dropped),
+            patch_indices=tuple(ident.patch_indices),
         )
 
     @staticmethod
-    def _best_per_id(markers: list[MarkerResult]) -> tuple[MarkerResult, ...]:
-        """One result per ID (two clusters read as one ID: the lower error stays)."""
-        best: dict[int, MarkerResult] = {}
-        for marker in markers:
-            if marker.id not in best or marker.error_px < best[marker.id].error_px:
-                best[marker.id] = marker
-        return tuple(sorted(best.values(), key=lambda m: m.centroid[0]))
+    def _best_per_id(identified: list[Identification | None], measured: list[Measurement | None]) -> set[int]:
+        """The clusters kept: one per ID (two clusters read as one ID: the lower error stays)."""
+        best: dict[int, int] = {}
+        for i, (ident, measurement) in enumerate(zip(identified, measured)):
+            if ident is None or measurement is None:
+                continue
+            held = best.get(ident.layout_id)
+            if held is None or measurement.error_px < measured[held].error_px:
+                best[ident.layout_id] = i
+        return set(best.values())
 
     def _finish(
         self,
@@ -238,7 +272,7 @@ class Detector:
         camera: Camera,
     ) -> FrameResult:
         """Gaze: the candidate cluster (identified or not) nearest the gaze point, then the vote."""
-        offset = (0.0, 0.0) if self.calibration is None else self.calibration.gaze_offset_px
+        offset = (0.0, 0.0) if self.calibration is None else self.calibration.gaze_offset()
         point = gaze_point(pupil, offset)
         choice = choose_gazed(point, candidates, self.params.gaze.tolerance * camera.K[0][0])
         if choice.gazed_id is not None:

@@ -1,17 +1,36 @@
-"""Raw marker pose, the paper's method: IPPE on the glint pixels, both solutions kept
-(the chosen one as R, t; the other as the alternative).
+"""The pose stage: both IPPE solutions of every marker, and the choice between them over time.
 
-``cv2.solvePnPGeneric(..., SOLVEPNP_IPPE)`` returns the two poses of a planar target and their
-reprojection errors. Seen in the cornea the pattern is mirrored, so IPPE returns a turned-over
-pose with tiny residuals (``optics.md``): the rotation R and ‖t‖ are *raw* measurements that a
-per-user calibration maps to orientation and distance. The two solutions often have nearly equal
-errors; a single frame cannot tell them apart, so the one nearer (in rotation) to the previous
-frame's choice wins, as long as its error is within ``switch_ratio`` of the better one.
+Two methods measure a marker's pose (``PoseParams.method``):
+
+- ``planar``, the paper's: IPPE on the glint pixels (:func:`solve_raw_pose`). Seen in the cornea
+  the pattern is mirrored, so IPPE returns a turned-over pose with tiny residuals (``optics.md``):
+  R and ‖t‖ are raw measurements a per-user calibration maps to orientation and distance.
+- ``cornea``, model-based (:mod:`glintmarkers.pipeline.cornea`): the glints back-projected
+  through the cornea of the wearer's eye model, the marker posed in the head frame at true scale.
+
+Either way IPPE gives two poses of a planar target whose errors are often nearly equal (ratio
+< 4 in ≈ 99 % of frames at 2–4 m), and on the first frames of a session the lower-error one is
+often the wrong one: one frame cannot decide. :class:`SolutionTracker` keeps both hypotheses
+and runs a sequential test over time, a two-state forward filter (which tracked hypothesis is
+the true pose) whose evidence per frame is
+
+- the data: ½ (χ²_other − χ²_this) / σ², χ² the sum of squared glint residuals and σ² the better
+  solution's residual variance (floored at the glint noise), so a systematic model error does
+  not pass for certainty; capped at ``max_frame_evidence`` so no single frame commits;
+- the motion: each hypothesis is predicted with its own angular velocity, the new solutions are
+  associated with the predictions (both pairings weighed by their likelihood under a Gaussian
+  motion error), so the true track, which moves smoothly, collects the evidence of continuity;
+- a small switching probability per frame, so the filter can always change its mind.
+
+The chosen solution is the more probable one; ``RawPose.confidence`` is that probability. For
+``planar`` with an eye/rig model known, the data evidence comes from the model instead of the
+pinhole fit: each planar solution is mapped through the mirror (a half-turn about the corneal
+normal) onto the nearer model-based solution, whose exact reprojection error scores it.
 
 Examples
 --------
 >>> import numpy as np
->>> from glintmarkers.optics import Camera
+>>> from glintmarkers.optics import Camera, camera_rays, reflect_camera_rays
 >>> camera = Camera.paper_default()
 >>> obj = np.array([[-0.1, 0.1, 0], [0.1, 0.1, 0], [0.1, -0.1, 0], [-0.1, -0.1, 0], [0.0, 0.1, 0]])
 >>> pixels = camera.project(obj + [0.05, -0.02, 2.0])
@@ -23,55 +42,353 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
-from glintmarkers.frames import rotation_angle_deg
-from glintmarkers.optics import Camera
+from glintmarkers.ellipse import Ellipse
+from glintmarkers.errors import GlintError
+from glintmarkers.frames import rot_z, rotation_angle_deg, so3_exp, so3_log
+from glintmarkers.optics import Camera, camera_rays, reflect_camera_rays
+from glintmarkers.params import Params, setting
+from glintmarkers.pipeline.cornea import Cornea, CorneaParams, EyeRig, estimate_cornea, solve_cornea_pose
 from glintmarkers.pipeline.results import RawPose
 
+#: The pose methods.
+METHODS = ("planar", "cornea")
+#: The half-turn about the marker normal that a mirrored planar pose carries (``calibration``).
+MIRROR_TURN = rot_z(180.0)
 
-def solve_raw_pose(
-    object_points_m: np.ndarray,
-    pixels: np.ndarray,
-    camera: Camera,
-    previous: RawPose | None = None,
-    switch_ratio: float = 2.0,
-) -> RawPose | None:
-    """Both IPPE solutions for coplanar ``object_points_m`` (z = 0, metres) seen at ``pixels``:
-    the chosen one (see the module docstring) and the alternative, in one :class:`RawPose`.
+
+@dataclass(frozen=True)
+class PoseParams(Params):
+    """Settings of the pose stage."""
+
+    title: ClassVar[str] = (
+        "The pose stage: IPPE's two solutions and the sequential test between them (`glintmarkers.pipeline.pose`)."
+    )
+
+    method: str = setting(
+        "cornea",
+        "",
+        "'cornea': model-based pose through the cornea, in the head frame at true scale; "
+        "'planar': the paper's IPPE on the glint pixels (raw R and ‖t‖ for a per-user calibration).",
+    )
+    glint_noise_px: float = setting(
+        0.02,
+        "px",
+        "Glint localisation noise: the floor of the residual variance in the sequential test and the pose covariance "
+        "(the renderer's glints are found to ≈ 0.02 px; real images 0.05–0.1).",
+    )
+    max_frame_evidence: float = setting(
+        3.0,
+        "nats",
+        "Largest log-likelihood ratio one frame's residuals may add: no single frame commits to a solution (e^3 ≈ 20 : 1).",
+    )
+    motion_sd_deg: float = setting(
+        3.0,
+        "degrees per frame",
+        "Rotation change beyond a constant-velocity prediction expected per 1/15 s (a robot arm turning at 20°/s, a head at rest); scales with the time step.",
+    )
+    switch_probability: float = setting(
+        0.02,
+        "per frame",
+        "Prior probability that the tracked hypotheses exchange between frames, so the test can always change its mind "
+        "(bounds the log-odds at ±3.9: two frames of strong contrary evidence turn it).",
+    )
+    through_cornea: bool = setting(
+        True,
+        "",
+        "For 'planar': when an eye/rig model is known, score the two planar solutions by the model-based pose's "
+        "exact reprojection errors (the pinhole fit's residuals carry a systematic bias).",
+    )
+    association_margin_deg: float = setting(
+        20.0,
+        "degrees",
+        "Through the cornea, a planar solution takes the model's residuals only when pairing it with a model-based "
+        "solution is this much clearer than the other pairing (the planar view's false tilt blurs the pairing).",
+    )
+    cornea: CorneaParams = setting(CorneaParams(), "", "The model-based pose.")
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise GlintError(f"pose: method must be one of {', '.join(METHODS)}, got {self.method!r}")
+
+
+@dataclass(frozen=True)
+class Solution:
+    """One candidate pose of one frame.
+
+    ``rotation`` and ``translation_m`` are the method's (``RawPose``); ``cost`` the sum of squared
+    glint residuals (px²) and ``dof`` its degrees of freedom, the sequential test's data;
+    ``track_rotation`` the rotation the test follows over time (R_HM of the model-based pose when
+    one scores it, else ``rotation``).
+    """
+
+    rotation: np.ndarray
+    translation_m: np.ndarray
+    error_px: float
+    cost: float
+    dof: int
+    track_rotation: np.ndarray
+    covariance: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """Both solutions of one marker in one frame (IPPE order) and the method that measured them."""
+
+    method: str
+    solutions: tuple[Solution, ...]
+
+    @property
+    def error_px(self) -> float:
+        """The lower of the solutions' errors (what identification acceptance compares)."""
+        return min(s.error_px for s in self.solutions)
+
+
+def solve_raw_pose(object_points_m: np.ndarray, pixels: np.ndarray, camera: Camera) -> RawPose | None:
+    """Both IPPE solutions for coplanar ``object_points_m`` (z = 0, metres) seen at ``pixels``, the
+    lower-error one first (a single frame's choice; :class:`SolutionTracker` chooses over time).
 
     The glints are undistorted as points (``Camera.undistort_points``) and solved in normalised
     coordinates; errors are reported in pixels (× the mean focal length). Returns ``None`` with
     fewer than four points or when IPPE fails.
     """
+    solutions = planar_solutions(object_points_m, pixels, camera)
+    if not solutions:
+        return None
+    order = sorted(range(len(solutions)), key=lambda k: solutions[k].error_px)
+    return _raw_pose("planar", solutions, order[0], 1.0)
+
+
+def planar_solutions(object_points_m: np.ndarray, pixels: np.ndarray, camera: Camera) -> tuple[Solution, ...]:
+    """IPPE's solutions on the glint pixels (the paper's pose), in IPPE's order; empty on failure."""
     obj = np.asarray(object_points_m, dtype=np.float64).reshape(-1, 3)
     if len(obj) < 4:
-        return None
+        return ()
     normalised = camera.undistort_points(pixels).reshape(-1, 1, 2).astype(np.float64)
     try:
         count, rvecs, tvecs, errors = cv2.solvePnPGeneric(
             obj.reshape(-1, 1, 3), normalised, np.eye(3), None, flags=cv2.SOLVEPNP_IPPE
         )
     except cv2.error:
-        return None
-    if count == 0:
-        return None
+        return ()
     focal = 0.5 * (camera.K[0][0] + camera.K[1][1])
-    errs = [float(e) * focal for e in np.asarray(errors).ravel()[:count]]
-    rotations = [cv2.Rodrigues(r)[0] for r in rvecs[:count]]
-    choice = _choose(rotations, errs, previous, switch_ratio)
-    other = 1 - choice if count > 1 else None
-    return RawPose(
-        rotation=_matrix(rotations[choice]),
-        translation_m=_vector(tvecs[choice]),
-        error_px=errs[choice],
-        alternative_error_px=math.inf if other is None else errs[other],
-        solution=choice,
-        alternative_rotation=None if other is None else _matrix(rotations[other]),
-        alternative_translation_m=None if other is None else _vector(tvecs[other]),
+    out = []
+    for k in range(count):
+        R = cv2.Rodrigues(rvecs[k])[0]
+        error = float(np.asarray(errors).ravel()[k]) * focal
+        out.append(
+            Solution(R, np.asarray(tvecs[k], dtype=float).ravel(), error, len(obj) * error**2, max(2 * len(obj) - 6, 1), R)
+        )
+    return tuple(out)
+
+
+def cornea_solutions(
+    object_points_mm: np.ndarray, pixels: np.ndarray, model: EyeRig, cornea: Cornea, params: CorneaParams
+) -> tuple[Solution, ...]:
+    """The model-based pose's solutions as :class:`Solution` (rotation R_HM, translation in H)."""
+    n = len(object_points_mm)
+    return tuple(
+        Solution(s.rotation, s.position_m, s.error_px, n * s.error_px**2, max(2 * n - 6, 1), s.rotation, s.covariance)
+        for s in solve_cornea_pose(object_points_mm, pixels, model, cornea, params)
     )
+
+
+def _through_cornea(
+    planar: tuple[Solution, ...], model_based: tuple[Solution, ...], model: EyeRig, normal: np.ndarray, margin_deg: float
+) -> tuple[Solution, ...]:
+    """Planar solutions scored by the model: each takes the residual cost of the model-based
+    solution nearest its mirror image, when that pairing is clear.
+
+    A planar pose of the mirrored pattern is R_raw ≈ H·R_true·diag(1, 1, −1), H the reflection
+    in the corneal tangent plane (unit ``normal``, camera frame); both factors are improper, so
+    R_true ≈ T_n·R_raw·T_z with T_n, T_z the half-turns about the normal and the marker's z. The
+    pinhole view's false tilt leaves this map 10–20° off, so the pairing is used only when the
+    two pairings' total angles differ by ``margin_deg`` or more; otherwise the planar residuals
+    stay. The solutions keep their planar rotations for tracking either way.
+    """
+    if len(planar) != 2 or len(model_based) != 2:
+        return planar
+    turn = 2.0 * np.outer(normal, normal) - np.eye(3)
+    mapped = [model.R_hc @ turn @ s.rotation @ MIRROR_TURN for s in planar]
+    pairs = [[rotation_angle_deg(m, c.track_rotation) for c in model_based] for m in mapped]
+    direct, swapped = pairs[0][0] + pairs[1][1], pairs[0][1] + pairs[1][0]
+    if abs(direct - swapped) < margin_deg:
+        return planar
+    order = (0, 1) if direct <= swapped else (1, 0)
+    return tuple(replace(p, cost=model_based[j].cost, dof=model_based[j].dof) for p, j in zip(planar, order))
+
+
+def _corneal_normal(pixels: np.ndarray, model: EyeRig, cornea: Cornea) -> np.ndarray:
+    """The cornea's outward normal (camera frame) where the glints' centroid reflects."""
+    ray = camera_rays(model.camera, np.asarray(pixels, dtype=float).mean(axis=0, keepdims=True))
+    _, w = reflect_camera_rays(np.zeros(3), ray, cornea.pose, model.eye)
+    n = w[0] - ray[0]  # w = v − 2 (v·n) n
+    return n / np.linalg.norm(n)
+
+
+class SolutionTracker:
+    """The sequential test between one marker's two pose hypotheses (see the module docstring)."""
+
+    def __init__(self, params: PoseParams = PoseParams()):
+        self.params = params
+        self.reset()
+
+    def reset(self) -> None:
+        self._rotations: list[np.ndarray] | None = None
+        self._velocities = [np.zeros(3), np.zeros(3)]
+        self._time = 0.0
+        self._log_odds = 0.0
+
+    @property
+    def log_odds(self) -> float:
+        """log P(hypothesis 0) / P(hypothesis 1), hypotheses in the last frame's IPPE order."""
+        return self._log_odds
+
+    def update(self, solutions: Sequence[Solution], t: float) -> tuple[int, float]:
+        """Feed one frame's solutions (IPPE order); returns (index of the chosen one, its probability)."""
+        p = self.params
+        if len(solutions) == 1:
+            self.reset()
+            return 0, 1.0
+        tracks = [s.track_rotation for s in solutions]
+        prior = 0.0  # log-odds that solution 0 is the true pose, before this frame's residuals
+        if self._rotations is not None:
+            dt = max(t - self._time, 1e-3)
+            sigma = math.radians(p.motion_sd_deg) * max(1.0, dt * 15.0)
+            predicted = [so3_exp(v * dt) @ R for v, R in zip(self._velocities, self._rotations)]
+            d = np.array([[math.radians(rotation_angle_deg(P, R)) for R in tracks] for P in predicted])
+            log_direct = -0.5 * (d[0, 0] ** 2 + d[1, 1] ** 2) / sigma**2
+            log_swap = -0.5 * (d[0, 1] ** 2 + d[1, 0] ** 2) / sigma**2
+            q = 1.0 / (1.0 + math.exp(min(log_swap - log_direct, 700.0)))  # P(direct pairing)
+            eps = p.switch_probability
+            q = (1.0 - 2.0 * eps) * q + eps
+            p0 = 1.0 / (1.0 + math.exp(-self._log_odds))  # P(old hypothesis 0 is true)
+            new0 = p0 * q + (1.0 - p0) * (1.0 - q)  # P(new solution 0 is true)
+            new0 = min(max(new0, 1e-12), 1.0 - 1e-12)
+            prior = math.log(new0 / (1.0 - new0))
+            pairing = (0, 1) if q >= 0.5 else (1, 0)  # old hypothesis feeding each new solution
+            self._velocities = [
+                0.5 * self._velocities[pairing[k]] + 0.5 * so3_log(tracks[k] @ self._rotations[pairing[k]].T) / dt
+                for k in range(2)
+            ]
+        else:
+            self._velocities = [np.zeros(3), np.zeros(3)]
+        self._log_odds = prior + self._data_evidence(solutions[0], solutions[1])
+        self._rotations = tracks
+        self._time = t
+        probability = 1.0 / (1.0 + math.exp(-self._log_odds))
+        return (0, probability) if probability >= 0.5 else (1, 1.0 - probability)
+
+    def _data_evidence(self, a: Solution, b: Solution) -> float:
+        """Capped log-likelihood ratio of a over b from their residuals."""
+        p = self.params
+        dof = min(a.dof, b.dof)
+        variance = max(p.glint_noise_px**2, min(a.cost, b.cost) / dof)
+        evidence = 0.5 * (b.cost - a.cost) / variance
+        return float(np.clip(evidence, -p.max_frame_evidence, p.max_frame_evidence))
+
+
+def _raw_pose(method: str, solutions: Sequence[Solution], choice: int, confidence: float) -> RawPose:
+    chosen = solutions[choice]
+    other = solutions[1 - choice] if len(solutions) > 1 else None
+    return RawPose(
+        rotation=_matrix(chosen.rotation),
+        translation_m=_vector(chosen.translation_m),
+        error_px=chosen.error_px,
+        alternative_error_px=math.inf if other is None else other.error_px,
+        solution=choice,
+        alternative_rotation=None if other is None else _matrix(other.rotation),
+        alternative_translation_m=None if other is None else _vector(other.translation_m),
+        method=method,
+        confidence=float(confidence),
+        covariance=None if chosen.covariance is None else tuple(tuple(float(v) for v in row) for row in chosen.covariance),
+    )
+
+
+class PoseStage:
+    """The pose stage of one stream: measures markers and keeps one :class:`SolutionTracker` per marker.
+
+    Parameters
+    ----------
+    params : PoseParams
+    model : EyeRig or None
+        The wearer's eye and glasses (nominal or calibrated); needed by ``cornea`` and by the
+        through-the-cornea scoring of ``planar``.
+    camera : Camera or None
+        The eye camera (default: the model's); :meth:`begin_frame` replaces it for each frame.
+    memory_frames : int
+        A marker unseen for more than this many frames starts its test afresh.
+    """
+
+    def __init__(self, params: PoseParams, model: EyeRig | None, camera: Camera | None = None, memory_frames: int = 15):
+        if params.method == "cornea" and model is None:
+            raise GlintError("pose: method 'cornea' needs an eye/rig model")
+        self.params = params
+        self.model = model
+        self.camera = camera or (None if model is None else model.camera)
+        self.memory_frames = memory_frames
+        self._trackers: dict[int, tuple[int, SolutionTracker]] = {}
+        self._cornea: Cornea | None = None
+
+    def reset(self) -> None:
+        self._trackers.clear()
+        self._cornea = None
+
+    @property
+    def uses_model(self) -> bool:
+        return self.model is not None and (self.params.method == "cornea" or self.params.through_cornea)
+
+    @property
+    def cornea(self) -> Cornea | None:
+        """The cornea placed for the current frame (``None`` when the method needs none)."""
+        return self._cornea
+
+    def begin_frame(self, pupil: Ellipse | None, camera: Camera | None = None) -> Cornea | None:
+        """Start a frame: its camera, and the cornea placed from the pupil ellipse when the method needs it."""
+        if camera is not None:
+            self.camera = camera
+        if not self.uses_model:
+            self._cornea = None
+            return None
+        if self.model.camera != self.camera:
+            self.model = self.model.with_camera(self.camera)
+        self._cornea = estimate_cornea(self.model, pupil, self.params.cornea)
+        return self._cornea
+
+    def measure(self, object_points_mm: np.ndarray, pixels: np.ndarray) -> Measurement | None:
+        """Both solutions of one marker (matched patches in mm, their glints); ``None`` if none."""
+        obj = np.asarray(object_points_mm, dtype=float)[:, :2]
+        pixels = np.asarray(pixels, dtype=float)
+        method = self.params.method
+        model_based: tuple[Solution, ...] = ()
+        if self._cornea is not None:
+            model_based = cornea_solutions(obj, pixels, self.model, self._cornea, self.params.cornea)
+        if method == "cornea":
+            return Measurement(method, model_based) if model_based else None
+        planar = planar_solutions(np.column_stack([obj / 1000.0, np.zeros(len(obj))]), pixels, self.camera)
+        if not planar:
+            return None
+        if model_based:
+            normal = _corneal_normal(pixels, self.model, self._cornea)
+            planar = _through_cornea(planar, model_based, self.model, normal, self.params.association_margin_deg)
+        return Measurement(method, planar)
+
+    def choose(self, marker_id: int, measurement: Measurement, t: float, frame: int) -> RawPose:
+        """Update the marker's sequential test with this frame's measurement; the pose it keeps."""
+        entry = self._trackers.get(marker_id)
+        if entry is None or frame - entry[0] > self.memory_frames:
+            tracker = SolutionTracker(self.params)
+        else:
+            tracker = entry[1]
+        self._trackers[marker_id] = (frame, tracker)
+        choice, confidence = tracker.update(measurement.solutions, t)
+        return _raw_pose(measurement.method, measurement.solutions, choice, confidence)
 
 
 def _matrix(R: np.ndarray) -> tuple[tuple[float, float, float], ...]:
@@ -80,15 +397,3 @@ def _matrix(R: np.ndarray) -> tuple[tuple[float, float, float], ...]:
 
 def _vector(t: np.ndarray) -> tuple[float, float, float]:
     return tuple(float(v) for v in np.asarray(t).ravel())
-
-
-def _choose(rotations: list[np.ndarray], errors: list[float], previous: RawPose | None, switch_ratio: float) -> int:
-    """Index of the chosen solution: the lower error, or the one consistent with ``previous``."""
-    best = int(np.argmin(errors))
-    if previous is None or len(rotations) < 2:
-        return best
-    prev = np.asarray(previous.rotation)
-    nearest = int(np.argmin([rotation_angle_deg(prev, r) for r in rotations]))
-    if errors[nearest] <= switch_ratio * errors[best] + 1e-3:
-        return nearest
-    return best

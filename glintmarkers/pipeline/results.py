@@ -125,13 +125,24 @@ class Identification:
 
 @dataclass(frozen=True)
 class RawPose:
-    """IPPE's pose of the marker in the eye-camera frame, as the paper uses it (uncalibrated).
+    """A marker's pose as the pose stage measured it, both of IPPE's solutions kept.
 
-    IPPE gives two poses of a planar target; both are kept. ``rotation`` is the chosen R
-    (camera ← marker), ``translation_m`` its t in metres and ``error_px`` its RMS reprojection
-    error; ``alternative_rotation``, ``alternative_translation_m`` and ``alternative_error_px``
-    are the other solution's (``None``, ``None`` and infinity when IPPE returned only one).
-    ``solution`` is IPPE's index of the chosen one.
+    ``method`` says what the numbers are:
+
+    - ``"planar"`` (the paper's): IPPE on the glint pixels as if the cornea were a pinhole view.
+      ``rotation`` is the chosen R (camera ← marker) of a *turned-over* marker some 8× farther
+      than the real one; ``translation_m`` its t. Both are raw measurements a per-user
+      calibration maps to orientation and distance.
+    - ``"cornea"`` (model-based): the glints back-projected through the cornea and the marker
+      posed in the head frame H at true scale: ``rotation`` is R_HM and ``translation_m`` the
+      marker centre in H (metres), so ``norm_t`` is the distance; ``covariance`` is the 6×6
+      covariance of (rotation vector [rad], position [m]) in H from JᵀJ.
+
+    ``error_px`` is the chosen solution's RMS reprojection error (for ``cornea`` through the
+    exact forward model), ``alternative_*`` the other solution's (``None``, ``None`` and infinity
+    when there was only one). ``solution`` is IPPE's index of the chosen one. ``confidence`` is
+    the probability, from the sequential test over time, that the chosen solution is the right
+    one (0.5: undecided; the other is kept until the evidence decides).
     """
 
     rotation: tuple[tuple[float, float, float], ...]
@@ -141,30 +152,53 @@ class RawPose:
     solution: int
     alternative_rotation: tuple[tuple[float, float, float], ...] | None = None
     alternative_translation_m: tuple[float, float, float] | None = None
+    method: str = "planar"
+    confidence: float = 1.0
+    covariance: tuple[tuple[float, ...], ...] | None = None
 
     @property
     def norm_t(self) -> float:
         return math.sqrt(sum(c * c for c in self.translation_m))
 
+    def std(self) -> dict[str, float] | None:
+        """Standard deviations of yaw, pitch, roll (degrees) and distance (metres) from ``covariance``
+        (``None`` without one), by first-order propagation through ``glintmarkers.frames``."""
+        if self.covariance is None:
+            return None
+        from glintmarkers.frames import pose_std
+
+        return pose_std(self.rotation, self.translation_m, self.covariance)
+
     def to_dict(self) -> dict[str, Any]:
+        std = self.std()
         return {
+            "method": self.method,
             "rotation": [[_round(v, 6) for v in row] for row in self.rotation],
             "translation_m": [_round(v, 6) for v in self.translation_m],
             "norm_t_m": _round(self.norm_t, 6),
             "error_px": _round(self.error_px, 4),
             "alternative_error_px": _round(self.alternative_error_px, 4),
+            "confidence": _round(self.confidence, 4),
             "alternative": None
             if self.alternative_rotation is None
             else {
                 "rotation": [[_round(v, 6) for v in row] for row in self.alternative_rotation],
                 "translation_m": [_round(v, 6) for v in self.alternative_translation_m],
             },
+            "covariance": None if self.covariance is None else [[float(f"{v:.4g}") for v in row] for row in self.covariance],
+            "std": None if std is None else {k: _round(v, 5) for k, v in std.items()},
         }
 
 
 @dataclass(frozen=True)
 class MarkerResult:
-    """Everything reported for one identified marker in one frame."""
+    """Everything reported for one identified marker in one frame.
+
+    ``patch_indices[i]`` is the layout patch (``layout.patches()`` order) whose glint is
+    ``glints[i]``: the correspondences the pose used, kept so a calibration can re-solve it.
+    ``yaw_pitch_roll_deg`` and ``distance_m`` are ``None`` unless something measured them: a
+    ``cornea`` pose, or a ``planar`` pose with the calibration part that maps it.
+    """
 
     id: int
     name: str
@@ -177,6 +211,7 @@ class MarkerResult:
     distance_m: float | None = None
     erasures: tuple[int, ...] = ()
     dropped: int = 0
+    patch_indices: tuple[int, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -185,6 +220,7 @@ class MarkerResult:
             "gazed": self.gazed,
             "centroid": _point(self.centroid),
             "glints": [_point(g) for g in self.glints],
+            "patches": list(self.patch_indices),
             "error_px": _round(self.error_px, 4),
             "pose": None if self.pose is None else self.pose.to_dict(),
             "yaw_pitch_roll_deg": None if self.yaw_pitch_roll_deg is None else [_round(a, 3) for a in self.yaw_pitch_roll_deg],

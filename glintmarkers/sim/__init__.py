@@ -20,7 +20,7 @@ scenes). See ``docs/simulator.md``.
 
 from glintmarkers.sim.participants import Appearance, Fit, Participant, participant
 from glintmarkers.sim.render import RenderSettings, render_frame, render_session
-from glintmarkers.sim.scenarios import read_scene, scene_from_dict, study1, study2, study3
+from glintmarkers.sim.scenarios import read_scene, scene_from_dict, study1, study2, study3, turned_start
 from glintmarkers.sim.scene import BlinkProfile, GazeTrack, MarkerPose, MarkerTrack, Scene, SpuriousSource
 from glintmarkers.sim.truth import FrameTruth, GlintTruth, MarkerTruth, PupilTruth, SpuriousTruth, read_truth
 
@@ -49,4 +49,5 @@ __all__ = [
     "study1",
     "study2",
     "study3",
+    "turned_start",
 ]

@@ -9,6 +9,8 @@ order) comes from ``seed`` and the participant number only.
 - :func:`study2` — six 15 cm 3×3 markers (``paper-3x3`` ids 1–6: three with 5 patches, three with
   6) in a 2×3 grid 2 m away with 40 cm gaps; 3 sweeps × 6 randomised 5 s fixations = 18 trials.
 - :func:`study3` — Study 1's board and motion with gaze held 10° or 20° to the side of it.
+- :func:`turned_start` — Study 1's board starting at yaw ±30° (a pose that must not commit on
+  its first frames).
 - :func:`scene_from_dict` — a custom scene (format ``glintmarkers.sim.scene``, see
   ``docs/simulator.md``).
 
@@ -44,10 +46,10 @@ FIXATION_JITTER_DEG = 0.25
 FIXATION_STEP_S = 0.4
 
 
-def _sweep(rng: np.random.Generator, seconds: float) -> tuple[np.ndarray, np.ndarray]:
-    """Waypoints in (yaw, pitch, roll) joined by straight moves at ``SWEEP_SPEED_DEG_S``."""
+def _sweep(rng: np.random.Generator, seconds: float, start_deg=(0.0, 0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Waypoints in (yaw, pitch, roll) from ``start_deg``, joined by straight moves at ``SWEEP_SPEED_DEG_S``."""
     limits = np.array(SWEEP_LIMITS_DEG)
-    times, angles = [0.0], [np.zeros(3)]
+    times, angles = [0.0], [np.asarray(start_deg, dtype=float)]
     while times[-1] < seconds:
         target = rng.uniform(-limits, limits)
         step = np.linalg.norm(target - angles[-1]) / SWEEP_SPEED_DEG_S
@@ -119,6 +121,7 @@ def _board_scene(
     fps: float,
     seed: int,
     spurious: int,
+    start_deg=(0.0, 0.0, 0.0),
 ) -> Scene:
     if not 0.3 <= distance_m <= 20.0:
         raise GlintError(f"{name}: distance must be between 0.3 m and 20 m, got {distance_m} m")
@@ -128,7 +131,7 @@ def _board_scene(
     # A seed entry must be ≥ 0: a left turn (negative) wraps to 32 bits; right turns are unchanged.
     turn_key = int(round(head_turn_deg * 10)) & 0xFFFFFFFF
     rng = np.random.default_rng([20264, person.number, seed, int(round(distance_m * 1000)), turn_key])
-    times, angles = _sweep(rng, seconds)
+    times, angles = _sweep(rng, seconds, start_deg)
     position = rot_y(-head_turn_deg) @ np.array([0.0, 0.0, distance_m])
     track = MarkerTrack(_board(), times, _turned(angles, head_turn_deg), np.repeat(position[None], len(times), axis=0))
     gaze_dir = rot_y(gaze_offset_deg) @ (position / np.linalg.norm(position))
@@ -174,6 +177,25 @@ def study3(
     person = make_participant(participant)
     scene = _board_scene("study3", person, distance_m, 0.0, gaze_offset_deg, seconds, fps, seed, spurious)
     return replace(scene, gaze_tolerance_deg=min(scene.gaze_tolerance_deg, abs(gaze_offset_deg) / 2.0)), person
+
+
+def turned_start(
+    participant: int = 0,
+    *,
+    distance_m: float = 3.0,
+    yaw_deg: float = 30.0,
+    seconds: float = 4.0,
+    fps: float = 15.0,
+    seed: int = 0,
+) -> tuple[Scene, Participant]:
+    """Study 1's board and motion, but the session starts with the board at ``yaw_deg`` (issue 18,
+    mechanism 4: the pose's first frames decide nothing, so the choice between IPPE's two
+    solutions must wait for evidence). Named ``turned-start``."""
+    if not 0.0 <= abs(yaw_deg) <= SWEEP_LIMITS_DEG[0]:
+        raise GlintError(f"turned-start: |yaw| must be at most {SWEEP_LIMITS_DEG[0]:g}°, got {yaw_deg:g}°")
+    person = make_participant(participant)
+    scene = _board_scene("turned-start", person, distance_m, 0.0, 0.0, seconds, fps, seed, 0, (yaw_deg, 0.0, 0.0))
+    return scene, person
 
 
 #: Study 2's markers: ``paper-3x3`` ids by grid cell (top row then bottom row, wearer's left first).

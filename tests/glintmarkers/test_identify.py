@@ -199,8 +199,9 @@ def test_glints_from_an_image_are_clustered_and_identified():
     assert ids == sorted([a.id, b.id])
 
 
-def test_ippe_recovers_a_direct_pose_and_keeps_the_solution_consistent_over_time():
-    camera = Camera.paper_default(640, 480, 400.0)  # a small image of a far board: IPPE's two poses compete
+def test_ippe_recovers_a_direct_pose():
+    # (the choice between IPPE's two poses over time is tested in test_pose.py)
+    camera = Camera.paper_default(640, 480, 400.0)
     layout = BOARD.layouts[0]
     obj = np.array([[p.x / 1000.0, p.y / 1000.0, 0.0] for p in layout.patches()])
     R_true = cv2.Rodrigues(np.array([0.1, 0.05, 0.1]))[0]
@@ -209,21 +210,6 @@ def test_ippe_recovers_a_direct_pose_and_keeps_the_solution_consistent_over_time
     pose = solve_raw_pose(obj, pixels, camera)
     assert rotation_angle_deg(np.array(pose.rotation), R_true) < 0.01
     assert pose.norm_t == pytest.approx(np.linalg.norm(t_true), rel=1e-6)
-    # with noise the two solutions have similar errors; the previous frame's choice decides
-    noisy = pixels + np.random.default_rng(0).normal(0, 0.3, pixels.shape)
-    first = solve_raw_pose(obj, noisy, camera)
-    assert first.alternative_error_px < 2.0 * first.error_px  # a genuinely ambiguous frame
-    flipped = solve_raw_pose(obj, noisy, camera, previous=first)
-    assert flipped.solution == first.solution
-    other_rotation = cv2.solvePnPGeneric(obj, noisy, camera.matrix, None, flags=cv2.SOLVEPNP_IPPE)[1][1 - first.solution]
-    previous_other = first.__class__(
-        tuple(map(tuple, cv2.Rodrigues(other_rotation)[0])),
-        first.translation_m,
-        first.alternative_error_px,
-        first.error_px,
-        1 - first.solution,
-    )
-    assert solve_raw_pose(obj, noisy, camera, previous=previous_other).solution == 1 - first.solution
 
 
 def test_pose_on_the_mirrored_reflection_has_tiny_residuals():

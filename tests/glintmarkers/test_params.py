@@ -35,7 +35,7 @@ def test_every_setting_is_documented(record):
 
 def test_round_trip_through_json():
     params = DetectorParams()
-    changed = dataclasses.replace(params, glints=dataclasses.replace(params.glints, sigmas=(1.2, 1.92)), switch_ratio=3.0)
+    changed = dataclasses.replace(params, glints=dataclasses.replace(params.glints, sigmas=(1.2, 1.92)), max_pose_error_px=3.0)
     again = DetectorParams.from_dict(json.loads(json.dumps(changed.to_dict())))
     assert again == changed and again != params
     assert DetectorParams.from_dict({}) == params  # a subset keeps the other defaults
@@ -45,7 +45,7 @@ def test_round_trip_through_json():
     ("document", "message"),
     [
         ({"glints": {"sigmaz": [1]}}, "field 'glints.sigmaz': unknown setting of GlintParams"),
-        ({"switch_ratio": "2"}, "field 'switch_ratio': must be a number, got '2'"),
+        ({"max_pose_error_px": "2"}, "field 'max_pose_error_px': must be a number, got '2'"),
         ({"pose_memory_frames": 1.5}, "field 'pose_memory_frames': must be a whole number, got 1.5"),
         ({"identify": {"mirrored": 1}}, "field 'identify.mirrored': must be true or false, got 1"),
         ({"glints": {"sigmas": 2.0}}, "field 'glints.sigmas': must be a list, got 2.0"),

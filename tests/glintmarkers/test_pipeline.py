@@ -14,10 +14,13 @@ from glintmarkers.bundled import open_library
 from glintmarkers.cli import main
 from glintmarkers.errors import FormatError
 from glintmarkers.pipeline.calibration import UserCalibration, load_calibration
-from glintmarkers.pipeline.detector import Detector
+from glintmarkers.pipeline.detector import Detector, DetectorParams
 from glintmarkers.pipeline.gaze import gaze_offset
+from glintmarkers.pipeline.pose import PoseParams
 
 PAPER = open_library("paper-3x3")
+#: The drawn frames are flat patterns, not a view through a cornea: pose them the paper's way.
+PLANAR = DetectorParams(pose=PoseParams(method="planar", through_cornea=False))
 A, B = PAPER.lookup(0b10110)[0], PAPER.lookup(0b01101)[0]
 
 
@@ -72,7 +75,7 @@ def clip(n=8, blink_at=(5,)):
 
 def test_detector_identifies_both_markers_and_the_gazed_one():
     frames, gazed = clip()
-    detector = Detector(PAPER)
+    detector = Detector(PAPER, params=PLANAR)
     results = [detector.process(f, i / 15.0) for i, f in enumerate(frames)]
     for result, truth in zip(results, gazed):
         if truth is None:
@@ -109,17 +112,17 @@ def test_calibration_offsets_the_gaze_and_reports_orientation_and_distance(tmp_p
         )
     )
     calibration = load_calibration(path)
-    result = Detector(PAPER, calibration=calibration).process(frames[0], 0.0)
+    result = Detector(PAPER, calibration=calibration, params=PLANAR).process(frames[0], 0.0)
     # the offset moves the gaze point 40 px right, from marker A onto marker B
     assert result.gazed_id == B.id
     marker = result.markers[0]
     assert marker.distance_m == pytest.approx(2.0 * marker.pose.norm_t / 10.0)
-    assert len(marker.yaw_pitch_roll_deg) == 3
+    assert marker.yaw_pitch_roll_deg is None  # no rotation correction in the file: no orientation
 
 
 def test_gaze_offset_is_the_median_marker_to_pupil_offset():
     frames, _gazed = clip(n=4, blink_at=())
-    detector = Detector(PAPER)
+    detector = Detector(PAPER, params=PLANAR)
     results = [detector.process(f, i / 15.0) for i, f in enumerate(frames)]
     expected = np.median(
         [np.subtract(next(m.centroid for m in r.markers if m.id == A.id), r.pupil.centre) for r in results], axis=0
@@ -133,7 +136,7 @@ def test_bad_calibration_file_is_a_one_line_format_error(tmp_path):
     path.write_text(json.dumps({"format": "glintmarkers.calibration", "version": 1, "pitch_scale": "x"}))
     with pytest.raises(FormatError, match="pitch_scale"):
         load_calibration(path)
-    assert UserCalibration().gaze_offset_px == (0.0, 0.0)
+    assert UserCalibration().gaze_offset() == (0.0, 0.0)
 
 
 def test_run_on_an_image_folder_writes_jsonl_csv_and_overlay(tmp_path, capsys):
@@ -258,7 +261,7 @@ def test_overlay_writer_failure_on_the_first_frame_leaves_nothing(tmp_path, monk
 
     monkeypatch.setattr(io.cv2, "VideoWriter", Closed)
     frames, _ = clip(n=1, blink_at=())
-    result = Detector(PAPER).process(frames[0], 0.0)
+    result = Detector(PAPER, params=PLANAR).process(frames[0], 0.0)
     with pytest.raises(GlintError, match="cannot write"):
         sink.write(result, frames[0])
     sink.close()  # what run_stream's finally does: no FileNotFoundError, nothing left
@@ -289,10 +292,11 @@ def test_a_discarded_duplicate_reading_does_not_become_the_previous_pose():
         for (x, y), a in marker_spots(A, (pupil[0] + 30.0, pupil[1]), 0.13, -20.0)
     ]
     frame = eye_frame(pupil, good + bad, seed=1)
-    detector = Detector(PAPER)
+    detector = Detector(PAPER, params=PLANAR)
     result = detector.process(frame, 0.0)
     assert [m.id for m in result.markers] == [A.id]
     kept = result.markers[0]
     assert kept.centroid[0] < pupil[0]  # the clean, left copy won
-    frame_index, remembered = detector._poses[A.id]
-    assert frame_index == 0 and remembered == kept.pose
+    frame_index, tracker = detector._stage._trackers[A.id]
+    assert frame_index == 0
+    assert any(np.allclose(R, kept.pose.rotation) for R in tracker._rotations)

@@ -1,0 +1,467 @@
+"""The model-based pose: glints back-projected through the cornea, the marker posed in true scale.
+
+The paper treats the corneal image as a pinhole view of a flat marker; ``optics.md`` shows why
+that bends pitch, loses the sign of yaw and needs a learned distance curve. This module inverts
+the reflection instead, with the same optics the renderer uses (:mod:`glintmarkers.optics`):
+
+1. **Cornea per frame** (:func:`estimate_cornea`). The eye turns about a rotation centre fixed
+   to the glasses (:class:`EyeRig`, in the eye camera's frame). The entrance pupil lies on the
+   optical axis ``rotation_centre_depth − pupil_depth`` in front of that centre, so the pupil
+   ellipse's centre fixes the optical axis: the camera ray through it meets the sphere of that
+   radius about the rotation centre. The ellipse centre of an imaged circle is not the image of
+   the circle's centre, so the ray is corrected by the offset the exact conic projection of the
+   pupil circle predicts (:func:`glintmarkers.optics.circle_image`), iterated to a fixed
+   point. The corneal centre then lies ``rotation_centre_depth − cornea_radius`` along the axis,
+   with a covariance from the pupil-centre noise and the rotation centre's uncertainty. Without
+   a pupil (or with ``use_pupil`` off) the eye is taken at the calibration gaze: the fixed-rig
+   fallback.
+2. **Pose** (:func:`solve_cornea_pose`). Every glint is back-projected through the cornea
+   (reflection point S and reflected ray w); IPPE runs on the rays' bearings in a virtual camera
+   at their mean reflection point (:func:`glintmarkers.optics.virtual_camera`), which sees the
+   marker unmirrored and at its true scale. Both IPPE solutions are refined by Gauss–Newton on
+   the exact model (rotation on so(3), translation): the residual of each glint is the angle
+   between its observed reflected ray and the ray to the predicted patch, mapped to pixels by
+   the local Jacobian of the back-projection, so it equals the pixel error to first order. Each
+   refined solution is then scored by the exact forward projection (the reflection point of
+   each predicted patch, Newton from the observed one, projected with the camera model), and
+   its covariance is s²(JᵀJ)⁻¹ with s² the residual variance (floored at the glint noise).
+
+Poses are reported in the head frame H (``docs/frames.md``): ``R_HM`` and the marker centre in
+metres, through the rig's ``R_head_from_cam`` and head origin (the corneal centre at the
+calibration gaze), then the model calibration's residual rotation when it has one.
+
+Examples
+--------
+>>> import numpy as np
+>>> from glintmarkers.frames import marker_points_in_head, rotation_from_angles
+>>> from glintmarkers.optics import Rig
+>>> rig = Rig.paper_prototype()
+>>> square = np.array([[-120.0, 120.0], [120.0, 120.0], [120.0, -120.0], [-120.0, -120.0], [40.0, 120.0]])
+>>> truth = rotation_from_angles(25.0, -10.0, 5.0)
+>>> pixels = rig.project_to_glints(marker_points_in_head(square, truth, (0.1, 0.0, 3.0))).pixels
+>>> model = EyeRig.from_rig(rig)
+>>> solutions = solve_cornea_pose(square, pixels, model, estimate_cornea(model, None))
+>>> best = min(solutions, key=lambda s: s.error_px)
+>>> [round(float(v), 4) for v in best.position_m], best.error_px < 1e-6
+([0.1, 0.0, 3.0], True)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from typing import ClassVar
+
+import cv2
+import numpy as np
+
+from glintmarkers.ellipse import Ellipse
+from glintmarkers.frames import so3_exp
+from glintmarkers.optics import (
+    Camera,
+    EyeModel,
+    EyePose,
+    Rig,
+    camera_rays,
+    circle_image,
+    optical_axis_at_calibration,
+    reflect_camera_rays,
+    reflection_points,
+    virtual_camera,
+)
+from glintmarkers.params import Params, setting
+
+#: Pixel step of the numerical Jacobian of the back-projection (the residuals' pixel scale).
+_PIXEL_STEP = 0.5
+#: A tiny ridge on JᵀJ: a degenerate glint set stays solvable (1e-12 px² per unit step, far below any real term).
+_DAMPING = 1e-12 * np.eye(6)
+
+
+@dataclass(frozen=True)
+class CorneaParams(Params):
+    """Settings of the model-based (``cornea``) pose."""
+
+    title: ClassVar[str] = "The model-based pose through the cornea (`glintmarkers.pipeline.cornea`)."
+
+    use_pupil: bool = setting(
+        True,
+        "",
+        "Place the cornea from the pupil ellipse each frame (the eye turns about a centre fixed to the glasses); "
+        "off: the fixed-rig fallback (eye at the calibration gaze).",
+    )
+    pupil_iterations: int = setting(
+        3,
+        "",
+        "Fixed-point corrections of the pupil ray for the offset between an imaged circle's ellipse centre and its centre's image.",
+    )
+    pupil_noise_px: float = setting(0.1, "px", "Standard deviation of the pupil-centre measurement, for the cornea's covariance.")
+    rotation_centre_sd_mm: float = setting(
+        0.5,
+        "mm",
+        "Uncertainty of the eye's rotation centre relative to the camera (per axis), added to the cornea's covariance; a model calibration replaces it with its own.",
+    )
+    refine_steps: int = setting(
+        1,
+        "",
+        "Gauss–Newton steps on the exact model from each IPPE solution (IPPE on the bearings starts within ~0.03 px of "
+        "the optimum, so one step reaches the noise floor).",
+    )
+    glint_noise_px: float = setting(
+        0.02,
+        "px",
+        "Floor of the glint noise used for the pose covariance (the renderer's glints are found to ≈ 0.02 px; real images 0.05–0.1).",
+    )
+
+
+@dataclass(frozen=True)
+class EyeRig:
+    """One wearer's eye and glasses as the model-based pose needs them, in the eye camera's frame (mm).
+
+    Parameters
+    ----------
+    camera : Camera
+    eye : EyeModel
+        Corneal radius and asphericity, rotation-centre and pupil depths, kappa.
+    rotation_centre_cam_mm : 3-vector
+        The eye's rotation centre, fixed to the glasses.
+    R_head_from_cam : 3×3
+        Head axes from camera axes (columns: the camera's axes in the head frame).
+    residual_rotation : 3×3 or None
+        A model calibration's remaining correction of R_HM, applied in the head frame (``None``:
+        none was needed).
+    rotation_centre_sd_mm : float or None
+        The rotation centre's uncertainty per axis when a calibration measured it (``None``: the
+        pose settings' default for an uncalibrated rig).
+    """
+
+    camera: Camera
+    eye: EyeModel
+    rotation_centre_cam_mm: tuple[float, float, float]
+    R_head_from_cam: tuple[tuple[float, float, float], ...]
+    residual_rotation: tuple[tuple[float, float, float], ...] | None = None
+    rotation_centre_sd_mm: float | None = None
+
+    @classmethod
+    def from_rig(cls, rig: Rig) -> EyeRig:
+        """The model of a :class:`~glintmarkers.optics.Rig` (head frame) in its camera's frame."""
+        eye = rig.eye
+        lever = eye.rotation_centre_depth_mm - eye.cornea_radius_mm
+        centre_head = -lever * optical_axis_at_calibration(eye)  # the head origin is the rest corneal centre
+        return cls(
+            camera=rig.camera,
+            eye=eye,
+            rotation_centre_cam_mm=tuple(float(v) for v in rig.head_to_cam(centre_head[None])[0]),
+            R_head_from_cam=rig.R_head_from_cam,
+        )
+
+    def with_camera(self, camera: Camera) -> EyeRig:
+        return replace(self, camera=camera)
+
+    # The arrays below are derived once per model (they are read in every pose step).
+    @cached_property
+    def R_hc(self) -> np.ndarray:
+        return np.array(self.R_head_from_cam, dtype=float)
+
+    @cached_property
+    def rotation_centre(self) -> np.ndarray:
+        return np.array(self.rotation_centre_cam_mm, dtype=float)
+
+    @cached_property
+    def rest_axis_cam(self) -> np.ndarray:
+        """The optical axis (camera frame) at the calibration gaze (the visual axis along head +z)."""
+        return self.R_hc.T @ optical_axis_at_calibration(self.eye)
+
+    @cached_property
+    def head_origin_cam_mm(self) -> np.ndarray:
+        """The head frame's origin, the corneal centre at the calibration gaze, in the camera frame."""
+        return self.rotation_centre + self.cornea_lever_mm * self.rest_axis_cam
+
+    @cached_property
+    def residual(self) -> np.ndarray | None:
+        return None if self.residual_rotation is None else np.array(self.residual_rotation, dtype=float)
+
+    @property
+    def cornea_lever_mm(self) -> float:
+        """Distance from the rotation centre to the corneal centre of curvature."""
+        return self.eye.rotation_centre_depth_mm - self.eye.cornea_radius_mm
+
+    @property
+    def pupil_lever_mm(self) -> float:
+        """Distance from the rotation centre to the entrance-pupil centre."""
+        return self.eye.rotation_centre_depth_mm - self.eye.pupil_depth_mm
+
+    def eye_pose(self, optical_axis_cam: np.ndarray) -> EyePose:
+        """The eye turned so its optical axis points along ``optical_axis_cam`` (camera-frame coordinates)."""
+        o = np.asarray(optical_axis_cam, dtype=float)
+        E = self.rotation_centre
+        centre = E + self.cornea_lever_mm * o
+        apex = centre + self.eye.cornea_radius_mm * o
+        return EyePose(o, o, centre, apex, apex - self.eye.pupil_depth_mm * o, np.eye(3))
+
+    def to_head(self, R_cm: np.ndarray, t_cm_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """R_HM and the marker centre in H (metres) from a camera-frame pose (t in mm)."""
+        R_hc = self.R_hc
+        R_hm = R_hc @ R_cm
+        position = R_hc @ (np.asarray(t_cm_mm, dtype=float) - self.head_origin_cam_mm) / 1000.0
+        if self.residual is not None:
+            R_hm, position = self.residual @ R_hm, self.residual @ position
+        return R_hm, position
+
+
+@dataclass(frozen=True)
+class Cornea:
+    """The cornea in one frame (camera frame, mm).
+
+    ``pose`` holds the corneal centre, apex and optical axis; ``covariance_mm2`` the 3×3
+    covariance of the centre; ``source`` is ``"pupil"`` (placed from the pupil ellipse) or
+    ``"fixed"`` (the fixed-rig fallback: eye at the calibration gaze).
+    """
+
+    pose: EyePose = field(repr=False)
+    covariance_mm2: np.ndarray = field(repr=False)
+    source: str
+
+    @property
+    def centre_mm(self) -> np.ndarray:
+        return self.pose.cornea_centre_head_mm
+
+    @property
+    def centre_sd_mm(self) -> float:
+        """RMS standard deviation of the centre per axis."""
+        return float(math.sqrt(max(np.trace(self.covariance_mm2), 0.0) / 3.0))
+
+
+def estimate_cornea(model: EyeRig, pupil: Ellipse | None, params: CorneaParams = CorneaParams()) -> Cornea:
+    """The cornea of one frame from the pupil ellipse (``None``: the fixed-rig fallback)."""
+    sd = params.rotation_centre_sd_mm if model.rotation_centre_sd_mm is None else model.rotation_centre_sd_mm
+    prior = np.eye(3) * sd**2
+    if pupil is None or not params.use_pupil or not pupil.is_finite():
+        return Cornea(model.eye_pose(model.rest_axis_cam), prior, "fixed")
+    axis, jacobian = _axis_from_pupil(model, pupil, params.pupil_iterations)
+    if axis is None:
+        return Cornea(model.eye_pose(model.rest_axis_cam), prior, "fixed")
+    centre_jacobian = model.cornea_lever_mm * jacobian  # d centre / d pupil pixel
+    covariance = params.pupil_noise_px**2 * centre_jacobian @ centre_jacobian.T + prior
+    return Cornea(model.eye_pose(axis), covariance, "pupil")
+
+
+def _axis_from_pupil(model: EyeRig, pupil: Ellipse, iterations: int) -> tuple[np.ndarray | None, np.ndarray]:
+    """The optical axis whose entrance-pupil circle images to an ellipse centred on ``pupil``'s,
+    and the axis's Jacobian by the observed centre (3×2, per pixel)."""
+    camera = model.camera
+    E = tuple(float(v) for v in model.rotation_centre)
+    lever = model.pupil_lever_mm
+    ox, oy = (float(v) for v in camera.undistort_points(np.array([pupil.centre]))[0])
+    focal = 0.5 * (camera.K[0][0] + camera.K[1][1])
+    axis = _axis_through(ox, oy, E, lever)
+    if axis is None:
+        return None, np.zeros((3, 2))
+    radius = model.eye.entrance_pupil_radius_mm
+    sx = sy = 0.0
+    for _ in range(iterations):
+        centre = [E[k] + lever * axis[k] for k in range(3)]
+        mx, my, major, _ = circle_image(centre, axis, radius)
+        sx, sy = mx - centre[0] / centre[2], my - centre[1] / centre[2]
+        radius *= 0.5 * pupil.major / (focal * major)  # the pupil's size varies: match the major axis
+        axis = _axis_through(ox - sx, oy - sy, E, lever)
+        if axis is None:
+            return None, np.zeros((3, 2))
+    step = 1.0 / focal  # one pixel in normalised coordinates
+    columns = []
+    for dx, dy in ((step, 0.0), (0.0, step)):
+        moved = _axis_through(ox - sx + dx, oy - sy + dy, E, lever)
+        columns.append(np.zeros(3) if moved is None else np.subtract(moved, axis))
+    return np.array(axis), np.column_stack(columns)
+
+
+def _axis_through(x: float, y: float, E: tuple[float, float, float], lever: float) -> tuple[float, float, float] | None:
+    """Unit axis from E to where the camera ray through normalised (x, y) first meets the sphere |X − E| = lever."""
+    inv = 1.0 / math.sqrt(x * x + y * y + 1.0)
+    v = (x * inv, y * inv, inv)
+    b = v[0] * E[0] + v[1] * E[1] + v[2] * E[2]
+    disc = b * b - (E[0] * E[0] + E[1] * E[1] + E[2] * E[2] - lever * lever)
+    if disc < 0:
+        return None
+    t = b - math.sqrt(disc)
+    return tuple((t * v[k] - E[k]) / lever for k in range(3))
+
+
+@dataclass(frozen=True)
+class CorneaSolution:
+    """One refined IPPE solution of the model-based pose.
+
+    ``rotation`` is R_HM and ``position_m`` the marker centre in H (metres); ``R_cam`` and
+    ``t_cam_mm`` the same pose in the camera frame; ``error_px`` the RMS distance between the
+    observed glints and their exact forward projections; ``covariance`` the 6×6 covariance of
+    (rotation vector in H [rad], position in H [m]), rotation perturbations on the left.
+    """
+
+    rotation: np.ndarray
+    position_m: np.ndarray
+    R_cam: np.ndarray
+    t_cam_mm: np.ndarray
+    error_px: float
+    covariance: np.ndarray
+
+
+def solve_cornea_pose(
+    object_points_mm: np.ndarray,
+    pixels: np.ndarray,
+    model: EyeRig,
+    cornea: Cornea,
+    params: CorneaParams = CorneaParams(),
+) -> tuple[CorneaSolution, ...]:
+    """Both solutions of the model-based pose of a planar marker, refined and scored (see the module docstring).
+
+    ``object_points_mm`` are the matched patches in the marker frame (mm, (n, 2) or (n, 3) with
+    z = 0); ``pixels`` their glints (n, 2). Returns one or two :class:`CorneaSolution`, or an
+    empty tuple with fewer than four glints, rays that miss the cornea, or an IPPE failure.
+    """
+    obj = np.asarray(object_points_mm, dtype=float)[:, :2]
+    px = np.asarray(pixels, dtype=float).reshape(-1, 2)
+    n = len(obj)
+    if n < 4:
+        return ()
+    eye, pose = model.eye, cornea.pose
+    rays = camera_rays(model.camera, np.concatenate([px, px + [_PIXEL_STEP, 0.0], px + [0.0, _PIXEL_STEP]]))
+    S_all, w_all = reflect_camera_rays(np.zeros(3), rays, pose, eye)
+    if not np.all(np.isfinite(S_all)):
+        return ()
+    S, w = S_all[:n], w_all[:n]
+    starts = _ippe_on_bearings(obj, S, w)
+    if not starts:
+        return ()
+    a, b = _ray_axes(w)
+    axes = np.stack([a, b], axis=1)  # (n, 2, 3)
+    # Local Jacobian of each ray's angles by its pixel (2×2); its inverse maps angles to pixels.
+    d_angles = np.einsum("nij,knj->nik", axes, np.stack([w_all[n : 2 * n], w_all[2 * n :]])) / _PIXEL_STEP
+    P = np.einsum("nij,njk->nik", np.linalg.inv(d_angles), axes)
+    X = np.column_stack([obj, np.zeros(n)])
+    Rs = np.stack([R for R, _ in starts])
+    ts = np.stack([t for _, t in starts])
+    Rs, ts, J, residual = _refine(Rs, ts, X, S, w, P, params.refine_steps)
+    errors = _forward_errors(Rs, ts, X, px, S, model.camera, pose, eye)
+    dof = max(2 * n - 6, 1)
+    variance = np.maximum(np.einsum("kp,kp->k", residual, residual) / dof, params.glint_noise_px**2)
+    covariance_cam = variance[:, None, None] * _inverse(np.einsum("kpi,kpj->kij", J, J))
+    solutions = []
+    for k in range(len(Rs)):
+        R_hm, position = model.to_head(Rs[k], ts[k])
+        solutions.append(
+            CorneaSolution(R_hm, position, Rs[k], ts[k], float(errors[k]), _covariance_to_head(covariance_cam[k], model))
+        )
+    return tuple(solutions)
+
+
+def _inverse(M: np.ndarray) -> np.ndarray:
+    """The inverses of normal matrices (..., 6, 6), or pseudo-inverses when a degenerate marker makes one singular."""
+    try:
+        return np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        return np.linalg.pinv(M)
+
+
+def _ippe_on_bearings(obj_mm: np.ndarray, S: np.ndarray, w: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """IPPE's solutions (R_cam, t_cam in mm) from the rays' bearings in a virtual camera at their mean origin."""
+    R_cv, bearings = virtual_camera(w)
+    origin = S.mean(axis=0)
+    objects = np.column_stack([obj_mm / 1000.0, np.zeros(len(obj_mm))]).reshape(-1, 1, 3)
+    try:
+        count, rvecs, tvecs, _ = cv2.solvePnPGeneric(
+            objects, bearings.reshape(-1, 1, 2), np.eye(3), None, flags=cv2.SOLVEPNP_IPPE
+        )
+    except cv2.error:
+        return []
+    out = []
+    for rvec, tvec in zip(rvecs[:count], tvecs[:count]):
+        R_vm = cv2.Rodrigues(rvec)[0]
+        out.append((R_cv @ R_vm, origin + 1000.0 * (R_cv @ np.asarray(tvec).ravel())))
+    return out
+
+
+def _ray_axes(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit axes perpendicular to each ray (n, 3) and to each other: a ⟂ w and +x, b = w × a.
+
+    The rays of a marker 2–4 m ahead leave the cornea within ~60° of the optical axis, never
+    along the camera's x axis, so a = w × x̂ never degenerates.
+    """
+    a = np.column_stack([np.zeros(len(w)), w[:, 2], -w[:, 1]])  # w × (1, 0, 0)
+    a /= np.sqrt(np.einsum("ij,ij->i", a, a))[:, None]
+    b = np.column_stack(
+        [w[:, 1] * a[:, 2] - w[:, 2] * a[:, 1], w[:, 2] * a[:, 0] - w[:, 0] * a[:, 2], w[:, 0] * a[:, 1] - w[:, 1] * a[:, 0]]
+    )
+    return a, b
+
+
+def _refine(Rs, ts, X, S, w, P, steps):
+    """Gauss–Newton on the exact model for every start at once.
+
+    The residual of glint i is its observed ray's angle to the ray S_i → R·X_i + t, mapped to
+    pixels: ``P_i u / (w_i·u)`` with u = R·X_i + t − S_i and P_i (2×3) the ray's two transverse
+    axes followed by the local angle-to-pixel Jacobian. Rotations are perturbed on the left
+    (R ← exp([δω]×)·R), translations additively (mm). IPPE's starts lie in the basin of
+    convergence; a start whose refined cost ends above its initial one keeps its initial pose.
+    Returns the poses, the Jacobians at them and their residuals (pixels).
+    """
+    m, n = len(Rs), len(X)
+
+    def evaluate(Rs, ts):
+        RX = np.einsum("kij,nj->kni", Rs, X)
+        u = RX + ts[:, None, :] - S[None]
+        depth = np.einsum("kni,ni->kn", u, w)[:, :, None]
+        res = np.einsum("nij,knj->kni", P, u) / depth
+        return RX, depth, res
+
+    def jacobian(RX, depth, res):
+        d_u = (P[None] - res[..., None] * w[None, :, None, :]) / depth[..., None]  # (m, n, 2, 3)
+        p = RX[:, :, None, :]  # du/dω = −[R X]×, so each row g of d_u gives (R X) × g
+        d_omega = np.stack(
+            [
+                p[..., 1] * d_u[..., 2] - p[..., 2] * d_u[..., 1],
+                p[..., 2] * d_u[..., 0] - p[..., 0] * d_u[..., 2],
+                p[..., 0] * d_u[..., 1] - p[..., 1] * d_u[..., 0],
+            ],
+            axis=-1,
+        )
+        return np.concatenate([d_omega, d_u], axis=3).reshape(m, 2 * n, 6)
+
+    start_R, start_t = Rs, ts
+    RX, depth, res = evaluate(Rs, ts)
+    start_cost = np.einsum("kni,kni->k", res, res)
+    for _ in range(steps):
+        J = jacobian(RX, depth, res)
+        r = res.reshape(m, 2 * n)
+        JtJ = np.einsum("kpi,kpj->kij", J, J)
+        step = -np.linalg.solve(JtJ + _DAMPING, np.einsum("kpi,kp->ki", J, r)[:, :, None])[:, :, 0]
+        Rs = np.stack([so3_exp(s[:3]) @ R for s, R in zip(step, Rs)])
+        ts = ts + step[:, 3:]
+        RX, depth, res = evaluate(Rs, ts)
+    worse = np.einsum("kni,kni->k", res, res) > start_cost
+    if worse.any():
+        Rs, ts = np.where(worse[:, None, None], start_R, Rs), np.where(worse[:, None], start_t, ts)
+        RX, depth, res = evaluate(Rs, ts)
+    return Rs, ts, jacobian(RX, depth, res), res.reshape(m, 2 * n)
+
+
+def _forward_errors(Rs, ts, X, pixels, S, camera: Camera, pose: EyePose, eye: EyeModel) -> np.ndarray:
+    """RMS pixel distance between observed glints and the exact forward projection of each pose's patches."""
+    m, n = len(Rs), len(X)
+    points = (np.einsum("kij,nj->kni", Rs, X) + ts[:, None, :]).reshape(-1, 3)
+    # One Newton step from the observed reflection points: the refined poses' patches reflect within a
+    # few µm of them, where one step is exact to ~1e-4 px.
+    reflection = reflection_points(np.zeros(3), pose, eye, points, start=np.tile(S, (m, 1)), steps=1)
+    predicted = camera.project(reflection).reshape(m, n, 2)
+    return np.sqrt(np.mean(np.sum((predicted - pixels[None]) ** 2, axis=2), axis=1))
+
+
+def _covariance_to_head(covariance_cam: np.ndarray, model: EyeRig) -> np.ndarray:
+    """(δω_cam [rad], δt_cam [mm]) covariance → (δω_H [rad], δposition_H [m])."""
+    R = model.R_hc if model.residual is None else model.residual @ model.R_hc
+    T = np.zeros((6, 6))
+    T[:3, :3] = R
+    T[3:, 3:] = R / 1000.0
+    return T @ covariance_cam @ T.T
+
+
+__all__ = ["Cornea", "CorneaParams", "CorneaSolution", "EyeRig", "estimate_cornea", "solve_cornea_pose"]
