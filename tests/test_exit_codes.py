@@ -38,6 +38,16 @@ CASES = {
     ("design", "board"): (["--squares", "0x0", "-o", "b.pdf"], None),
     ("markers", "templates"): (None, None),
     ("markers", "run"): (["frames", "--library", "paper-3x3", "--fps", "-1"], ["missing.mp4", "--library", "paper-3x3"]),
+    ("markers", "calibrate"): (
+        ["frames", "--user", "a", "-o", "u.json", "--seconds", "5:1"],
+        ["missing.mp4", "--truth", "missing.jsonl", "--user", "a", "-o", "u.json"],
+    ),
+    ("markers", "fit_shared"): (
+        ["frames", "--fps", "-1", "-o", "s.json"],
+        ["missing.mp4", "--truth", "missing.jsonl", "-o", "s.json"],
+    ),
+    ("markers", "evaluate"): (["--participants", "0"], None),
+    ("markers", "score"): (["r.jsonl", "t.jsonl", "--vote", "0"], ["missing.jsonl", "missing.jsonl"]),
     ("markers", "params"): (None, ["--params", "missing.json"]),
     ("markers", "view"): (["frames", "--library", "paper-3x3", "--port", "99999"], ["missing.mp4", "--library", "paper-3x3"]),
     ("markers", "camera"): (
