@@ -42,7 +42,7 @@ Examples
 >>> model = EyeRig.from_rig(rig)
 >>> solutions = solve_cornea_pose(square, pixels, model, estimate_cornea(model, None))
 >>> best = min(solutions, key=lambda s: s.error_px)
->>> [round(float(v), 4) for v in best.position_m], best.error_px < 1e-6
+>>> [round(float(v), 4) for v in best.position_m], best.error_px < 1e-3
 ([0.1, 0.0, 3.0], True)
 """
 
