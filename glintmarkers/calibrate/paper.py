@@ -172,15 +172,35 @@ def fit_shared_model(
     Each user's own parts (rotation correction, s_u) come from their calibration frames under
     ``protocol``; α and f are then fitted on all of their frames.
     """
-    pitch_groups, distance_users, frames = [], [], 0
-    for recordings in users.values():
+    groups = {}
+    for user, recordings in users.items():
         every = _planar(list(samples(recordings)))
+        orientation = calibration_samples(recordings, protocol, "orientation")
+        groups[user] = (every, orientation, calibration_samples(recordings, protocol, "distance"))
+    return shared_model_from_samples(groups, protocol, name=name, mirrored=mirrored)
+
+
+def shared_model_from_samples(
+    users: Mapping[str, tuple[Sequence[Sample], Sequence[Sample], Sequence[Sample]]],
+    protocol: Protocol | None = None,
+    *,
+    name: str = "shared",
+    mirrored: bool = True,
+) -> SharedModel:
+    """α and f from each user's (every frame, orientation-calibration frames, distance-calibration frames).
+
+    A sample needs ``marker.pose`` (a :class:`~glintmarkers.pipeline.results.RawPose`) and
+    ``truth.R_HM``, ``truth.yaw_pitch_roll_deg``, ``truth.distance_m``; only ``planar`` poses count.
+    """
+    pitch_groups, distance_users, frames = [], [], 0
+    for every, orientation, distance in users.values():
+        every = _planar(list(every))
         frames += len(every)
         if not every:
             continue
-        correction, _ = fit_rotation_correction(calibration_samples(recordings, protocol, "orientation"), mirrored)
+        correction, _ = fit_rotation_correction(orientation, mirrored)
         pitch_groups.append((aligned_pitch(every, correction, mirrored), true_pitch(every)))
-        calib_t, calib_d = distance_inputs(calibration_samples(recordings, protocol, "distance"))
+        calib_t, calib_d = distance_inputs(distance)
         scale = distance_scale(calib_t, calib_d)
         all_t, all_d = distance_inputs(every)
         distance_users.append(_UserDistance(all_t / scale, all_d, calib_t / scale, calib_d))
@@ -194,8 +214,9 @@ def fit_shared_model(
         "pitch_scale_residual_deg": round(_pitch_residual(pitch_groups, alpha), 3),
         "distance_residual_m": round(_distance_residual(distance_users, curve), 4),
         "linear_weight": curve.weight,
-        "protocol": {"orientation_s": list(protocol.orientation), "distance_s": list(protocol.distance)},
     }
+    if protocol is not None:
+        fit["protocol"] = {"orientation_s": list(protocol.orientation), "distance_s": list(protocol.distance)}
     return SharedModel(alpha, curve, name=name, fit=fit)
 
 
@@ -214,9 +235,18 @@ def fit_user_planar(
 ) -> tuple[UserCalibration, dict]:
     """The user's parts of the paper's calibration (rotation correction, b_u of pitch, s_u and b_u of
     distance) with ``shared``'s α and f; parts without calibration frames stay ``None``."""
+    orientation = calibration_samples(recordings, protocol, "orientation")
+    return user_planar_from_samples(orientation, calibration_samples(recordings, protocol, "distance"), shared, mirrored=mirrored)
+
+
+def user_planar_from_samples(
+    orientation: Sequence[Sample], distance: Sequence[Sample], shared: SharedModel, *, mirrored: bool = True
+) -> tuple[UserCalibration, dict]:
+    """:func:`fit_user_planar` on the user's orientation- and distance-calibration samples
+    (shaped as for :func:`shared_model_from_samples`)."""
     report: dict = {}
     parts: dict = {"mirrored": mirrored}
-    orientation = _planar(calibration_samples(recordings, protocol, "orientation"))
+    orientation = _planar(orientation)
     if orientation:
         correction, report["rotation_correction"] = fit_rotation_correction(orientation, mirrored)
         aligned = aligned_pitch(orientation, correction, mirrored)
@@ -224,7 +254,7 @@ def fit_user_planar(
         residual = np.abs(wrap_degrees(shared.pitch_scale * aligned + offset - true_pitch(orientation)))
         report["pitch_residual_deg"] = round(float(np.mean(residual)), 3)
         parts.update(rotation_correction=tuple(map(tuple, correction)), pitch_scale=shared.pitch_scale, pitch_offset_deg=offset)
-    distance = _planar(calibration_samples(recordings, protocol, "distance"))
+    distance = _planar(distance)
     if distance:
         norm_t, truth = distance_inputs(distance)
         scale = distance_scale(norm_t, truth)

@@ -61,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from glintmarkers.errors import UsageError
+    from glintmarkers.evaluation.calibrate import PaperCalibrator
     from glintmarkers.evaluation.harness import default_cache, evaluate
     from glintmarkers.evaluation.studies import QUICK, STUDIES, Protocol
 
@@ -92,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         protocol=protocol,
         jobs=args.jobs,
         cache=cache,
+        calibrator=PaperCalibrator(),
         recordings=args.recordings,
         overwrite=args.force,
         command=_command(args),

@@ -12,6 +12,11 @@
   participants' frames (the paper fits its pitch scale and distance curve across users, the
   rest per user). :func:`apply_calibration` then turns raw poses into orientation and distance
   exactly as the detector would with that calibration (both are pure functions of the raw pose).
+
+:class:`PaperCalibrator` is the paper's method (``glintmarkers.calibrate.paper``): per user the
+rotation correction (rotation averaging on SO(3)), b_u of pitch and s_u, b_u of distance; the
+shared α and distance curve f fitted on the *other* participants' calibration frames
+(leave-one-participant-out, so no participant's figures use their own shared parts).
 """
 
 from __future__ import annotations
@@ -61,6 +66,66 @@ class PoseCalibrator(Protocol):
 
     def fit(self, frames: Sequence[CalibrationFrames]) -> dict[int, UserCalibration]:
         """One calibration per participant, from every participant's calibration frames."""
+
+
+@dataclass(frozen=True)
+class _Posed:
+    """A raw pose as ``glintmarkers.calibrate.paper`` reads a marker (``.pose``)."""
+
+    pose: RawPose
+
+
+@dataclass(frozen=True)
+class _Known:
+    """A true pose as ``glintmarkers.calibrate.paper`` reads one (``.R_HM``, angles, ``.distance_m``)."""
+
+    R_HM: object
+    yaw_pitch_roll_deg: tuple[float, float, float]
+    distance_m: float
+
+
+@dataclass(frozen=True)
+class _Item:
+    """One calibration frame in the shape of :class:`glintmarkers.calibrate.recordings.Sample`'s pose fields."""
+
+    marker: _Posed
+    truth: _Known
+
+    @classmethod
+    def of(cls, sample: PoseSample) -> _Item:
+        import numpy as np
+
+        known = _Known(np.asarray(sample.true_R_HM, dtype=float), sample.true_ypr_deg, sample.true_distance_m)
+        return cls(_Posed(sample.pose), known)
+
+
+class PaperCalibrator:
+    """The paper's per-user calibration of ``planar`` poses, shared parts fitted leave-one-participant-out.
+
+    A participant without orientation or distance calibration frames gets ``None`` for that
+    part (never an identity map). With a single participant the shared parts are fitted on
+    that participant's own frames, and :attr:`name` says so.
+    """
+
+    name = "the paper's calibration (rotation averaging on SO(3), α·θ̃ + b_u, f(‖t‖/s_u) + b_u; α and f leave-one-participant-out)"
+
+    def fit(self, frames: Sequence[CalibrationFrames]) -> dict[int, UserCalibration]:
+        from glintmarkers.calibrate.paper import shared_model_from_samples, user_planar_from_samples
+        from glintmarkers.errors import GlintError
+
+        items = {cal.participant: ([_Item.of(s) for s in cal.orientation], [_Item.of(s) for s in cal.distance]) for cal in frames}
+        usable = {p: (o + d, o, d) for p, (o, d) in items.items() if o and d}
+        if len(usable) == 1:
+            self.name = PaperCalibrator.name.replace("leave-one-participant-out", "on the one participant's own frames")
+        out = {}
+        for participant, (orientation, distance) in items.items():
+            training = {str(p): v for p, v in usable.items() if p != participant or len(usable) == 1}
+            try:
+                shared = shared_model_from_samples(training)
+                out[participant], _ = user_planar_from_samples(orientation, distance, shared)
+            except GlintError:  # too few frames to fit: this participant is not scored
+                continue
+        return out
 
 
 def samples(records: Sequence[FrameRecord], truths: dict, marker_id: int, frames: Sequence[int]) -> list[PoseSample]:

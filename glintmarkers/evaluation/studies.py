@@ -50,7 +50,9 @@ from glintmarkers.pipeline.detector import Detector, DetectorParams
 
 STUDIES = ("1", "2", "3")
 #: Pose methods the evaluation runs: name → what it is. Each is a detector configuration.
-POSE_METHODS = {"ippe": "IPPE on the glint pixels, both solutions kept, chosen over time (the paper's method)"}
+POSE_METHODS = {
+    "ippe": "IPPE on the glint pixels (pose method planar), both solutions kept, chosen by a sequential test over time"
+}
 #: Libraries of the studies (bundled names).
 BOARD_LIBRARY = "paper-board-4x4"
 STUDY2_LIBRARY = "paper-3x3"
@@ -136,7 +138,8 @@ def detector_params(method: str) -> DetectorParams:
     """The detector configuration of a pose method."""
     if method not in POSE_METHODS:
         raise ValueError(f"unknown pose method {method!r}; known: {', '.join(POSE_METHODS)}")
-    return DetectorParams()
+    defaults = DetectorParams()
+    return replace(defaults, pose=replace(defaults.pose, method="planar"))
 
 
 def plan(studies: Sequence[str], conditions: Sequence[str], protocol: Protocol, methods: Sequence[str] = tuple(POSE_METHODS)):

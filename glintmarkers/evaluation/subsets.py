@@ -5,7 +5,8 @@ simulate smaller markers. Here the detector's full-board result says which glint
 patch: the board's patches projected with the reported raw pose land on the glints they made
 (its reprojection error is a fraction of a pixel), so each glint goes to the nearest projected
 patch. IPPE (:func:`~glintmarkers.pipeline.pose.solve_raw_pose`, the detector's own, with the
-same choice between its two solutions over time) then runs on the subset's four corners.
+same sequential test between its two solutions over time) then runs on the subset's four corners.
+Only ``planar`` records have poses in the camera frame to project with; others keep no board.
 
 The subsets keep the orientation anchor (top-right) and grow from it: 36 cm uses rows/cols
 0–3, 24 cm rows 0–2 × cols 1–3, 12 cm rows 0–1 × cols 2–3.
@@ -20,7 +21,7 @@ import numpy as np
 from glintmarkers.evaluation.records import FrameRecord, MarkerRecord
 from glintmarkers.layout import MarkerLayout
 from glintmarkers.optics import Camera
-from glintmarkers.pipeline.pose import solve_raw_pose
+from glintmarkers.pipeline.pose import SolutionTracker, solve_raw_pose
 from glintmarkers.pipeline.results import RawPose
 
 #: Span (cm) → the subset's corner cells (row, col) on the 4×4 board.
@@ -61,13 +62,12 @@ def subset_records(records: list[FrameRecord], layout: MarkerLayout, camera: Cam
     """The recording's results with the board's raw pose re-solved on one four-corner subset.
 
     Frames where the board or one of the subset's corners is missing lose the board; the
-    choice between IPPE's two solutions follows the previous frame's subset pose, as the
-    detector's does.
+    choice between IPPE's two solutions is the detector's sequential test over the subset's poses.
     """
     cells = SUBSETS_CM[span_cm]
     patches = {(p.row, p.col): p for p in layout.patches()}
     obj = np.array([[patches[c].x / 1000.0, patches[c].y / 1000.0, 0.0] for c in cells])
-    previous: RawPose | None = None
+    tracker = SolutionTracker()
     out = []
     for record in records:
         markers = []
@@ -78,9 +78,8 @@ def subset_records(records: list[FrameRecord], layout: MarkerLayout, camera: Cam
             found = assign_patches(marker, layout, camera)
             if not all(c in found for c in cells):
                 continue
-            pose = solve_raw_pose(obj, np.array([found[c] for c in cells]), camera, previous)
+            pose = solve_raw_pose(obj, np.array([found[c] for c in cells]), camera, tracker, record.t)
             if pose is not None:
-                previous = pose
                 markers.append(subset_marker(marker, pose))
         out.append(replace(record, markers=tuple(markers)))
     return out

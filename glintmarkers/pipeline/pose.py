@@ -150,17 +150,27 @@ class Measurement:
         return min(s.error_px for s in self.solutions)
 
 
-def solve_raw_pose(object_points_m: np.ndarray, pixels: np.ndarray, camera: Camera) -> RawPose | None:
-    """Both IPPE solutions for coplanar ``object_points_m`` (z = 0, metres) seen at ``pixels``, the
-    lower-error one first (a single frame's choice; :class:`SolutionTracker` chooses over time).
+def solve_raw_pose(
+    object_points_m: np.ndarray,
+    pixels: np.ndarray,
+    camera: Camera,
+    tracker: SolutionTracker | None = None,
+    t: float = 0.0,
+) -> RawPose | None:
+    """Both IPPE solutions for coplanar ``object_points_m`` (z = 0, metres) seen at ``pixels``.
 
-    The glints are undistorted as points (``Camera.undistort_points``) and solved in normalised
-    coordinates; errors are reported in pixels (× the mean focal length). Returns ``None`` with
-    fewer than four points or when IPPE fails.
+    Without ``tracker`` the lower-error one is chosen (a single frame's choice); with one, the
+    marker's :class:`SolutionTracker` chooses over time (``t``: the frame's time, seconds), as the
+    pose stage does. The glints are undistorted as points (``Camera.undistort_points``) and solved
+    in normalised coordinates; errors are reported in pixels (× the mean focal length). Returns
+    ``None`` with fewer than four points or when IPPE fails.
     """
     solutions = planar_solutions(object_points_m, pixels, camera)
     if not solutions:
         return None
+    if tracker is not None:
+        choice, confidence = tracker.update(solutions, t)
+        return _raw_pose("planar", solutions, choice, confidence)
     order = sorted(range(len(solutions)), key=lambda k: solutions[k].error_px)
     return _raw_pose("planar", solutions, order[0], 1.0)
 

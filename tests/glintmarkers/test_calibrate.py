@@ -154,3 +154,30 @@ def test_fit_user_refuses_unknown_parts_and_missing_frames(users):
     late = Protocol.window(100.0, 120.0)  # past the end of every recording: nothing to fit
     calibration, _ = fit_user(recs, library=BOARD, model=nominal, protocol=late, parts=("planar", "gaze"), shared=None)
     assert not calibration.has_orientation and not calibration.has_distance and calibration.gaze_offset_px is None
+
+
+def test_the_evaluations_paper_calibrator_fits_each_participant_from_the_others(users):
+    """The evaluation's seam (calibration frames as raw poses and truths) fits the paper's method."""
+    from glintmarkers.calibrate.recordings import calibration_samples
+    from glintmarkers.evaluation.calibrate import CalibrationFrames, PaperCalibrator, PoseSample
+
+    def pose_samples(recordings, kind):
+        return [
+            PoseSample(s.marker.pose, s.truth.R_HM, s.truth.yaw_pitch_roll_deg, s.truth.distance_m)
+            for s in calibration_samples(recordings, PROTOCOL, kind)
+        ]
+
+    planar = {p: with_method(recs, "planar", library=BOARD, model=model) for p, (recs, model) in users.items()}
+    frames = [
+        CalibrationFrames(p, pose_samples(recs, "orientation"), pose_samples(recs, "distance")) for p, recs in planar.items()
+    ]
+    calibrations = PaperCalibrator().fit(frames)
+    assert set(calibrations) == {1, 2, 3} and all(c.has_orientation and c.has_distance for c in calibrations.values())
+    assert calibrations[3].shared_model["digest"] != calibrations[1].shared_model["digest"]  # each without its own frames
+    score = PoseScore()
+    score.add("3", with_method(planar[3], "planar", library=BOARD, model=users[3][1], calibration=calibrations[3]), PROTOCOL)
+    (yaw, pitch, roll), _ = score.orientation_mae()
+    assert yaw < 8.0 and pitch < 8.0 and roll < 2.0 and score.distance_mae()[0] < 0.15
+    lonely = PaperCalibrator()
+    assert set(lonely.fit(frames[:1])) == {1} and "own frames" in lonely.name
+    assert PaperCalibrator().fit([CalibrationFrames(5)]) == {}
