@@ -55,7 +55,8 @@ def test_calibrate_from_a_prefix_then_run_on_the_rest(recording, tmp_path, capsy
     assert "planar orientation: rotation correction" in out and "cornea model: radius" in out and f"Wrote {user}" in out
     calibration = load_calibration(user)
     assert calibration.user == "p3" and calibration.has_orientation and calibration.has_distance and calibration.eye is not None
-    for pose, limits in (("planar", (6.0, 6.0, 2.0, 0.10)), ("cornea", (3.0, 3.0, 1.0, 0.04))):
+    # planar roll: the paper reports ≈ 3° (2 s of calibration frames here, not its 10 s)
+    for pose, limits in (("planar", (6.0, 6.0, 3.0, 0.10)), ("cornea", (3.0, 3.0, 1.0, 0.04))):
         results = tmp_path / f"{pose}.jsonl"
         args = ["run", str(recording / "eye.mp4"), "--library", "paper-board-4x4", "--calibration", str(user)]
         assert main([*args, "--pose", pose, "--jsonl", str(results), "--no-progress"]) == 0

@@ -201,27 +201,14 @@ def test_a_second_run_comes_from_the_cache_with_the_same_scores(quick_report, tm
 
 @pytest.mark.slow
 def test_a_pose_calibrator_fills_the_orientation_and_distance_tables(quick_report):
-    """The calibration seam, with a least-squares stand-in for the paper's per-user fit."""
+    """The calibration seam with the paper's per-user fit (shared parts from the other participant)."""
+    from glintmarkers.evaluation.calibrate import PaperCalibrator
     from glintmarkers.evaluation.studies import QUICK, plan, run_unit, score_board_study
-    from glintmarkers.frames import rotation_from_angles
-    from glintmarkers.pipeline.calibration import UserCalibration
-
-    class MeanAlignment:
-        name = "mean rotation alignment and distance scale (test stand-in)"
-
-        def fit(self, frames):
-            out = {}
-            for cal in frames:
-                M = sum(rotation_from_angles(*s.true_ypr_deg) @ np.asarray(s.pose.rotation).T for s in cal.orientation)
-                u, _, vt = np.linalg.svd(M)
-                scale = np.median([s.pose.norm_t / s.true_distance_m for s in cal.distance])
-                out[cal.participant] = UserCalibration(rotation_correction=tuple(map(tuple, u @ vt)), distance_scale=float(scale))
-            return out
 
     _, cache = quick_report
     done = [run_unit(u, str(cache)) for u in plan(["1"], ["realistic"], QUICK)]
     assert all(d.cached for d in done)
-    scores = score_board_study(done, QUICK, "1", MeanAlignment())
+    scores = score_board_study(done, QUICK, "1", PaperCalibrator())
     assert set(scores["sizes"]) == {12, 24, 36}
     assert scores["orientation"]["0"]["2"]["participants"] == 2
     assert math.isfinite(scores["distance"]["mae_m"]) and scores["distance"]["frames"] > 100
