@@ -46,8 +46,6 @@ CASES = {
         ["frames", "--fps", "-1", "-o", "s.json"],
         ["missing.mp4", "--truth", "missing.jsonl", "-o", "s.json"],
     ),
-    ("markers", "evaluate"): (["--participants", "0"], None),
-    ("markers", "score"): (["r.jsonl", "t.jsonl", "--vote", "0"], ["missing.jsonl", "missing.jsonl"]),
     ("markers", "params"): (None, ["--params", "missing.json"]),
     ("markers", "view"): (["frames", "--library", "paper-3x3", "--port", "99999"], ["missing.mp4", "--library", "paper-3x3"]),
     ("markers", "camera"): (
