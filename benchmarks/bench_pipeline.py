@@ -26,8 +26,8 @@ every variant on each frame in turn, so all of them see the same frames and the 
 - ``from scratch``: the detector reset before every frame (every stage from scratch, no seed);
 - ``plain``: the straightforward pipeline the design improves on — the same pupil stage, then
   DoG candidates over the whole pupil with a fixed threshold (no noise-relative threshold, no
-  suppression), DBSCAN on every candidate, and IPPE on every subset reading (all anchors, up to
-  two dropped glints, no homography check first, no early exit).
+  suppression, no cap), clustering without the optics, and IPPE on the reading of every subset
+  with up to two glints dropped (every corner tried as the anchor, no early exit).
 
 It prints each one's median, mean, 90th percentile and worst frame, and the ratio of its median
 to the blur's; per-stage medians of the tracking stream (tracked and detected frames apart);
@@ -62,10 +62,10 @@ import cv2
 import numpy as np
 
 from glintmarkers.bundled import open_library
-from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints
+from glintmarkers.pipeline.clusters import as_cluster, cluster_glints
 from glintmarkers.pipeline.detector import Detector, DetectorParams
-from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_glints
-from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, read_subset
+from glintmarkers.pipeline.glints import GlintParams, detect_glints
+from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, ReadableRegion, identify
 from glintmarkers.pipeline.pose import solve_raw_pose
 from glintmarkers.pipeline.prefetch import PrefetchSource
 from glintmarkers.pipeline.pupil import PupilDetector, to_grey
@@ -95,7 +95,7 @@ class PlainPipeline:
         self.index = LayoutIndex(library)
         self.camera = camera
         self.pupil = PupilDetector()
-        self.glint_params = GlintParams(k_noise=0.0, min_response=2.0, min_separation=0.0, max_candidates=400)
+        self.glint_params = GlintParams(k_noise=0.0, min_response=2.0, min_separation_blur=0.0, spurious_allowance=400)
         self.identify_params = IdentifyParams(anchor_ratio=1e9)  # every corner tried as the anchor
 
     def process(self, frame: np.ndarray) -> int:
@@ -105,23 +105,22 @@ class PlainPipeline:
             return 0
         glints = detect_glints(grey, pupil.ellipse, self.glint_params)
         readable = ReadableRegion.of_pupil(grey, pupil)
-        clusters = cluster_glints(glints, ClusterParams())
+        clusters = cluster_glints(glints)
+        points = np.array([g.xy for g in glints])
         accepted = 0
         for cluster in clusters:
             members = np.asarray(cluster.indices)
-            points = np.array([glints[i].xy for i in members])
-            brightness = np.array([glints[i].brightness for i in members])
             for k in range(min(2, len(members) - 4) + 1):
                 for dropped in combinations(range(len(members)), k):
-                    keep = np.setdiff1d(np.arange(len(members)), dropped)
-                    for reading in read_subset(
-                        points[keep], brightness[keep], keep, self.index, readable, self.identify_params, points[list(dropped)]
-                    ):
-                        layout = self.index.layout(reading.layout_ids[0])
-                        patches = {(p.row, p.col): p for p in layout.patches()}
-                        obj = np.array([[patches[c].x / 1000, patches[c].y / 1000, 0.0] for c in reading.cells])
-                        pose = solve_raw_pose(obj, points[list(reading.glints)], self.camera)
-                        accepted += pose is not None
+                    subset = as_cluster(points, np.delete(members, list(dropped)))
+                    found = identify(glints, subset, self.index, readable, self.identify_params)
+                    if found is None:
+                        continue
+                    layout = self.index.layout(found.layout_id)
+                    patches = layout.patches()
+                    obj = np.array([[patches[i].x / 1000, patches[i].y / 1000, 0.0] for i in found.patch_indices])
+                    pose = solve_raw_pose(obj, points[list(found.glint_indices)], self.camera)
+                    accepted += pose is not None
         return accepted
 
 

@@ -37,7 +37,7 @@ RULES = (
             ("glintmarkers.pipeline", "glintmarkers.sim", "glintmarkers.evaluation", "glintmarkers.commands", "glintmarkers.cli"),
             "the shared model imports no stage",
         )
-        for core in ("layout", "library", "formats", "frames", "units", "optics", "errors", "fileio", "bundled")
+        for core in ("layout", "library", "formats", "frames", "units", "optics", "errors", "fileio", "bundled", "glint_model")
     ),
 )
 

@@ -1,11 +1,22 @@
-"""Group glints into marker candidates with DBSCAN, using a radius measured from the glints.
+"""Group glints into marker candidates: links as long as the local cell spacing allows, bounded by the optics.
 
-A marker's glint spacing scales with 1/distance (3× between 2 and 4 m), so no fixed radius
-works. Within a marker nearly every glint has a neighbour one cell away, while markers are
-several cells apart; the median nearest-neighbour distance of the frame's glints is therefore
-the cell spacing of the markers in view, and ``eps = eps_factor ×`` that spacing joins a
-marker's glints (corner-only rows two cells apart included) without bridging to the next
-marker. Clusters of at least ``min_glints`` (4: the corners) become candidates.
+A marker's glint spacing scales with 1/distance (3× between 2 and 4 m) and differs between
+markers in one frame, so no single radius works, and one radius measured from the whole frame
+(a median over every glint) shrinks when stray maxima crowd in until a marker splits. Instead
+each glint gets its own *local cell spacing*: the ``spacing_quantile`` of the nearest-neighbour
+distances over its ``neighbourhood`` nearest glints (within a marker most glints have a
+neighbour one cell away; a quantile above the median keeps a stray spot between them from
+shrinking it), clamped to the cell spacings the optics predict for the library over the working range
+(:class:`~glintmarkers.glint_model.GlintScales`, widened by ``spacing_margin``), so stray glints
+can neither shrink it below a marker's cells nor stretch it across the gap to the next marker.
+Two glints are linked when they are closer than ``link_factor`` × the smaller of their local
+spacings (a marker's corner-only edges are two cells long); the connected groups of at least
+``min_glints`` glints (the four corners) are the candidates.
+
+Markers whose gap is within a link (15 cm markers 30 or 40 cm apart at 2 m: two or 3.3 cells)
+may share a group: identification reads such a group marker by marker, and Study 2's 40 cm
+gaps (5.3 cells) always separate. Clustering is linear in glints (a k-d tree), never a
+pairwise matrix.
 
 Examples
 --------
@@ -23,51 +34,149 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from sklearn.cluster import DBSCAN
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
+from glintmarkers.glint_model import GlintScales
 from glintmarkers.params import Params, setting
-from glintmarkers.pipeline.results import Cluster, Glint
+from glintmarkers.pipeline.results import Cluster, Glint, Rejection
 
 
 @dataclass(frozen=True)
 class ClusterParams(Params):
-    """Settings of the clustering stage (pixels)."""
+    """Settings of the clustering stage (lengths in local cell spacings)."""
 
     title: ClassVar[str] = "The clustering stage (`glintmarkers.pipeline.clusters`)."
 
-    eps_factor: float = setting(
+    link_factor: float = setting(
         2.5,
         "cell spacings",
-        "DBSCAN radius over the median nearest-neighbour distance: joins a marker's glints (corner-only rows "
-        "two cells apart included) without bridging to the next marker.",
+        "Longest link, in the local cell spacing: joins a marker's glints (corner-only edges two cells apart, foreshortened) without bridging a gap of three cells.",
     )
-    min_eps: float = setting(4.0, "px", "Smallest radius, for glints that nearly touch.")
-    max_eps: float = setting(80.0, "px", "Largest radius, for a few sparse glints whose median spacing says little.")
+    neighbourhood: int = setting(
+        8,
+        "glints",
+        "A glint's local cell spacing is measured over the nearest-neighbour distances of this many nearest glints (itself included) ...",
+    )
+    spacing_quantile: float = setting(
+        0.75,
+        "",
+        "... as this quantile of them: above the median, so a stray spot between a marker's glints (nearer than a cell to two of them) does not shrink it.",
+    )
+    spacing_margin: float = setting(
+        0.25,
+        "",
+        "The local spacing is clamped to the optics' cell spacings over the working range widened by this fraction (camera and eye differ from the model).",
+    )
     min_glints: int = setting(4, "", "Smallest cluster that can be a marker: its four corners.")
+    max_streak: float = setting(
+        1.5,
+        "",
+        "A cluster whose glints' median elongation exceeds this is smeared by motion during the exposure (a saccade: 2–3; still glints < 1.15): not read.",
+    )
 
 
-def cluster_radius(points: np.ndarray, params: ClusterParams) -> float:
-    """DBSCAN's ``eps`` for these points: ``eps_factor`` × the median nearest-neighbour distance."""
-    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
-    np.fill_diagonal(d, np.inf)
-    spacing = float(np.median(d.min(axis=1)))
-    return float(np.clip(params.eps_factor * spacing, params.min_eps, params.max_eps))
+def local_spacing(points: np.ndarray, params: ClusterParams, scales: GlintScales | None = None) -> np.ndarray:
+    """Each point's local cell spacing (px): a quantile of the nearest-neighbour distances around it, clamped to the optics.
+
+    "Around" is its ``neighbourhood`` nearest points within one marker span of it (the optics'
+    largest, with the margin): glints elsewhere in the pupil say nothing about this marker.
+    """
+    n = len(points)
+    tree = cKDTree(points)
+    nearest = tree.query(points, k=2)[0][:, 1]
+    reach = np.inf if scales is None else scales.span_px[1] * (1.0 + params.spacing_margin)
+    distance, around = tree.query(points, k=min(n, params.neighbourhood), distance_upper_bound=reach)
+    distance, around = distance.reshape(n, -1), around.reshape(n, -1)
+    values = np.sort(np.where(np.isfinite(distance), nearest[np.minimum(around, n - 1)], np.inf), axis=1)
+    position = params.spacing_quantile * (np.isfinite(values).sum(axis=1) - 1)  # each point counts itself: ≥ 1 value
+    below, rows = np.floor(position).astype(int), np.arange(n)
+    above = np.minimum(below + 1, values.shape[1] - 1)
+    upper = np.where(np.isfinite(values[rows, above]), values[rows, above], values[rows, below])
+    spacing = values[rows, below] + (position - below) * (upper - values[rows, below])
+    if scales is not None:
+        low, high = scales.cell_px
+        spacing = np.clip(spacing, low * (1.0 - params.spacing_margin), high * (1.0 + params.spacing_margin))
+    return spacing
 
 
-def cluster_glints(glints: Sequence[Glint], params: ClusterParams | None = None) -> tuple[Cluster, ...]:
-    """Clusters of ≥ ``min_glints`` glints, largest first (ties: leftmost first)."""
+def linked_groups(points: np.ndarray, reach: np.ndarray) -> list[np.ndarray]:
+    """Connected groups (index arrays, each sorted) of points linked when closer than the smaller of their ``reach``."""
+    n = len(points)
+    if n == 0:
+        return []
+    pairs = cKDTree(points).query_pairs(float(reach.max()), output_type="ndarray")
+    if len(pairs):
+        length = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        pairs = pairs[length <= np.minimum(reach[pairs[:, 0]], reach[pairs[:, 1]])]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else coo_matrix((n, n))
+    count, labels = connected_components(graph, directed=False)
+    return [np.flatnonzero(labels == k) for k in range(count)]
+
+
+def glint_groups(points: np.ndarray, params: ClusterParams | None = None, scales: GlintScales | None = None) -> list[np.ndarray]:
+    """Every linked group of the points (``(n, 2)`` pixels), isolated points included."""
     params = params or ClusterParams()
-    if len(glints) < params.min_glints:
-        return ()
-    points = np.array([g.xy for g in glints], dtype=float)
-    eps = cluster_radius(points, params)
-    labels = DBSCAN(eps=eps, min_samples=1).fit_predict(points)
-    clusters = []
-    for label in np.unique(labels):
-        members = np.flatnonzero(labels == label)
-        if len(members) < params.min_glints:
+    if len(points) < 2:
+        return [np.arange(len(points))] if len(points) else []
+    return linked_groups(points, params.link_factor * local_spacing(points, params, scales))
+
+
+def cluster_glints(
+    glints: Sequence[Glint], params: ClusterParams | None = None, scales: GlintScales | None = None
+) -> tuple[Cluster, ...]:
+    """Clusters of ≥ ``min_glints`` glints, largest first (ties: leftmost first).
+
+    ``scales`` (the optics' expectation for the library on this camera) bound each glint's
+    local spacing; without them it is measured from the glints alone.
+    """
+    return cluster_frame(glints, params, scales)[0]
+
+
+def cluster_frame(
+    glints: Sequence[Glint], params: ClusterParams | None = None, scales: GlintScales | None = None
+) -> tuple[tuple[Cluster, ...], tuple[Rejection, ...]]:
+    """The clusters to identify (as :func:`cluster_glints`) and the groups this stage rejects.
+
+    A group of two or three glints is too small for a marker (``too-few-glints``: a marker
+    mostly hidden, or stray spots together); a cluster whose glints lie closer than the
+    optics' resolution threshold (``GlintScales.threshold_px``) cannot hold resolved glints
+    (``unresolvable``); a cluster of streaks, smeared by a saccade or a fast marker during the
+    exposure, has glints whose positions and sizes cannot be trusted (``motion-blur``). Single
+    glints are stray spots, not candidates.
+    """
+    params = params or ClusterParams()
+    points = np.array([g.xy for g in glints], dtype=float).reshape(-1, 2)
+    clusters, rejected = [], []
+    for group in glint_groups(points, params, scales):
+        if len(group) < 2:
             continue
-        centroid = points[members].mean(axis=0)
-        radius = float(np.linalg.norm(points[members] - centroid, axis=1).max())
-        clusters.append(Cluster(tuple(int(i) for i in members), (float(centroid[0]), float(centroid[1])), radius))
-    return tuple(sorted(clusters, key=lambda c: (-len(c), c.centroid[0])))
+        if len(group) < params.min_glints:
+            rejected.append(
+                _rejection(points, group, "too-few-glints", f"{len(group)} glints, a marker shows at least {params.min_glints}")
+            )
+            continue
+        streak = float(np.median([glints[i].elongation for i in group]))
+        if streak > params.max_streak:
+            rejected.append(
+                _rejection(points, group, "motion-blur", f"glints smeared {streak:.1f}× longer than wide during the exposure")
+            )
+            continue
+        spacing = float(np.median(cKDTree(points[group]).query(points[group], k=2)[0][:, 1]))
+        if scales is not None and spacing < scales.threshold_px:
+            detail = f"neighbouring glints {spacing:.2f} px apart, {scales.threshold_px:.2f} px needed to resolve them"
+            rejected.append(_rejection(points, group, "unresolvable", detail))
+            continue
+        clusters.append(as_cluster(points, group))
+    return tuple(sorted(clusters, key=lambda c: (-len(c), c.centroid[0]))), tuple(rejected)
+
+
+def _rejection(points: np.ndarray, members: np.ndarray, reason: str, detail: str) -> Rejection:
+    return Rejection.of("clusters", reason, detail, members, points[members])
+
+
+def as_cluster(points: np.ndarray, members: np.ndarray) -> Cluster:
+    """The :class:`Cluster` of ``points[members]`` (``members`` index the frame's glints)."""
+    centroid = points[members].mean(axis=0)
+    return Cluster(tuple(int(i) for i in members), (float(centroid[0]), float(centroid[1])))

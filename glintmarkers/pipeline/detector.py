@@ -22,26 +22,28 @@ Examples
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
 
+from glintmarkers.errors import GlintError
+from glintmarkers.glint_model import GlintImaging, GlintScales, expected_glints
 from glintmarkers.layout import MarkerLayout
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.optics import Camera, Rig
 from glintmarkers.params import Params, setting
 from glintmarkers.pipeline.calibration import UserCalibration, reported
 from glintmarkers.pipeline.camera import camera_for_frames
-from glintmarkers.pipeline.clusters import ClusterParams, cluster_glints
+from glintmarkers.pipeline.clusters import ClusterParams, cluster_frame
 from glintmarkers.pipeline.cornea import EyeRig
 from glintmarkers.pipeline.gaze import Candidate, GazeParams, GazeVote, choose_gazed, gaze_point, vote_of
-from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, detect_glints
-from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, identify
+from glintmarkers.pipeline.glints import GlintParams, detect_glints
+from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, ReadableRegion, identify_clusters
 from glintmarkers.pipeline.pose import Measurement, PoseParams, PoseStage
 from glintmarkers.pipeline.pupil import PupilDetector, PupilParams, to_grey
-from glintmarkers.pipeline.results import Cluster, FrameResult, Glint, Identification, MarkerResult, Pupil
+from glintmarkers.pipeline.results import FrameResult, Glint, Identification, MarkerResult, Pupil, Rejection
 from glintmarkers.pipeline.track import Tracker, TrackParams
 
 
@@ -73,6 +75,16 @@ class DetectorParams(Params):
         "frames",
         "A marker unseen for more than this many frames starts its choice between IPPE's solutions afresh (1 s at 15 fps).",
     )
+    range_m: tuple[float, float] = setting(
+        (1.0, 5.0),
+        "m",
+        "Working range, near and far: the glints' sizes, spacings and marker spans are expected from the optics over it (`glintmarkers.glint_model`).",
+    )
+
+    def __post_init__(self) -> None:
+        near, far = self.range_m
+        if not 0 < near <= far:
+            raise ValueError(f"range_m must satisfy 0 < near ≤ far, got {near:g}..{far:g} m")
 
 
 class Detector:
@@ -118,8 +130,13 @@ class Detector:
         self._camera_given = camera or (None if rig is None else rig.camera)
         self._camera: Camera | None = None
         self._rig = rig
+        self._scales: GlintScales | None = None
+        #: Why the current frame size's glints cannot be read ("" when they can; see :meth:`camera_for`).
+        self.unresolvable = ""
         self._pupil = PupilDetector(self.params.pupil)
         self.tracker = Tracker(self.params.track, self.params.glints, self.params.identify)
+        if self._camera_given is not None:
+            self.camera_for(self._camera_given.width, self._camera_given.height)
         self._vote = GazeVote(vote)
         self._stage: PoseStage | None = None
         self._frame = 0
@@ -146,10 +163,51 @@ class Detector:
         return self._stage
 
     def camera_for(self, width: int, height: int) -> Camera:
-        """The camera model used for frames of this size."""
+        """The camera model used for frames of this size, and the glint scales the optics predict on it.
+
+        The scales assume the paper prototype's placement of camera and eye
+        (``Rig.paper_prototype``) with this camera's intrinsics.
+
+        When the library's neighbouring glints cannot be resolved on this camera even in the most
+        favourable case — a marker facing the eye at the near end of the working range (where
+        ``glint-design check`` fails whatever the orientation) — every reading would be a guess:
+        a camera the caller gave is refused (:class:`GlintError`); on frames of an unknown camera
+        (the prototype's scaled to them, e.g. a thumbnail) every frame is answered without
+        reading glints, its ``rejected`` saying why (:attr:`unresolvable`).
+
+        Raises
+        ------
+        GlintError
+            When the given camera cannot resolve the library's glints (above).
+        """
         if self._camera is None or (self._camera.width, self._camera.height) != (width, height):
-            self._camera = camera_for_frames(self._camera_given, width, height)
+            camera = camera_for_frames(self._camera_given, width, height)
+            self._scales = self._expected_glints(camera)
+            self.unresolvable = "" if self._scales.resolvable_at_all else self._unresolvable_message(camera, self._scales)
+            if self.unresolvable and self._camera_given is not None:
+                raise GlintError(self.unresolvable)
+            self.tracker.blur_sigma_px = self._scales.point_sigma_px  # the residual limit's unit, as identification's
+            self._camera = camera
         return self._camera
+
+    @property
+    def scales(self) -> GlintScales | None:
+        """What the optics predict for the library's glints on the current camera (``None`` before the first frame)."""
+        return self._scales
+
+    def _expected_glints(self, camera: Camera) -> GlintScales:
+        if next(iter(self.library), None) is None:  # nothing to read (a library of dictionaries only): any scales do
+            return GlintScales.prototype()
+        imaging = GlintImaging(rig=Rig.paper_prototype(camera))
+        return expected_glints(self.library, imaging, *self.params.range_m)
+
+    def _unresolvable_message(self, camera: Camera, scales: GlintScales) -> str:
+        return (
+            f"library {self.library.name or '(unnamed)'}: glints unresolvable on a {camera.width}×{camera.height} camera "
+            f"even facing the eye at the near end of the range ({self.params.range_m[0]:g} m): neighbouring glints reach only "
+            f"{scales.facing_margin_near:.2f}× the separation they need; use larger markers, a nearer range "
+            f"(DetectorParams.range_m) or a higher-resolution camera"
+        )
 
     def process(self, frame: np.ndarray, t: float) -> FrameResult:
         """Run every stage on one frame (grey or BGR, 8-bit) taken at time ``t`` (seconds)."""
@@ -170,50 +228,62 @@ class Detector:
         lap("pupil")
         if pupil.blink:
             self.tracker.reset("blink")
-            return self._finish(t, index, pupil, (), 0, timings, (), camera)
+            return self._finish(t, index, pupil, (), 0, timings, (), (), camera)
+        if self.unresolvable:  # every reading would be a guess: none is made
+            refused = Rejection("glints", "unresolvable", self.unresolvable, (), (), pupil.centre)
+            return self._finish(t, index, pupil, (), 0, timings, (), (refused,), camera)
         tracked = self.tracker.follow(grey, pupil, index) if self.params.track.enabled else None
         if tracked is not None:
-            glints, identified = tracked.glints, list(tracked.identifications)
-            centroids = [tuple(np.mean([glints[i].xy for i in ident.glint_indices], axis=0)) for ident in identified]
+            glints, identified, rejected = tracked.glints, tracked.identifications, ()
             lap("track")
         else:
-            glints, clusters, identified = self._detect(grey, pupil, lap)
-            centroids = [c.centroid for c in clusters]
+            glints, identified, rejected = self._detect(grey, pupil, lap)
         stage = self._pose_stage(camera)
         stage.begin_frame(pupil.ellipse, camera)
-        measured = [None if ident is None else self._measure(glints, ident, stage) for ident in identified]
-        kept = self._best_per_id(identified, measured)  # a cluster whose reading was dropped (pose, duplicate) has no ID
+        measured = [self._measure(glints, ident, stage) for ident in identified]
+        kept = self._best_per_id(identified, measured)
         posed = [
             self._marker(glints, ident, m, stage, t, index) if i in kept else None
             for i, (ident, m) in enumerate(zip(identified, measured))
         ]
+        for ident, m, marker in zip(identified, measured, posed):
+            if m is None:
+                rejected += (_rejected(glints, ident, "pose-error", "the IPPE reprojection error exceeds the pose limit"),)
+            elif marker is None:
+                rejected += (_rejected(glints, ident, "duplicate-id", "another cluster reads as the same ID with a lower error"),)
         markers = tuple(sorted((m for m in posed if m is not None), key=lambda m: m.centroid[0]))
         lap("pose")
-        candidates = tuple(
-            Candidate(c, m.id, m.error_px) if m is not None else Candidate(c, None) for c, m in zip(centroids, posed)
-        )
+        candidates = self._candidates(markers, rejected)
         if self.params.track.enabled:
             reported = [ident for ident, m in zip(identified, posed) if m is not None]
             lost = tracked is not None and len(reported) < len(tracked.identifications)
             layouts = {ident.layout_id: self.index.layout(ident.layout_id) for ident in reported}
             unread = tuple(c.centroid for c in candidates if c.marker_id is None) if tracked is None else ()
             self.tracker.update(grey, pupil, index, glints, reported, layouts, detected=tracked is None, lost=lost, unread=unread)
-            if tracked is not None:  # the last detection's clusters without an ID, moved along: still candidates
+            if tracked is not None:  # the last detection's groups without an ID, moved along: still candidates
                 candidates += tuple(Candidate(c, None) for c in tracked.unread)
-        return self._finish(t, index, pupil, markers, len(glints), timings, candidates, camera)
+        return self._finish(t, index, pupil, markers, len(glints), timings, candidates, rejected, camera)
 
     def _detect(
         self, grey: np.ndarray, pupil: Pupil, lap
-    ) -> tuple[tuple[Glint, ...], tuple[Cluster, ...], list[Identification | None]]:
-        """Glints, clusters and identification from scratch (no track held)."""
-        glints = detect_glints(grey, pupil.ellipse, self.params.glints)
+    ) -> tuple[tuple[Glint, ...], tuple[Identification, ...], tuple[Rejection, ...]]:
+        """Glints, clusters and identification from scratch (no track held): the markers read and the groups not read."""
+        scales = self._scales
+        glints = detect_glints(grey, pupil.ellipse, self.params.glints, scales, dark_below=pupil.dark_below)
         lap("glints")
-        clusters = cluster_glints(glints, self.params.clusters)
+        clusters, rejected = cluster_frame(glints, self.params.clusters, scales)
         lap("clusters")
         readable = ReadableRegion.of_pupil(grey, pupil)
-        identified = [identify(glints, c, self.index, readable, self.params.identify) for c in clusters]
+        found = identify_clusters(glints, clusters, self.index, readable, scales, self.params.identify, self.params.clusters)
+        rejected += found.rejected
         lap("identify")
-        return glints, clusters, identified
+        return glints, found.identifications, rejected
+
+    def _candidates(self, markers: tuple[MarkerResult, ...], rejected: tuple[Rejection, ...]) -> tuple[Candidate, ...]:
+        """The gaze stage's candidates: every reported marker, and every group of at least a marker's
+        corners that was not read (unknown, never another marker's ID)."""
+        unread = tuple(Candidate(r.centroid, None) for r in rejected if len(r.glints) >= self.params.clusters.min_glints)
+        return tuple(Candidate(m.centroid, m.id, m.error_px) for m in markers) + unread
 
     def _measure(self, glints: tuple[Glint, ...], ident: Identification, stage: PoseStage) -> Measurement | None:
         """Both pose solutions of one identified cluster, if its error is within the limit."""
@@ -244,16 +314,16 @@ class Detector:
             yaw_pitch_roll_deg=ypr,
             distance_m=distance,
             erasures=ident.erasures,
-            dropped=len(ident.dropped),
+            outliers=tuple(glints[i].xy for i in ident.outliers),
             patch_indices=tuple(ident.patch_indices),
         )
 
     @staticmethod
-    def _best_per_id(identified: list[Identification | None], measured: list[Measurement | None]) -> set[int]:
-        """The clusters kept: one per ID (two clusters read as one ID: the lower error stays)."""
+    def _best_per_id(identified: Sequence[Identification], measured: list[Measurement | None]) -> set[int]:
+        """The readings kept: one per ID (two clusters read as one ID: the lower error stays)."""
         best: dict[int, int] = {}
         for i, (ident, measurement) in enumerate(zip(identified, measured)):
-            if ident is None or measurement is None:
+            if measurement is None:
                 continue
             held = best.get(ident.layout_id)
             if held is None or measurement.error_px < measured[held].error_px:
@@ -269,6 +339,7 @@ class Detector:
         glint_count: int,
         timings: dict[str, float],
         candidates: tuple[Candidate, ...],
+        rejected: tuple[Rejection, ...],
         camera: Camera,
     ) -> FrameResult:
         """Gaze: the candidate cluster (identified or not) nearest the gaze point, then the vote."""
@@ -279,6 +350,9 @@ class Detector:
             markers = tuple(replace(m, gazed=True) if m.id == choice.gazed_id else m for m in markers)
         error = 0.0 if choice.candidate is None else candidates[choice.candidate].error_px
         voted = self._vote.push(vote_of(choice.gazed_id, choice.reason), error)
-        return FrameResult(
-            t, index, pupil, point, markers, choice.gazed_id, voted, glint_count, timings, gazed_reason=choice.reason
-        )
+        return FrameResult(t, index, pupil, point, markers, choice.gazed_id, voted, glint_count, timings, choice.reason, rejected)
+
+
+def _rejected(glints: tuple[Glint, ...], ident: Identification, reason: str, detail: str) -> Rejection:
+    """The rejection of an identified marker the pose stage does not report."""
+    return Rejection.of("pose", reason, detail, ident.glint_indices, [glints[i].xy for i in ident.glint_indices])

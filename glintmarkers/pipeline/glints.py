@@ -1,19 +1,35 @@
-"""Glint detection inside the pupil: multi-scale DoG candidates and sub-pixel centres.
+"""Glint detection inside the pupil: multi-scale DoG candidates, one per spot, and sub-pixel centres.
 
-The pupil is a dark, flat background, so every marker glint is a bright spot on it. Steps, all
-on the pupil's bounding box only (never the whole frame):
+The pupil is a dark, flat background, so every marker glint is a bright spot on it. Every
+length comes from :class:`~glintmarkers.glint_model.GlintScales` — what the optics predict for
+the library's glints on this camera over the working range — so the same settings hold at
+640×480, 1080p, 4K and 8K. Steps, all on the pupil's bounding box only (never the whole frame):
 
-1. **Candidates**: Difference-of-Gaussians ``G(σ) − G(1.6σ)`` at a few scales; the per-pixel
-   maximum over scales has local maxima (3×3) at glints. A candidate must lie inside the pupil
-   ellipse and exceed ``k_noise`` times the robust noise (1.4826·MAD) of that response over the
-   pupil, so the threshold follows the local noise, not a fixed level.
-2. **Centres**: each candidate's window (half-width ≥ 3σ of its best scale) is clipped to its
-   Voronoi cell (pixels nearer to it than to any other candidate); the background is the median
-   of an annulus around it (ignoring pixels nearer to other candidates), and the centre is the
-   background-subtracted, intensity-weighted centroid.
-3. **Saturated spots**: where the peak clips, the centre comes from a Gaussian fitted (weighted
+1. **Candidates**: Difference-of-Gaussians ``G(σ) − G(1.6σ)`` at scales spanning the expected
+   glint blobs (σ_DoG = σ_blob/√1.6 responds most to a blob of σ_blob); the per-pixel maximum
+   over scales has local maxima (3×3) at glints. A candidate must lie inside the pupil ellipse
+   and exceed ``k_noise`` times the robust noise (1.4826·MAD) of that response over the pupil,
+   so the threshold follows the local noise, not a fixed level. Maxima nearer than
+   ``min_separation_blur`` point-blur σ to a stronger one are the same spot. At most a cap of
+   candidates is kept, strongest first: as many as markers of the library fit in the pupil at
+   the far end of the range (each with a one-cell quiet zone) times its largest dot count, plus
+   ``spurious_allowance``.
+2. **One glint per clipped spot**: a connected region of clipped pixels is one glint (a clipped
+   anchor's flat top makes a ring of DoG maxima, whatever its width), unless it has a neck:
+   two glints whose plateaus touch leave two *cores* (``plateau_core``), one glint each.
+3. **Centres**: each candidate's window (half-width ≥ 3σ of the largest expected blob, and
+   around its clipped plateau) is clipped to its Voronoi cell (pixels nearer to it than to any
+   of its nearest other candidates); the background is the median of an annulus around it
+   (ignoring pixels nearer to other candidates), and the centre is the background-subtracted,
+   intensity-weighted centroid.
+4. **Saturated spots**: where the peak clips, the centre comes from a Gaussian fitted (weighted
    linear least squares on the logarithm) to the unsaturated pixels only, and the brightness is
    the fitted Gaussian's volume, which the clipped sum would underestimate.
+5. **On the pupil's background only**: a candidate whose annulus is not at least half
+   pupil-dark (below ``dark_below``, midway between pupil and iris), whose peak barely rises
+   above the brightest part of its annulus (``min_prominence``), or which lies in a bright
+   expanse entering from the pupil's edge (``max_bright_area``) sits on a lid, skin or iris
+   edge inside the fitted ellipse, not on the pupil: an edge maximum, never a glint.
 
 Examples
 --------
@@ -34,56 +50,29 @@ from typing import ClassVar
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from glintmarkers.ellipse import Ellipse
+from glintmarkers.glint_model import GlintScales
 from glintmarkers.params import Params, setting
-from glintmarkers.pipeline.results import Glint, Pupil
+from glintmarkers.pipeline.results import Glint
 
-
-@dataclass(frozen=True, eq=False)
-class ReadableRegion:
-    """Where a glint could be seen: inside the pupil ellipse, on a pupil-dark background.
-
-    An ID cell predicted outside this region is an *erasure* (unknown), not a 0: off the pupil
-    the iris hides faint glints, and a lid or lashes over the pupil hide them too. ``frame`` is
-    the grey frame (not copied) and ``dark_below`` the pupil/iris threshold; without a frame
-    only the ellipse counts.
-    """
-
-    ellipse: Ellipse
-    frame: np.ndarray | None = None
-    dark_below: float = math.inf
-    inside: float = 0.98
-
-    @classmethod
-    def of_pupil(cls, grey: np.ndarray, pupil: Pupil) -> ReadableRegion:
-        """The region of a detected pupil in its frame."""
-        return cls(pupil.ellipse, grey, 0.5 * (pupil.pupil_level + pupil.iris_level))
-
-    def contains(self, points: np.ndarray, radius: float) -> np.ndarray:
-        """For ``(n, 2)`` pixel positions: inside the ellipse, with the median of 8 samples on a
-        circle of ``radius`` around each darker than ``dark_below``."""
-        pts = np.asarray(points, dtype=float).reshape(-1, 2)
-        ok = self.ellipse.normalised_radius(pts) <= self.inside
-        if self.frame is None or not ok.any():
-            return ok
-        angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
-        ring = pts[:, None, :] + radius * np.stack([np.cos(angles), np.sin(angles)], axis=-1)[None]
-        maps = ring.astype(np.float32)
-        samples = cv2.remap(self.frame, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return ok & (np.median(samples.reshape(len(pts), -1), axis=1) < self.dark_below)
+#: Ratio of the two blurs of a DoG level, and between successive levels (blurs are shared).
+DOG_RATIO = 1.6
+#: A centroid window reaches this many blob σ (``optics.md``: ≥ 3σ_spot), around a clipped plateau's rim too.
+WINDOW_SIGMAS = 3.0
 
 
 @dataclass(frozen=True)
 class GlintParams(Params):
-    """Settings of the glint detector (pixels, DN)."""
+    """Settings of the glint detector (DN, or lengths in the camera's blur σ and the optics' predictions)."""
 
     title: ClassVar[str] = "The glint stage (`glintmarkers.pipeline.glints`)."
 
-    sigmas: tuple[float, ...] = setting(
-        (1.0, 1.6, 2.56),
-        "px",
-        "DoG scales G(σ) − G(1.6σ): a 1.6 progression shares blurs; they span the blurred glints of 12–30 mm patches at 2–4 m on the 4K rig.",
+    max_scales: int = setting(
+        4,
+        "",
+        "Most DoG scales: they step by 1.6 from the smallest expected glint blob to the largest (3 on the 4K rig over 1–5 m).",
     )
     k_noise: float = setting(
         8.0,
@@ -91,11 +80,13 @@ class GlintParams(Params):
         "A candidate's DoG response must exceed this many robust noise units (1.4826·MAD of the response over the pupil).",
     )
     min_response: float = setting(2.0, "DN", "Floor of that threshold, for a pupil so clean its noise estimate is near zero.")
-    min_separation: float = setting(
-        2.5, "px", "Maxima closer than this to a stronger one are the same spot (the flat top of a clipped glint)."
+    min_separation_blur: float = setting(
+        2.2,
+        "blur σ",
+        "Maxima closer than this to a stronger one are the same spot (2.5 px on the 4K rig; two glints need 3.3 σ to resolve).",
     )
-    max_candidates: int = setting(
-        80, "", "Most candidates kept per frame, strongest first: bounds the cost of a frame full of stray spots."
+    spurious_allowance: int = setting(
+        32, "glints", "Candidates kept beyond what the library's markers can fill the pupil with (stray reflections)."
     )
     inside: float = setting(
         0.98, "pupil radii", "Candidates must lie inside the pupil ellipse shrunk by this factor (the dark, flat background)."
@@ -103,29 +94,127 @@ class GlintParams(Params):
     saturation: float = setting(
         250.0, "DN", "A peak at or above this is clipped: its centre comes from a Gaussian fitted to the unclipped pixels."
     )
+    fit_ceiling: float = setting(
+        0.9,
+        "clip levels",
+        "A clipped spot's Gaussian is fitted to its pixels below this fraction of the clip level (above the background): mp4 rings just below the clip.",
+    )
+    plateau_core: float = setting(
+        0.6,
+        "",
+        "A clipped region is one glint per core, where its depth (distance to its edge) reaches this fraction of its largest: touching plateaus leave a thin neck.",
+    )
+    min_prominence: float = setting(
+        0.2,
+        "",
+        "A candidate's peak must rise above the brightest tenth of its annulus by this fraction of its height over the annulus median: a lid-edge maximum does not.",
+    )
+    max_bright_area: float = setting(
+        4.0,
+        "largest glints",
+        "A bright region entering from the pupil's edge larger than this many of the largest glint blobs (3σ around) is a lid or skin: its maxima are edges.",
+    )
+    dark_ring_fraction: float = setting(
+        0.5,
+        "",
+        "Fraction of a candidate's annulus that must be pupil-dark: maxima on a lid or skin edge inside the ellipse have less; a glint at the pupil's rim ≈ 0.55.",
+    )
 
 
-def detect_glints(grey: np.ndarray, pupil: Ellipse, params: GlintParams | None = None) -> tuple[Glint, ...]:
-    """All glints inside ``pupil`` in the 8-bit frame ``grey``, strongest response first."""
+def detect_glints(
+    grey: np.ndarray,
+    pupil: Ellipse,
+    params: GlintParams | None = None,
+    scales: GlintScales | None = None,
+    *,
+    dark_below: float = math.inf,
+) -> tuple[Glint, ...]:
+    """All glints inside ``pupil`` in the 8-bit frame ``grey``, strongest response first.
+
+    ``scales`` are the optics' expectations for the library on this camera (default: the
+    prototype's 4K camera over 1–5 m, :meth:`GlintScales.prototype`); ``dark_below`` the
+    pupil/iris threshold (:attr:`~glintmarkers.pipeline.results.Pupil.dark_below`), without
+    which edge maxima are not told from glints.
+    """
     params = params or GlintParams()
-    box = _pupil_box(pupil, grey.shape, pad=int(math.ceil(3 * max(params.sigmas))) + 6)
+    scales = scales or GlintScales.prototype()
+    sigmas = dog_sigmas(scales, params.max_scales)
+    blob = scales.blob_sigma_px[1]
+    box = _pupil_box(pupil, grey.shape, pad=int(math.ceil(WINDOW_SIGMAS * (blob + DOG_RATIO * max(sigmas)))) + 2)
     x0, y0, x1, y1 = box
     patch = grey[y0:y1, x0:x1].astype(np.float32)
     if patch.shape[0] < 5 or patch.shape[1] < 5:
         return ()
     local = Ellipse(pupil.cx - x0, pupil.cy - y0, pupil.width, pupil.height, pupil.angle)
-    stack = dog_stack(patch, params.sigmas)
+    stack = dog_stack(patch, sigmas)
     response = stack.max(axis=0)
     mask = _ellipse_mask(local, patch.shape, params.inside)
-    peaks = find_candidates(response, mask, params)
+    cap = candidate_cap(pupil, scales, params)
+    peaks = find_candidates(response, mask, params.min_separation_blur * scales.point_sigma_px, cap, params)
     if len(peaks) == 0:
         return ()
-    sigma = np.asarray(params.sigmas, np.float32)[np.argmax(stack[:, peaks[:, 1], peaks[:, 0]], axis=0)]
-    glints = refine_centres(patch, peaks, sigma, params)
+    largest_glint = math.pi * (WINDOW_SIGMAS * blob) ** 2
+    peaks = peaks[~on_bright_expanse(patch, mask, peaks, dark_below, params.max_bright_area * largest_glint)]
+    if len(peaks) == 0:
+        return ()
+    peaks, plateau = merge_plateaus(patch, peaks, params.saturation, params.plateau_core)
+    sigma = np.asarray(sigmas, np.float32)[np.argmax(stack[:, peaks[:, 1], peaks[:, 0]], axis=0)]
+    radius = window_radius(sigma, plateau, scales.point_sigma_px)
+    glints, dark = refine_centres(patch, peaks, radius, sigma, params, dark_below)
     inside = local.normalised_radius([(g.x, g.y) for g in glints]) < 1.0
     return tuple(
-        Glint(g.x + x0, g.y + y0, g.brightness, g.area, g.peak, g.scale, g.saturated) for g, keep in zip(glints, inside) if keep
+        Glint(g.x + x0, g.y + y0, g.brightness, g.area, g.peak, g.scale, g.saturated, g.elongation)
+        for g, keep in zip(glints, inside & dark)
+        if keep
     )
+
+
+def window_radius(sigma: np.ndarray, plateau: np.ndarray, point_sigma_px: float) -> np.ndarray:
+    """The refinement window's radius (px) of each glint found at DoG scale ``sigma`` on a clipped
+    plateau ``plateau`` px deep (0 when unclipped): ``WINDOW_SIGMAS`` blob σ (the blob a DoG scale
+    responds to most, √``DOG_RATIO`` × its σ), or the plateau plus that many point-blur σ."""
+    blob_sigma = math.sqrt(DOG_RATIO) * np.asarray(sigma, float)
+    return np.ceil(WINDOW_SIGMAS * np.maximum(blob_sigma, np.asarray(plateau, float) / WINDOW_SIGMAS + point_sigma_px))
+
+
+def on_bright_expanse(patch: np.ndarray, mask: np.ndarray, peaks: np.ndarray, dark_below: float, largest: float) -> np.ndarray:
+    """Which candidates lie in (or on the rim of) a bright expanse reaching in from the pupil's edge.
+
+    Inside ``mask`` (the pupil), regions brighter than ``dark_below`` are glints — small
+    islands, even where a far marker's glints merge — or a lid or skin entering from outside
+    the pupil: a region touching the mask's edge and larger than ``largest`` px².
+    """
+    if not math.isfinite(dark_below):
+        return np.zeros(len(peaks), bool)
+    bright = ((patch > dark_below) & mask).astype(np.uint8)
+    edge = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    if not bright[edge].any():  # nothing enters from the pupil's edge: an open eye
+        return np.zeros(len(peaks), bool)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(bright, connectivity=8)
+    touching = np.zeros(count, bool)
+    touching[np.unique(labels[edge])] = True
+    large = touching & (stats[:, cv2.CC_STAT_AREA] > largest)
+    large[0] = False  # the dark background
+    h, w = labels.shape
+    on = np.zeros(len(peaks), bool)
+    for dy in (-1, 0, 1):  # on the expanse, or on its rim
+        for dx in (-1, 0, 1):
+            on |= large[labels[np.clip(peaks[:, 1] + dy, 0, h - 1), np.clip(peaks[:, 0] + dx, 0, w - 1)]]
+    return on
+
+
+def dog_sigmas(scales: GlintScales, most: int) -> tuple[float, ...]:
+    """DoG scales from the smallest expected blob to the largest in steps of 1.6 (at least one, at most ``most``)."""
+    low, high = scales.blob_sigma_px
+    count = 1 + int(round(math.log(max(high / low, 1.0)) / math.log(DOG_RATIO)))
+    first = low / math.sqrt(DOG_RATIO)
+    return tuple(round(first * DOG_RATIO**k, 4) for k in range(max(1, min(count, most))))
+
+
+def candidate_cap(pupil: Ellipse, scales: GlintScales, params: GlintParams) -> int:
+    """Most candidates kept in this pupil: its area over one marker's at the far end, times the largest dot count, plus the allowance."""
+    area = math.pi * pupil.width * pupil.height / 4.0
+    return int(math.ceil(area / scales.marker_area_px2())) * scales.max_dots + params.spurious_allowance
 
 
 def _pupil_box(pupil: Ellipse, shape: tuple[int, int], pad: int) -> tuple[int, int, int, int]:
@@ -160,11 +249,11 @@ def dog_stack(patch: np.ndarray, sigmas: tuple[float, ...]) -> np.ndarray:
     return np.stack([blurred[round(s, 6)] - blurred[round(1.6 * s, 6)] for s in sigmas])
 
 
-def find_candidates(response: np.ndarray, mask: np.ndarray, params: GlintParams) -> np.ndarray:
+def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, cap: int, params: GlintParams) -> np.ndarray:
     """Local maxima of ``response`` inside ``mask`` above the noise threshold, as ``(n, 2)`` (x, y).
 
-    Maxima closer than ``min_separation`` to a stronger one (the flat top of a clipped spot) are
-    dropped; at most ``max_candidates`` strongest are kept.
+    Maxima closer than ``separation`` (px) to a stronger one are dropped; at most ``cap``
+    strongest are kept.
     """
     values = response[mask][::3]  # every third pixel estimates the noise as well, at a third of the cost
     if values.size == 0:
@@ -175,25 +264,75 @@ def find_candidates(response: np.ndarray, mask: np.ndarray, params: GlintParams)
     ys, xs = np.nonzero(peaks)
     order = np.argsort(-response[ys, xs], kind="stable")
     xy = np.column_stack([xs[order], ys[order]])
-    return _suppress_close(xy, params.min_separation)[: params.max_candidates]
+    return _suppress_close(xy, separation)[:cap]
 
 
 def _suppress_close(xy: np.ndarray, radius: float) -> np.ndarray:
-    """Greedy non-maximum suppression over candidates already sorted strongest first."""
+    """Greedy non-maximum suppression over candidates already sorted strongest first (neighbours from a k-d tree)."""
     if len(xy) <= 1:
         return xy
-    d2 = np.sum((xy[:, None, :] - xy[None, :, :]) ** 2, axis=-1)
-    close = d2 < radius * radius
+    pairs = cKDTree(xy).query_pairs(radius * (1.0 - 1e-9), output_type="ndarray")
     keep = np.ones(len(xy), bool)
-    for i in range(len(xy)):  # over candidates (a few dozen), not pixels
+    for i, j in pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]:  # i < j: i is the stronger
         if keep[i]:
-            keep[i + 1 :] &= ~close[i, i + 1 :]
+            keep[j] = False
     return xy[keep]
 
 
-def refine_centres(patch: np.ndarray, peaks: np.ndarray, sigma: np.ndarray, params: GlintParams) -> list[Glint]:
-    """Sub-pixel centres, brightness and area for every candidate, vectorised over candidates."""
-    half = int(max(3, math.ceil(3.0 * float(sigma.max()))))
+def merge_plateaus(patch: np.ndarray, peaks: np.ndarray, saturation: float, core: float) -> tuple[np.ndarray, np.ndarray]:
+    """One candidate per core of each clipped region, and each kept candidate's plateau radius (px, 0 if unclipped).
+
+    A clipped region's *cores* are where its distance to the region's edge is at least ``core``
+    times its largest: one disc for a glint's plateau however wide (its flat top gives a ring of
+    DoG maxima), two for two glints whose plateaus touch (the neck between them is thin). Every
+    candidate on or within a pixel of a region joins the nearest core; the strongest of a core's
+    candidates is kept, moved to the core's centroid.
+    """
+    clipped = (patch >= saturation).astype(np.uint8)
+    ys, xs = np.nonzero(clipped)
+    if not len(ys):
+        return peaks, np.zeros(len(peaks))
+    x0, y0 = max(int(xs.min()) - 2, 0), max(int(ys.min()) - 2, 0)  # the clipped pixels' box: transforms stay small
+    box = clipped[y0 : int(ys.max()) + 3, x0 : int(xs.max()) + 3]
+    count, labels = cv2.connectedComponents(box, connectivity=8)
+    depth = cv2.distanceTransform(box, cv2.DIST_L2, 3)
+    deepest = np.zeros(count)
+    np.maximum.at(deepest, labels[ys - y0, xs - x0], depth[ys - y0, xs - x0])
+    cores = (box > 0) & (depth >= core * deepest[labels])
+    _, nearest_core = cv2.distanceTransformWithLabels((~cores).astype(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+    core_size = np.bincount(nearest_core[cores], minlength=nearest_core.max() + 1)
+    cy, cx = np.nonzero(cores)
+    core_x = x0 + np.bincount(nearest_core[cores], weights=cx, minlength=len(core_size)) / np.maximum(core_size, 1)
+    core_y = y0 + np.bincount(nearest_core[cores], weights=cy, minlength=len(core_size)) / np.maximum(core_size, 1)
+    bx = np.clip(peaks[:, 0] - x0, 0, box.shape[1] - 1)
+    by = np.clip(peaks[:, 1] - y0, 0, box.shape[0] - 1)
+    within = (peaks[:, 0] - x0 == bx) & (peaks[:, 1] - y0 == by)
+    near = np.where(within, cv2.dilate(labels.astype(np.float32), np.ones((3, 3), np.uint8)).astype(int)[by, bx], 0)
+    which = nearest_core[by, bx]
+    keep = np.ones(len(peaks), bool)
+    out, plateau = peaks.copy(), np.zeros(len(peaks))
+    seen: set[int] = set()
+    for i in np.flatnonzero(near > 0):  # candidates are strongest first
+        if which[i] in seen:
+            keep[i] = False
+            continue
+        seen.add(int(which[i]))
+        out[i] = (int(round(core_x[which[i]])), int(round(core_y[which[i]])))
+        plateau[i] = deepest[near[i]] + 1.0
+    return out[keep], plateau[keep]
+
+
+def refine_centres(
+    patch: np.ndarray, peaks: np.ndarray, radius: np.ndarray, sigma: np.ndarray, params: GlintParams, dark_below: float = math.inf
+) -> tuple[list[Glint], np.ndarray]:
+    """Sub-pixel centres, brightness and area for every candidate, vectorised over candidates.
+
+    ``radius`` is each candidate's window radius (px); its annulus reaches √2 times farther
+    (pixels within another candidate's window left out). Also returns whether each candidate
+    is on the pupil's background: its annulus pupil-dark (``dark_ring_fraction`` of it below
+    ``dark_below``) and its peak prominent over it (``min_prominence``).
+    """
+    half = int(math.ceil(math.sqrt(2.0) * float(radius.max())))
     offsets = np.arange(-half, half + 1)
     ox, oy = np.meshgrid(offsets, offsets)
     px = peaks[:, 0, None, None] + ox[None]
@@ -202,72 +341,91 @@ def refine_centres(patch: np.ndarray, peaks: np.ndarray, sigma: np.ndarray, para
     valid = (px >= 0) & (px < w) & (py >= 0) & (py < h)
     values = patch[np.clip(py, 0, h - 1), np.clip(px, 0, w - 1)]
     own = (px - peaks[:, 0, None, None]) ** 2 + (py - peaks[:, 1, None, None]) ** 2
-    nearest_other = _nearest_other_sq(px, py, peaks)
-    voronoi = valid & (own <= nearest_other)
-    window = voronoi & (own <= (half + 0.5) ** 2)
-    ring = valid & (own > (half + 0.5) ** 2) & (nearest_other > (half + 0.5) ** 2)
-    background = _ring_median(values, ring)
+    r2 = (radius + 0.5)[:, None, None] ** 2
+    nearest_other, in_other = _nearest_others(px, py, peaks, radius, 2.0 * half)
+    window = valid & (own <= nearest_other) & (own <= r2)
+    ring = valid & (own > r2) & (own <= 2.0 * r2) & ~in_other
+    background, bright = _ring_levels(values, ring)
+    count = ring.sum(axis=(1, 2))
+    dark = ((values < dark_below) & ring).sum(axis=(1, 2)) >= params.dark_ring_fraction * count
     signal = np.where(window, np.maximum(values - background[:, None, None], 0.0), 0.0)
     total = signal.sum(axis=(1, 2))
     safe = np.where(total > 0, total, 1.0)
-    cx = peaks[:, 0] + (signal * ox[None]).sum(axis=(1, 2)) / safe
-    cy = peaks[:, 1] + (signal * oy[None]).sum(axis=(1, 2)) / safe
+    mx, my = (signal * ox[None]).sum(axis=(1, 2)) / safe, (signal * oy[None]).sum(axis=(1, 2)) / safe
+    cx, cy = peaks[:, 0] + mx, peaks[:, 1] + my
+    elongation = _elongation(signal, ox - mx[:, None, None], oy - my[:, None, None], safe)
     peak = np.where(window, values, 0.0).max(axis=(1, 2))
+    prominent = (count == 0) | (peak - bright >= params.min_prominence * (peak - background))
     area = (window & (values - background[:, None, None] > 0.5 * (peak - background)[:, None, None])).sum(axis=(1, 2))
-    dx, dy, volume, fitted = fit_gaussians_masked(values, window, background, params.saturation, ox, oy)
+    dx, dy, volume, fitted = fit_gaussians_masked(values, window, background, params.saturation, ox, oy, params.fit_ceiling)
     fitted &= peak >= params.saturation
     cx = np.where(fitted, peaks[:, 0] + dx, cx)
     cy = np.where(fitted, peaks[:, 1] + dy, cy)
     brightness = np.where(fitted, np.maximum(total, volume), total)
-    return [
-        Glint(float(cx[i]), float(cy[i]), float(brightness[i]), float(area[i]), float(peak[i]), float(sigma[i]), bool(fitted[i]))
+    glints = [
+        Glint(
+            float(cx[i]),
+            float(cy[i]),
+            float(brightness[i]),
+            float(area[i]),
+            float(peak[i]),
+            float(sigma[i]),
+            bool(fitted[i]),
+            float(elongation[i]),
+        )
         for i in range(len(peaks))
     ]
+    return glints, dark & prominent
 
 
-def _ring_median(values: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    """Median of each candidate's annulus; where crowding leaves no annulus, its window's 10th percentile.
+def _elongation(signal: np.ndarray, dx: np.ndarray, dy: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """√(λ_max/λ_min) of each spot's second moments: ≈ 1 for one round glint, more for two blended ones."""
+    xx = (signal * dx * dx).sum(axis=(1, 2)) / total
+    yy = (signal * dy * dy).sum(axis=(1, 2)) / total
+    xy = (signal * dx * dy).sum(axis=(1, 2)) / total
+    half_trace, half_gap = 0.5 * (xx + yy), np.sqrt(0.25 * (xx - yy) ** 2 + xy * xy)
+    return np.sqrt((half_trace + half_gap) / np.maximum(half_trace - half_gap, 1e-9))
 
-    One sort per candidate with the pixels outside the annulus pushed to the end (``np.nanmedian``
-    on these small rows goes through masked arrays and costs several times more); the median of
-    an even count is the mean of the two middle values, as ``np.median``'s.
+
+def _ring_levels(values: np.ndarray, ring: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The median and the 90th percentile of each candidate's annulus.
+
+    Where crowding leaves no annulus, the window's 10th percentile stands for both. Sorted with
+    the pixels outside the annulus last, so one sort serves every candidate.
     """
     n = len(values)
-    flat = np.sort(np.where(ring, values, np.inf).reshape(n, -1), axis=1)
+    ordered = np.sort(np.where(ring, values, np.inf).reshape(n, -1), axis=1)
     count = ring.reshape(n, -1).sum(axis=1)
+    last = np.maximum(count - 1, 0)
     rows = np.arange(n)
-    low, high = flat[rows, np.maximum(count - 1, 0) // 2], flat[rows, np.maximum(count, 1) // 2]
-    median = 0.5 * (low + high)
-    empty = count == 0
-    if empty.any():
-        median[empty] = np.percentile(values[empty], 10, axis=(1, 2))
-    return median
+    median = 0.5 * (ordered[rows, last // 2] + ordered[rows, (last + 1) // 2])
+    high = ordered[rows, np.round(0.9 * last).astype(int)]
+    fallback = np.percentile(values, 10, axis=(1, 2))
+    return np.where(count > 0, median, fallback), np.where(count > 0, high, fallback)
 
 
-def _nearest_other_sq(px: np.ndarray, py: np.ndarray, peaks: np.ndarray) -> np.ndarray:
-    """For every window pixel of every candidate, the squared distance to the nearest *other* candidate.
+def _nearest_others(
+    px: np.ndarray, py: np.ndarray, peaks: np.ndarray, radius: np.ndarray, reach: float, neighbours: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
+    """For every window pixel of every candidate: the squared distance to the nearest *other*
+    candidate, and whether it lies within another candidate's window (``radius``).
 
-    Only the candidates that can matter are compared: a pixel of a square window of half-width
-    ``h`` is within ``√2·h`` of its own candidate, so another candidate more than ``2√2·h`` away
-    is farther from it than the window's corners (and than its ring, ``h + ½``), the limits this
-    distance is compared with; those get infinity. The cost grows with the crowding, not with
-    the square of the candidate count.
+    Only each candidate's ``neighbours`` nearest others within ``reach`` can come near its
+    window, so only those are measured (cost linear in candidates).
     """
     n = len(peaks)
     if n == 1:
-        return np.full(px.shape, np.inf)
-    half = float(px[0].max() - peaks[0, 0])
-    centre = peaks.astype(float)
-    apart = np.sum((centre[:, None, :] - centre[None, :, :]) ** 2, axis=-1)
-    np.fill_diagonal(apart, np.inf)
-    reach = 8.0 * half * half + 1.0  # (2√2·h)², plus a pixel for the ring's half-pixel margin
-    count = int(max(1, (apart <= reach).sum(axis=1).max()))
-    near = np.argsort(apart, axis=1, kind="stable")[:, :count]  # (n, k) the k nearest others
-    dx = px[:, None] - peaks[near][:, :, 0, None, None]
-    dy = py[:, None] - peaks[near][:, :, 1, None, None]
-    d2 = (dx * dx + dy * dy).astype(float)
-    d2[~(np.take_along_axis(apart, near, axis=1) <= reach)] = np.inf
-    return d2.min(axis=1)
+        return np.full(px.shape, np.inf), np.zeros(px.shape, bool)
+    k = min(n, neighbours + 1)
+    distance, others = cKDTree(peaks).query(peaks, k=k, distance_upper_bound=reach)
+    distance, others = distance[:, 1:], others[:, 1:]
+    present = np.isfinite(distance)
+    others = np.where(present, others, 0)
+    dx = px[:, None] - peaks[others, 0][:, :, None, None]
+    dy = py[:, None] - peaks[others, 1][:, :, None, None]
+    d2 = np.where(present[:, :, None, None], (dx * dx + dy * dy).astype(float), np.inf)
+    reach2 = (radius[others] + 0.5)[:, :, None, None] ** 2
+    return d2.min(axis=1), (d2 <= reach2).any(axis=1)
 
 
 def fit_gaussians_masked(
@@ -277,18 +435,21 @@ def fit_gaussians_masked(
     saturation: float,
     ox: np.ndarray,
     oy: np.ndarray,
+    ceiling: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Fit ``A·exp(−r²/2s²)`` to the unsaturated pixels of every candidate's window at once.
 
     A weighted linear least-squares fit of ``ln(I − b) = c0 + c1·x + c2·y + c3·(x² + y²)``
     (weights ``(I − b)²``, which undo the logarithm's noise amplification) over window pixels
-    above 5 % of the clip level and below it; ``ox``/``oy`` are the window offsets from the peak
-    pixel. Batched over candidates: one 4×4 normal system each. Returns the centre offsets, the
-    Gaussian's volume ``2π·A·s²`` and whether the fit is a peak inside the window.
+    from 5 % to ``ceiling`` of the clip level above the background (a compressed frame rings
+    just below the clip level: a clipped anchor's plateau shows 238–249 DN dips that would read
+    as its peak); ``ox``/``oy`` are the window offsets from the peak pixel. Batched over candidates: one 4×4 normal system each. Returns
+    the centre offsets, the Gaussian's volume ``2π·A·s²`` and whether the fit is a peak inside
+    the window.
     """
     level = values - background[:, None, None]
     top = (saturation - background)[:, None, None]
-    use = window & (values < saturation) & (level > 0.05 * top)
+    use = window & (level < ceiling * top) & (level > 0.05 * top)
     weight = np.where(use, level, 0.0) ** 2
     log_level = np.log(np.where(use, level, 1.0))
     basis = np.stack([np.ones_like(ox), ox, oy, ox * ox + oy * oy]).astype(float)  # (4, k, k)

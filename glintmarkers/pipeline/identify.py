@@ -1,62 +1,128 @@
-"""Identify a glint cluster against a layout library: corners, anchor, code, subset matching.
+"""Identify the markers in glint clusters: hypothesise corners, verify the lattice, read the code.
 
-For one cluster and one subset of its glints (all of them first, then with up to
-``max_dropped`` left out as spurious):
+A cluster may hold one marker, several (markers close together), stray glints, or nothing
+readable. Identification is hypothesise-and-verify on the marker lattice, so its cost grows
+with the number of glints, never with the number of their subsets:
 
-1. **Corners**: the four convex-hull vertices that span the largest quadrilateral (the paper's
-   "four glints farthest from the centroid", made robust to strong foreshortening).
-2. **Anchor**: the brightest corner (brightness includes the spot's size); every corner within
-   ``anchor_ratio`` of the brightest is tried, so an unclear anchor yields competing readings
-   and, if they disagree, no ID.
-3. **Corner order**: the cornea is a convex mirror, so the marker's clockwise corner order (seen
-   from its front) appears *counter-clockwise* in the eye image. ``mirrored=True`` (the default)
-   walks the image corners counter-clockwise from the anchor; ``False`` reads a pattern as
-   printed (a camera looking at the marker directly).
-4. **Cells**: the corners must be nearly a parallelogram (the corneal image of a flat marker is
-   nearly affine; :func:`corner_skew`), then the homography from them predicts every cell;
-   each glint must sit within ``cell_tolerance`` of a cell spacing of one cell, or the reading
-   fails.
-5. **Code**: a bit is 1 where a glint sits, 0 where none does, and an *erasure* where the cell
-   lies outside the readable region. The reading matches a library code when
-   ``2·errors + erasures < d`` (d: the family's minimum Hamming distance) with at most
-   ``max_bit_errors`` errors, and no other code is as close. The readable region
-   (:class:`~glintmarkers.pipeline.glints.ReadableRegion`) is the pupil ellipse where the
-   background around the cell is pupil-dark, so a lid or lashes over the pupil erase cells too.
-6. **Error**: a least-squares homography over all matched glints; its RMS residual must be
-   below ``max(max_error_px, max_error_fraction × spacing)``.
+1. **Hypotheses** (per cluster): every glint that is no blend of two unresolved glints
+   (markedly more elongated than the rest) is tried as the orientation anchor A, brightest
+   first. Its ``max_neighbours`` nearest glints of the cluster at a marker-edge distance
+   (``GlintScales.span_px``: the optics over the working range) that do not outshine A by more
+   than ``anchor_ratio`` are the candidate adjacent corners B (next, clockwise on the marker)
+   and D (previous), so every corner about as bright as the brightest is tried as the anchor:
+   a turned board's near corner can rival it, and competing rotations that read different IDs
+   make the marker ambiguous, never a guess. A pair is kept when its turn has the corneal
+   mirror's handedness (the marker's clockwise order appears *counter-clockwise* in the eye
+   image when ``mirrored``), its edge ratio and corner angle are ones a turned marker shows
+   (the optics' range over the sweep, widened by ``edge_ratio_margin`` and
+   ``corner_angle_margin_deg``: a lattice sheared further runs across neighbouring markers),
+   and a glint sits where the parallelogram's fourth corner C falls; the four must be nearly a
+   parallelogram (:func:`corner_skew`). At most ``max_neighbours``·(``max_neighbours`` − 1)/2
+   pairs per anchor, within a budget per cluster (``budget_per_glint`` × its glints) and per
+   frame (``budget_per_frame``): a cluster whose hypotheses run out is rejected (``budget``).
+2. **Verification**, for all clusters' hypotheses at once, vectorised, for every family of
+   the library (layouts of one grid and anchor corner): the homography from the four corners
+   to the family's lattice maps every glint into cell units. Glints within ``cell_tolerance``
+   (Euclidean, in cells) of one of the grid's own cells are inliers (one per cell, the
+   nearest); a least-squares homography over them is refitted, and only glints within
+   ``inlier_tolerance`` of its cells stay inliers (refitted once more; the worst of them is
+   judged by the fit without it, since a fit leans towards every glint it includes). So a
+   stray spot a quarter cell from a corner or an empty cell is an *outlier*, and a spot
+   exactly on an empty cell is a bit error that only the family's distance can absorb. At
+   most ``max_border`` glints may sit on the lattice just outside the grid (a marker's quiet
+   zone is empty; a sub-grid of a larger pattern has neighbours there) and at most
+   ``max_outlier_fraction`` unexplained glints per inlier inside it (a lattice spanning
+   several markers holds their other glints); the RMS residual must stay below
+   ``max(max_error_blur × blur σ, max_error_fraction × cell spacing)``.
+3. **Code**: a bit is 1 where an inlier sits and 0 where none does — an empty cell is
+   evidence — or an *erasure* where the cell lies outside the :class:`ReadableRegion` (off the
+   pupil, or under a lid or lashes). The reading decodes to the library codes nearest on the
+   unerased bits when ``2·errors + erasures < d`` (d: the family's minimum Hamming distance)
+   and errors ≤ ``max_bit_errors``. Glints inside the grid that are not its patches are the
+   reading's outliers, reported with it.
+4. **Decision**: readings that share glints compete, and the set of non-overlapping readings
+   that explains the most glints is kept (greedy by inliers, then improved by exchanging one
+   kept reading for several): a sub-grid of a larger pattern, a grid spanning two neighbouring
+   markers or a parallelogram of stray spots explains fewer glints than the markers it
+   overlaps, so a group of neighbouring markers is read marker by marker. A lattice that fits
+   but decodes to no code competes too — it may be the best explanation of its glints (a
+   marker with a hidden cell), and then nothing is read there. Ties go to a decoded reading,
+   then to fewer unexplained glints in and around the grid, then to the lower error. A kept
+   reading is dropped as *ambiguous* — no ID, never a guess — when a reading of another ID on
+   its glints, displacing nothing else, explains as many with an error within
+   ``ambiguity_ratio`` (plus a slack), or when one reading fits two IDs (one code at two
+   pitches). What no reading explains is regrouped and reported as rejected, with the
+   furthest stage any hypothesis on it reached.
 
-A dropped glint must not sit on the reading's cell lattice (that reading would be a sub-grid of
-a larger pattern). The readings that pass at the smallest number of dropped glints compete:
-the lowest error wins, unless a reading of *another* ID is nearly as good (within
-``ambiguity_ratio`` plus ``ambiguity_slack_px``), in which case the cluster gets no ID — never
-a guess.
+``mirrored=False`` reads patterns as printed (a camera looking at markers directly).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from glintmarkers.dictionary import MarkerDictionary
-from glintmarkers.layout import Corner, MarkerLayout, bit_cells, cell_centre, cell_of
+from glintmarkers.ellipse import Ellipse
+from glintmarkers.glint_model import GlintScales, point_blur_sigma_px
+from glintmarkers.layout import Corner, MarkerLayout, bit_cells, cell_centre
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.params import Params, setting
-from glintmarkers.pipeline.glints import ReadableRegion
-from glintmarkers.pipeline.results import Cluster, Glint, Identification
+from glintmarkers.pipeline.clusters import ClusterParams, glint_groups
+from glintmarkers.pipeline.results import Cluster, Glint, Identification, Pupil, Rejection
 
 #: Corners clockwise as seen from the marker's front, starting top-left (``Corner``'s own order).
 _CLOCKWISE = tuple(Corner)
 
+#: Why a cluster yields no marker, in the order identification gets further: a rejected group
+#: reports the furthest any of its hypotheses reached.
+REASONS = ("no-corners", "residual", "undecodable", "ambiguous")
+
+
+@dataclass(frozen=True, eq=False)
+class ReadableRegion:
+    """Where a glint could be seen: inside the pupil ellipse, on a pupil-dark background.
+
+    An ID cell predicted outside this region is an *erasure* (unknown), not a 0: off the pupil
+    the iris hides faint glints, and a lid or lashes over the pupil hide them too. ``frame`` is
+    the grey frame (not copied) and ``dark_below`` the pupil/iris threshold; without a frame
+    only the ellipse counts.
+    """
+
+    ellipse: Ellipse
+    frame: np.ndarray | None = None
+    dark_below: float = math.inf
+    inside: float = 0.98
+
+    @classmethod
+    def of_pupil(cls, grey: np.ndarray, pupil: Pupil) -> ReadableRegion:
+        """The region of a detected pupil in its frame."""
+        return cls(pupil.ellipse, grey, pupil.dark_below)
+
+    def contains(self, points: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
+        """For ``(n, 2)`` pixel positions: inside the ellipse, with the median of 8 samples on a
+        circle of ``radius`` (one per point, or one for all) around each darker than ``dark_below``."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        ok = self.ellipse.normalised_radius(pts) <= self.inside
+        if self.frame is None or not ok.any():
+            return ok
+        angles = np.linspace(0.0, 2.0 * math.pi, 8, endpoint=False)
+        radius = np.broadcast_to(np.asarray(radius, dtype=float), (len(pts),))[:, None, None]
+        ring = pts[:, None, :] + radius * np.stack([np.cos(angles), np.sin(angles)], axis=-1)[None]
+        maps = ring.astype(np.float32)
+        samples = cv2.remap(self.frame, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return ok & (np.median(samples.reshape(len(pts), -1), axis=1) < self.dark_below)
+
 
 @dataclass(frozen=True)
 class IdentifyParams(Params):
-    """Settings of the identification stage."""
+    """Settings of the identification stage (lengths in cells or in the camera's blur σ, so they hold at any resolution)."""
 
     title: ClassVar[str] = "The identification stage (`glintmarkers.pipeline.identify`)."
 
@@ -65,36 +131,89 @@ class IdentifyParams(Params):
         "",
         "Read patterns as the cornea mirrors them (corners counter-clockwise on screen); false for a camera looking at markers directly.",
     )
-    max_dropped: int = setting(2, "glints", "Most glints of a cluster left out as spurious (the paper: usually one or two).")
     anchor_ratio: float = setting(
         1.3,
         "",
-        "Every corner within this factor of the brightest is tried as the orientation anchor, so an unclear anchor gives competing readings instead of a guess.",
+        "A corner is tried as the anchor when no other corner outshines it by more than this: an unclear anchor gives competing readings (no ID if they differ).",
     )
-    cell_tolerance: float = setting(0.3, "cell spacings", "Largest distance of a glint from its predicted cell centre.")
-    max_error_px: float = setting(
-        0.5,
-        "px",
-        "Largest RMS residual of the least-squares homography over the matched glints (or the fraction below, if larger).",
+    blend_elongation: float = setting(
+        1.2,
+        "",
+        "A glint more elongated than this times the cluster's median is two unresolved glints (single glints stay below 1.11 of it, raw or mp4): never the anchor.",
     )
-    max_error_fraction: float = setting(
-        0.04, "cell spacings", "The same limit relative to the cell spacing, for close markers whose glints are large."
+    max_neighbours: int = setting(
+        16,
+        "glints",
+        "Candidate adjacent corners per anchor (its nearest glints at a marker-edge distance): bounds the hypotheses per glint.",
     )
-    max_bit_errors: int = setting(
-        1, "bits", "Most ID bits a reading may differ from its code (and only while 2·errors + erasures < d)."
+    span_margin: float = setting(
+        0.25,
+        "",
+        "A marker edge may be this fraction shorter or longer than the optics predict over the working range (camera and eye differ from the model).",
+    )
+    edge_ratio_margin: float = setting(
+        1.25,
+        "",
+        "A hypothesis' two edges at the anchor may differ by this factor more than the optics predict for a turned marker (≈ 1.4–1.5 at 45° yaw, 30° pitch).",
+    )
+    corner_angle_margin_deg: float = setting(
+        10.0,
+        "degrees",
+        "Its corner angle may lie this far outside the optics' range (≈ 62°–125°): a lattice sheared further runs across neighbouring markers.",
     )
     max_skew: float = setting(
         0.1,
         "",
         "Largest gap between the corners' diagonal midpoints over their mean length: rendered boards stay below 0.052, three corners and an edge glint give about 0.2.",
     )
+    cell_tolerance: float = setting(
+        0.3, "cells", "Euclidean distance from a cell within which a glint is taken for the first least-squares fit."
+    )
+    inlier_tolerance: float = setting(
+        0.15,
+        "cells",
+        "Distance from a cell of the refitted homography within which a glint is an inlier: true glints stay below 0.1 (36 cm board, 1 m); a spot ¼ cell off does not.",
+    )
+    max_error_blur: float = setting(
+        0.45,
+        "blur σ",
+        "Largest RMS residual of the least-squares homography over the inliers, in units of the camera's point blur (0.5 px on the 4K rig) ...",
+    )
+    max_error_fraction: float = setting(
+        0.04, "cell spacings", "... or this fraction of the cell spacing, if larger (close markers, whose glints are large)."
+    )
+    max_bit_errors: int = setting(
+        1, "bits", "Most ID bits a reading may differ from its code (and only while 2·errors + erasures < d)."
+    )
+    max_border: int = setting(
+        0,
+        "glints",
+        "Glints allowed on the lattice just outside a reading's grid, where a marker's quiet zone has none (a sub-grid of a larger pattern or a stretched lattice has).",
+    )
+    max_outlier_fraction: float = setting(
+        0.5,
+        "inliers",
+        "Most unexplained glints inside a reading's grid, per inlier: stray spots inside a marker are few, a lattice spanning several markers holds their other glints.",
+    )
     ambiguity_ratio: float = setting(
         1.5,
         "",
-        "A reading of another ID within this factor (plus the slack) of the best error makes the cluster ambiguous: no ID.",
+        "A reading of another ID scoring as well and within this factor (plus the slack) of the kept error makes the marker ambiguous: no ID.",
     )
-    ambiguity_slack_px: float = setting(
-        0.1, "px", "Added to that limit so two near-perfect readings (errors of a few hundredths) still count as ambiguous."
+    ambiguity_slack_blur: float = setting(
+        0.09,
+        "blur σ",
+        "Added to that limit so two near-perfect readings (errors of a few hundredths of a pixel) still count as ambiguous.",
+    )
+    budget_per_glint: int = setting(
+        120,
+        "hypotheses",
+        "Most corner pairs examined per glint of a cluster (the default neighbours need ≤ 120): lower it to bound a cluster harder; past it, `budget`.",
+    )
+    budget_per_frame: int = setting(
+        40000,
+        "hypotheses",
+        "Most corner pairs examined per frame (≈ 330 clustered glints, some 40 markers; 30 markers take 14 000): clusters beyond it are rejected (`budget`).",
     )
 
 
@@ -104,6 +223,7 @@ class Family:
 
     Geometry is in *cell units* (marker-frame coordinates divided by the pitch), so layouts of
     one grid but different pitches read the same way; the pitch only matters for the pose.
+    ``lattice`` holds each cell's (col, row), the coordinates the reading's homography maps.
     """
 
     grid: int
@@ -114,6 +234,7 @@ class Family:
     cells: np.ndarray
     corner_cells: np.ndarray
     bit_cells: np.ndarray
+    lattice: np.ndarray = field(repr=False)
 
 
 class LayoutIndex:
@@ -159,24 +280,125 @@ def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout], dista
     bits = np.array([r * grid + c for r, c in bit_cells(grid)], dtype=int)  # empty for a 2×2 grid
     words = np.array([layout.code for layout in layouts], dtype=np.int64)
     codes = ((words[:, None] >> np.arange(len(bits))) & 1).astype(bool)
-    return Family(grid, anchor_corner, tuple(l.id for l in layouts), codes, distance, cells, corner_cells, bits)
+    lattice = np.column_stack([cols.ravel(), rows.ravel()]).astype(float)
+    return Family(grid, anchor_corner, tuple(l.id for l in layouts), codes, distance, cells, corner_cells, bits, lattice)
 
 
-@dataclass(frozen=True)
+# ---- readings --------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
 class Reading:
-    """One passing reading of a glint subset: the layouts it decodes to and how well it fits.
+    """One verified hypothesis: which cluster glints sit on which cells, and what they decode to.
 
-    ``glints`` index the cluster's glints matched to patches of the (first) layout, ``cells``
-    the (row, col) each one sits on.
+    Indices (``glints``, ``outliers``) index the frame's glints; ``cells`` the (row, col)
+    of each of ``glints``; ``homography`` maps the family's (col, row) lattice to pixels.
+    ``layout_ids`` is empty when the lattice fits but its cells decode to no code.
     """
 
+    family: Family
     layout_ids: tuple[int, ...]
-    error_px: float
+    bit_errors: int
     glints: tuple[int, ...]
     cells: tuple[tuple[int, int], ...]
     erasures: tuple[int, ...]
+    outliers: tuple[int, ...]
+    border: int
     homography: np.ndarray
+    error_px: float
     spacing_px: float
+
+    @property
+    def score(self) -> int:
+        """The glints it explains (its inliers)."""
+        return len(self.glints)
+
+    @property
+    def decoded(self) -> bool:
+        """Whether the cells decode to a library code (an undecodable lattice fit still explains its glints)."""
+        return bool(self.layout_ids)
+
+    @property
+    def rank(self) -> tuple[int, bool, int, float]:
+        """Best first: more inliers, then decoded before undecodable, then fewer unexplained glints in and
+        just around its grid, then lower error."""
+        return (-self.score, not self.decoded, len(self.outliers) + self.border, self.error_px)
+
+
+@dataclass
+class Budget:
+    """Corner hypotheses left to examine in one frame (shared by its clusters)."""
+
+    left: int
+
+    def take(self, used: int) -> None:
+        self.left = max(0, self.left - used)
+
+
+@dataclass(frozen=True)
+class FrameIdentification:
+    """The identification stage's output for one frame: the markers read and the groups rejected."""
+
+    identifications: tuple[Identification, ...]
+    rejected: tuple[Rejection, ...]
+
+
+def identify_clusters(
+    glints: Sequence[Glint],
+    clusters: Sequence[Cluster],
+    index: LayoutIndex,
+    readable: ReadableRegion | None = None,
+    scales: GlintScales | None = None,
+    params: IdentifyParams | None = None,
+    cluster_params: ClusterParams | None = None,
+) -> FrameIdentification:
+    """Every marker in every cluster, and every group of glints that could have been one but was not read.
+
+    ``scales`` (the optics' expectation for this library and camera) narrows the corner search
+    to marker-sized edges; without it any edge length is tried. Hypotheses come from each
+    cluster's glints and are verified for the whole frame at once (every glint counts as
+    evidence for and against them). Glints a cluster leaves unread are regrouped as the
+    clustering stage groups (``cluster_params``) and reported.
+    """
+    params = params or IdentifyParams()
+    cluster_params = cluster_params or ClusterParams()
+    n = len(glints)
+    points = np.array([g.xy for g in glints], dtype=float).reshape(-1, 2)
+    label = np.full(n, -1)
+    brightness = np.zeros(n)
+    for k, cluster in enumerate(clusters):
+        members = np.asarray(cluster.indices)
+        label[members] = k
+        brightness[members] = _anchor_brightness([glints[i] for i in members], params)
+    tree = cKDTree(points)
+    quads, complete = _corner_hypotheses(points, tree, brightness, label, scales, params, Budget(params.budget_per_frame))
+    blur = point_blur_sigma_px() if scales is None else scales.point_sigma_px
+    reached = np.zeros(n, int)  # per glint, the furthest REASONS stage a hypothesis on it reached
+    readings = []
+    if len(quads):
+        reached[quads.ravel()] = REASONS.index("residual")
+        for family in index.families:
+            readings += _verify(points, tree, quads, family, index, readable, blur, params, reached)
+    kept, ambiguous = _decide(_distinct(readings), blur, params)
+    for reading in ambiguous:
+        reached[list(reading.glints)] = np.maximum(reached[list(reading.glints)], REASONS.index("ambiguous"))
+    undecodable = np.zeros(n, bool)  # glints best explained by a lattice that reads as no code
+    for reading in kept:
+        undecodable[list(reading.glints)] |= not reading.decoded
+    kept = [reading for reading in kept if reading.decoded]
+    used = np.zeros(n, bool)
+    for reading in kept:
+        used[list(reading.glints) + list(reading.outliers)] = True
+    rejected = []
+    for k, cluster in enumerate(clusters):
+        left = np.asarray(cluster.indices)[~used[np.asarray(cluster.indices)]]
+        for group in glint_groups(points[left], cluster_params, scales):
+            group = left[group]
+            if len(group) < 2:  # a stray spot, not a candidate
+                continue
+            stage = REASONS.index("undecodable") if undecodable[group].any() else int(reached[group].max())
+            reason = "budget" if not complete[k] and stage < REASONS.index("ambiguous") else REASONS[stage]
+            rejected.append(Rejection.of("identify", reason, _DETAILS[reason], group, points[group]))
+    found = sorted(kept, key=lambda r: min(r.glints))
+    return FrameIdentification(tuple(_identification(r, index) for r in found), tuple(rejected))
 
 
 def identify(
@@ -185,77 +407,122 @@ def identify(
     index: LayoutIndex,
     readable: ReadableRegion | None = None,
     params: IdentifyParams | None = None,
+    scales: GlintScales | None = None,
 ) -> Identification | None:
-    """The layout this cluster shows, or ``None`` when nothing or more than one ID fits."""
-    params = params or IdentifyParams()
-    members = np.asarray(cluster.indices)
-    points = np.array([glints[i].xy for i in members], dtype=float)
-    brightness = np.array([glints[i].brightness for i in members], dtype=float)
-    for k in range(min(params.max_dropped, len(members) - 4) + 1):
-        readings = []
-        for dropped in itertools.combinations(range(len(members)), k):
-            keep = np.setdiff1d(np.arange(len(members)), dropped)
-            readings += read_subset(points[keep], brightness[keep], keep, index, readable, params, points[list(dropped)])
-        if readings:
-            return _decide(readings, members, index, params)
-    return None
+    """The one marker this cluster shows, or ``None`` when it shows none, or several."""
+    found = identify_clusters(glints, (cluster,), index, readable, scales, params).identifications
+    return found[0] if len(found) == 1 else None
 
 
-def read_subset(
+def _anchor_brightness(glints: Sequence[Glint], params: IdentifyParams) -> np.ndarray:
+    """The brightness the anchor rule compares: 0 for a blend (markedly more elongated than the cluster's glints).
+
+    Two unresolved glints (a stray spot on a corner) are as bright as both: such a blend must
+    neither pose as the anchor nor outshine it, so it never decides which corner the anchor is.
+    """
+    elongation = np.array([g.elongation for g in glints])
+    blend = elongation > params.blend_elongation * np.median(elongation)
+    return np.where(blend, 0.0, np.array([g.brightness for g in glints], dtype=float))
+
+
+def _distinct(readings: list[Reading]) -> list[Reading]:
+    """One reading per (glints, IDs): hypotheses on the same marker converge to the same reading."""
+    best: dict[tuple, Reading] = {}
+    for reading in readings:
+        key = (frozenset(reading.glints), reading.layout_ids)
+        if key not in best or reading.rank < best[key].rank:
+            best[key] = reading
+    return list(best.values())
+
+
+# ---- 1. corner hypotheses ------------------------------------------------------------------------
+def _corner_hypotheses(
     points: np.ndarray,
+    tree: cKDTree,
     brightness: np.ndarray,
-    positions: np.ndarray,
-    index: LayoutIndex,
-    readable: ReadableRegion | None,
+    label: np.ndarray,
+    scales: GlintScales | None,
     params: IdentifyParams,
-    dropped: np.ndarray | None = None,
-) -> list[Reading]:
-    """Every passing reading of one glint subset (``positions`` index the cluster's glints).
+    budget: Budget,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(q, 4)`` glint indices (anchor, next, opposite, previous) of the parallelograms worth verifying.
 
-    ``dropped`` are the cluster's other glints (pixels), left out as spurious: a reading is
-    refused when one of them sits on its cell lattice, since a marker glint the reading
-    cannot place (a sub-grid read off a larger pattern) is more likely than a spurious glint
-    landing on the lattice.
+    The four glints of a hypothesis share a cluster (``label``, −1 for glints in none);
+    ``brightness`` is :func:`_anchor_brightness` (0: a blend, never the anchor). Also returns,
+    per cluster, whether every one of its anchors was examined (``False``: the cluster's or the
+    frame's budget ran out first).
     """
-    dropped = np.empty((0, 2)) if dropped is None else np.asarray(dropped, dtype=float).reshape(-1, 2)
-    corners = _corner_candidates(points)
-    if corners is None:
-        return []
-    anchors = [i for i in range(4) if brightness[corners[i]] * params.anchor_ratio >= brightness[corners].max()]
-    out = []
-    for a in anchors:
-        step = -1 if params.mirrored else 1
-        image_corners = points[[corners[(a + step * k) % 4] for k in range(4)]]
-        for family in index.families:
-            reading = _read(points, positions, image_corners, family, index, readable, params, dropped)
-            if reading is not None:
-                out.append(reading)
-    return out
-
-
-def _corner_candidates(points: np.ndarray) -> np.ndarray | None:
-    """Indices of the four corner glints, clockwise on screen; ``None`` when there is no quadrilateral.
-
-    The corners are the four convex-hull vertices spanning the largest area. For mild views
-    these are the paper's "four glints farthest from the centroid"; under strong foreshortening
-    (a 4×4 board turned 35° at 2 m) an edge glint can be farther from the shifted centroid than a
-    corner, but it is never a vertex of the largest hull quadrilateral, since edge glints lie on
-    the lines between corners.
-    """
-    hull = cv2.convexHull(points.astype(np.float32), returnPoints=False)
-    if hull is None or len(hull) < 4:
-        return None
-    hull = hull.ravel()  # counter-clockwise or clockwise, in order: any 4 of them form a convex quad
-    if len(hull) > 4:
-        quads = np.array(list(itertools.combinations(range(len(hull)), 4)))
-        q = points[hull[quads]]  # (m, 4, 2)
-        area = 0.5 * np.abs(
-            np.sum(q[..., 0] * np.roll(q[..., 1], -1, axis=1) - np.roll(q[..., 0], -1, axis=1) * q[..., 1], axis=1)
+    n = len(points)
+    clusters = int(label.max()) + 1 if len(label) else 0
+    if clusters == 0:
+        return np.empty((0, 4), int), np.ones(0, bool)
+    lo, hi = (
+        (0.0, math.inf)
+        if scales is None
+        else (
+            scales.span_px[0] * (1.0 - params.span_margin),
+            scales.span_px[1] * (1.0 + params.span_margin),
         )
-        hull = hull[quads[int(np.argmax(area))]]
-    quad = points[hull]
-    middle = quad.mean(axis=0)
-    return hull[np.argsort(np.arctan2(quad[:, 1] - middle[1], quad[:, 0] - middle[0]))]
+    )
+    k = params.max_neighbours
+    anchors, complete = [], np.ones(clusters, bool)
+    for c in range(clusters):  # the budget: a cluster's brightest anchors first, as many as it allows
+        members = np.flatnonzero(label == c)
+        k_c = min(k, len(members) - 1)
+        pairs_per_anchor = max(k_c * (k_c - 1) // 2, 1)
+        eligible = members[brightness[members] > 0]  # a blend (brightness 0) is no anchor
+        allowed = min(params.budget_per_glint * len(members), budget.left) // pairs_per_anchor if len(members) >= 4 else 0
+        chosen = eligible[np.argsort(-brightness[eligible], kind="stable")][:allowed]
+        budget.take(len(chosen) * pairs_per_anchor)
+        complete[c] = len(chosen) == len(eligible)
+        anchors.append(chosen)
+    anchors = np.concatenate(anchors) if anchors else np.empty(0, int)
+    if len(anchors) == 0:
+        return np.empty((0, 4), int), complete
+    reach = min(n, 2 * k + 1)  # glints nearer than the shortest edge are few (duplicates, far markers)
+    distance, neighbour = tree.query(points[anchors], k=reach, distance_upper_bound=hi)
+    distance, neighbour = distance[:, 1:], np.minimum(neighbour[:, 1:], n - 1)  # each glint is its own nearest
+    usable = (distance >= lo) & (distance > 0) & np.isfinite(distance) & (label[neighbour] == label[anchors][:, None])
+    usable &= brightness[neighbour] <= params.anchor_ratio * brightness[anchors][:, None]
+    order = np.argsort(~usable, axis=1, kind="stable")[:, :k]  # the k nearest usable neighbours
+    neighbour = np.take_along_axis(neighbour, order, axis=1)
+    usable = np.take_along_axis(usable, order, axis=1)
+    i, j = np.triu_indices(neighbour.shape[1], 1)
+    a = np.repeat(anchors, len(i))
+    b, d = neighbour[:, i].ravel(), neighbour[:, j].ravel()
+    ok = (usable[:, i] & usable[:, j]).ravel()
+    a, b, d = a[ok], b[ok], d[ok]
+    ab, ad = points[b] - points[a], points[d] - points[a]
+    cross = ab[:, 0] * ad[:, 1] - ab[:, 1] * ad[:, 0]
+    swap = cross > 0 if params.mirrored else cross < 0  # B must be the next corner clockwise on the marker
+    b, d = np.where(swap, d, b), np.where(swap, b, d)
+    ab, ad = points[b] - points[a], points[d] - points[a]
+    la, ld = np.linalg.norm(ab, axis=1), np.linalg.norm(ad, axis=1)
+    angle = np.degrees(np.arccos(np.clip(np.sum(ab * ad, axis=1) / (la * ld), -1.0, 1.0)))
+    shape = scales or GlintScales.prototype()  # edge ratios and angles do not depend on the camera's size
+    ratio, (low, high), margin = shape.edge_ratio, shape.corner_angle_deg, params.corner_angle_margin_deg
+    ok = (
+        (np.maximum(la, ld) <= params.edge_ratio_margin * ratio * np.minimum(la, ld))
+        & (angle >= low - margin)
+        & (angle <= high + margin)
+    )
+    a, b, d = a[ok], b[ok], d[ok]
+    predicted = points[b] + points[d] - points[a]
+    diagonal = 0.5 * (np.linalg.norm(predicted - points[a], axis=1) + np.linalg.norm(points[b] - points[d], axis=1))
+    gap, c = tree.query(predicted, k=1)
+    c = np.minimum(c, n - 1)
+    ok = (gap <= 2.0 * params.max_skew * diagonal) & (c != a) & (c != b) & (c != d) & (label[c] == label[a])
+    ok &= brightness[c] <= params.anchor_ratio * brightness[a]
+    quads = np.column_stack([a, b, c, d])[ok]
+    return quads[_skews(points[quads]) <= params.max_skew], complete
+
+
+def _skews(corners: np.ndarray) -> np.ndarray:
+    """:func:`corner_skew` of every quadruple ``(q, 4, 2)`` at once."""
+    gap = np.linalg.norm((corners[:, 0] + corners[:, 2]) / 2.0 - (corners[:, 1] + corners[:, 3]) / 2.0, axis=-1)
+    diagonals = np.linalg.norm(corners[:, 0] - corners[:, 2], axis=-1) + np.linalg.norm(corners[:, 1] - corners[:, 3], axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return gap / (0.5 * diagonals)
 
 
 def corner_skew(corners: np.ndarray) -> float:
@@ -267,117 +534,361 @@ def corner_skew(corners: np.ndarray) -> float:
     give about 0.2. Four glints always fit a homography exactly, so without this check any
     four glints would read as a corners-only code.
     """
-    c = np.asarray(corners, dtype=float)
-    gap = np.linalg.norm((c[0] + c[2]) / 2.0 - (c[1] + c[3]) / 2.0)
-    return float(gap / (0.5 * (np.linalg.norm(c[0] - c[2]) + np.linalg.norm(c[1] - c[3]))))
+    return float(_skews(np.asarray(corners, dtype=float)[None])[0])
 
 
-def _read(
+# ---- 2.–3. verification and code -------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Lattice:
+    """Where a cluster's glints fall in cell units under each of ``q`` homographies."""
+
+    cells: np.ndarray  # (q, n, 2) fractional (col, row)
+    nearest: np.ndarray  # (q, n, 2) the nearest lattice point
+    offset: np.ndarray  # (q, n) Euclidean distance to it, cells
+
+    @classmethod
+    def of(cls, points: np.ndarray, H: np.ndarray) -> _Lattice:
+        cells = _apply(_inverse(H), points)
+        nearest = np.round(cells)
+        return cls(cells, nearest, np.linalg.norm(cells - nearest, axis=-1))
+
+    def assign(self, grid: int, tolerance: float) -> np.ndarray:
+        """``(q, g²)``: the glint on each cell of the grid (−1 for none): within ``tolerance``, the nearest one winning."""
+        q = len(self.cells)
+        on_grid = np.all((self.nearest >= 0) & (self.nearest <= grid - 1), axis=-1) & (self.offset <= tolerance)
+        assign = np.full((q, grid * grid), -1, dtype=int)
+        hq, hn = np.nonzero(on_grid)
+        if len(hq):
+            order = np.argsort(-self.offset[hq, hn], kind="stable")  # nearest written last, so it wins its cell
+            hq, hn = hq[order], hn[order]
+            cell = (self.nearest[hq, hn, 1] * grid + self.nearest[hq, hn, 0]).astype(int)
+            assign[hq, cell] = hn
+        return assign
+
+    def inside(self, grid: int) -> np.ndarray:
+        """``(q, n)``: glints within the grid (half a cell around its outer cells)."""
+        return np.all((self.cells >= -0.5) & (self.cells <= grid - 0.5), axis=-1)
+
+    def border(self, grid: int, tolerance: float) -> np.ndarray:
+        """``(q,)``: glints within ``tolerance`` of a lattice point of the ring just outside the grid."""
+        ring = np.all((self.nearest >= -1) & (self.nearest <= grid), axis=-1)
+        ring &= ~np.all((self.nearest >= 0) & (self.nearest <= grid - 1), axis=-1)
+        return (ring & (self.offset <= tolerance)).sum(axis=1)
+
+
+def _verify(
     points: np.ndarray,
-    positions: np.ndarray,
-    image_corners: np.ndarray,
+    tree: cKDTree,
+    quads: np.ndarray,
     family: Family,
     index: LayoutIndex,
     readable: ReadableRegion | None,
+    blur: float,
     params: IdentifyParams,
-    dropped: np.ndarray,
-) -> Reading | None:
-    if corner_skew(image_corners) > params.max_skew:
-        return None
-    H = cv2.getPerspectiveTransform(family.cells[family.corner_cells].astype(np.float32), image_corners.astype(np.float32))
-    if len(dropped) and _on_lattice(dropped, H, family.grid, params.cell_tolerance).any():
-        return None
-    predicted = cv2.perspectiveTransform(family.cells.reshape(-1, 1, 2), H).reshape(-1, 2)
-    corner_px = predicted[family.corner_cells]
-    spacing = float(np.mean(np.linalg.norm(np.roll(corner_px, -1, axis=0) - corner_px, axis=1))) / (family.grid - 1)
-    d = np.linalg.norm(points[:, None, :] - predicted[None, :, :], axis=-1)
-    cell_of = np.argmin(d, axis=1)
-    if np.any(d[np.arange(len(points)), cell_of] > params.cell_tolerance * spacing):
-        return None
-    if len(np.unique(cell_of)) != len(cell_of):
-        return None
-    occupied = np.zeros(len(family.cells), bool)
-    occupied[cell_of] = True
-    if not occupied[family.corner_cells].all():
-        return None
-    read = occupied[family.bit_cells]
-    erased = np.zeros(len(read), bool)
-    if readable is not None:
-        erased = ~read & ~readable.contains(predicted[family.bit_cells], 0.4 * spacing)
-    decoded = _decode(read, erased, family, params)
-    if decoded is None:
-        return None
-    best_ids, _errors = decoded
-    layout = index.layout(best_ids[0])
-    filled = {(p.row, p.col) for p in layout.patches()}
-    grid = family.grid
-    cells = [(int(c) // grid, int(c) % grid) for c in cell_of]
-    matched = [i for i, cell in enumerate(cells) if cell in filled]
-    error = _fit_error(family.cells[cell_of[matched]], points[matched])
-    if error > max(params.max_error_px, params.max_error_fraction * spacing):
-        return None
-    return Reading(
-        best_ids,
-        error,
-        tuple(int(positions[i]) for i in matched),
-        tuple(cells[i] for i in matched),
-        tuple(int(b) for b in np.flatnonzero(erased)),
-        H,
-        spacing,
-    )
+    reached: np.ndarray,
+) -> list[Reading]:
+    """The readings of ``family`` that the corner hypotheses ``quads`` verify (vectorised over hypotheses)."""
+    g, lattice = family.grid, family.lattice
+    quads = quads[_quiet_corners(points, tree, quads, g, params.cell_tolerance) <= params.max_border]
+    if not len(quads):
+        return []
+    H = _four_point_homographies(lattice[family.corner_cells], points[quads])
+    assign = _Lattice.of(points, H).assign(g, params.cell_tolerance)
+    more = (assign >= 0).sum(axis=1) > 4  # four corners alone fit their homography exactly: nothing to refit
+    if more.any():
+        refit, coarse = H[more], assign[more]
+        for _ in range(2):  # least-squares refit, then inliers by the finer tolerance, refit once more
+            refit = _fit_homographies(lattice, points, coarse)
+            coarse = _Lattice.of(points, refit).assign(g, params.inlier_tolerance)
+        H[more] = _without_doubtful(lattice, points, refit, coarse, family.corner_cells, params.inlier_tolerance)
+    where = _Lattice.of(points, H)
+    assign = where.assign(g, params.inlier_tolerance)
+    keep = np.all(assign[:, family.corner_cells] == quads, axis=1)  # the hypothesis' corners stay its corners
+    if not keep.any():
+        return []
+    H, quads, assign = H[keep], quads[keep], assign[keep]
+    where = _Lattice(where.cells[keep], where.nearest[keep], where.offset[keep])
+    predicted = _apply(H, lattice)  # (q, g², 2)
+    corner_px = predicted[:, family.corner_cells]
+    spacing = np.mean(np.linalg.norm(np.roll(corner_px, -1, axis=1) - corner_px, axis=-1), axis=1) / (g - 1)
+    matched = assign >= 0
+    residual = np.where(matched, np.linalg.norm(predicted - points[np.maximum(assign, 0)], axis=-1), 0.0)
+    error = np.sqrt((residual**2).sum(axis=1) / matched.sum(axis=1))
+    limit = np.maximum(params.max_error_blur * blur, params.max_error_fraction * spacing)
+    read = matched[:, family.bit_cells]
+    erased = np.zeros_like(read)
+    empty = np.nonzero(~read)
+    if readable is not None and len(empty[0]):
+        erased[empty] = ~readable.contains(predicted[:, family.bit_cells][empty], 0.4 * spacing[empty[0]])
+    known = ~erased[:, None, :]
+    distance = ((family.codes[None] != read[:, None, :]) & known).sum(axis=-1)  # (q, codes)
+    best = distance.min(axis=1)
+    decodable = (best <= params.max_bit_errors) & (2 * best + erased.sum(axis=1) < family.distance)
+    inside, border = where.inside(g), where.border(g, params.inlier_tolerance)
+    inliers = (assign >= 0).sum(axis=1)
+    outliers = inside.sum(axis=1) - inliers
+    fits = (error <= limit) & (border <= params.max_border) & (outliers <= params.max_outlier_fraction * inliers)
+    reached[quads[fits]] = np.maximum(reached[quads[fits]], REASONS.index("undecodable"))
+    reached[quads[fits & decodable]] = np.maximum(reached[quads[fits & decodable]], REASONS.index("ambiguous"))
+    # An undecodable fit competes (it may be the best explanation of its glints), but one of only
+    # its four corners can never outscore a decodable reading on them: it explains nothing more.
+    competes = fits & (decodable | (matched.sum(axis=1) > 4))
+    out = []
+    for q in np.flatnonzero(competes):
+        ids = tuple(family.layout_ids[i] for i in np.flatnonzero(distance[q] == best[q])) if decodable[q] else ()
+        on_cells = [(int(assign[q, c]), (int(c) // g, int(c) % g)) for c in np.flatnonzero(matched[q])]
+        filled = {(p.row, p.col) for p in index.layout(ids[0]).patches()} if ids else {cell for _, cell in on_cells}
+        glints = tuple(glint for glint, cell in on_cells if cell in filled)
+        outliers = set(np.flatnonzero(inside[q]).tolist()) - set(glints)  # a glint on an empty cell is one too
+        out.append(
+            Reading(
+                family=family,
+                layout_ids=ids,
+                bit_errors=int(best[q]),
+                glints=glints,
+                cells=tuple(cell for _, cell in on_cells if cell in filled),
+                erasures=tuple(int(b) for b in np.flatnonzero(erased[q])),
+                outliers=tuple(sorted(outliers)),
+                border=int(border[q]),
+                homography=H[q],
+                error_px=float(error[q]),
+                spacing_px=float(spacing[q]),
+            )
+        )
+    return out
 
 
-def _on_lattice(pixels: np.ndarray, H: np.ndarray, grid: int, tolerance: float) -> np.ndarray:
-    """Whether each pixel maps (through H⁻¹) to within ``tolerance`` cells of a lattice point."""
-    cells = cv2.perspectiveTransform(pixels.reshape(-1, 1, 2).astype(np.float64), np.linalg.inv(H)).reshape(-1, 2)
-    index = np.column_stack(cell_of(grid, 1.0, cells[:, 0], cells[:, 1]))  # (row, col), integers on the lattice
-    return np.all(np.abs(index - np.round(index)) < tolerance, axis=1)
+def _without_doubtful(
+    lattice: np.ndarray, points: np.ndarray, H: np.ndarray, assign: np.ndarray, corners: np.ndarray, tolerance: float
+) -> np.ndarray:
+    """The homographies refitted without each hypothesis' worst inlier where that inlier is judged off its cell.
+
+    A least-squares fit leans towards every glint it includes, so a stray spot a quarter cell
+    from an empty cell can pull itself within the tolerance. The worst non-corner inlier beyond
+    half the tolerance is judged by the residual *without* it: refitted without it, it is off
+    its cell by more than ``tolerance`` (and so no inlier) or it stays.
+    """
+    offset = _Lattice.of(points, H).offset
+    q = np.arange(len(H))
+    on = assign >= 0
+    on[:, corners] = False
+    off = np.where(on, offset[q[:, None], np.maximum(assign, 0)], -1.0)
+    worst = off.argmax(axis=1)
+    doubtful = (off[q, worst] > 0.5 * tolerance) & ((assign >= 0).sum(axis=1) > 4)
+    if not doubtful.any():
+        return H
+    rows = np.flatnonzero(doubtful)
+    without = assign[rows].copy()
+    without[np.arange(len(rows)), worst[rows]] = -1
+    refit = _fit_homographies(lattice, points, without)
+    glint = assign[rows, worst[rows]]
+    away = _Lattice.of(points, refit).offset[np.arange(len(rows)), glint] > tolerance
+    H = H.copy()
+    H[rows[away]] = refit[away]
+    return H
 
 
-def _decode(read: np.ndarray, erased: np.ndarray, family: Family, params: IdentifyParams) -> tuple[tuple[int, ...], int] | None:
-    """The family's layouts closest to the reading on the unerased bits, if the match is decodable."""
-    distance = (family.codes[:, ~erased] != read[~erased]).sum(axis=1)
-    best = int(distance.min())
-    if best > params.max_bit_errors or 2 * best + int(erased.sum()) >= family.distance:
-        return None
-    ids = tuple(family.layout_ids[i] for i in np.flatnonzero(distance == best))
-    return ids, best
+def _quiet_corners(points: np.ndarray, tree: cKDTree, quads: np.ndarray, grid: int, tolerance: float) -> np.ndarray:
+    """How many glints sit one cell beyond each corner along its two edges (8 places per hypothesis).
+
+    A cheap, affine look at the quiet zone before the lattice is fitted: a sub-grid of a larger
+    pattern (most parallelograms of a dense board) has glints there, a marker none.
+    """
+    corners = points[quads]  # (q, 4, 2) in cyclic order
+    step = (np.roll(corners, -1, axis=1) - corners) / (grid - 1)  # towards the next corner, one cell
+    back = (np.roll(corners, 1, axis=1) - corners) / (grid - 1)  # towards the previous one
+    outside = np.concatenate([corners - step, corners - back], axis=1)  # (q, 8, 2)
+    reach = tolerance * np.concatenate([np.linalg.norm(step, axis=-1), np.linalg.norm(back, axis=-1)], axis=1)
+    distance = tree.query(outside.reshape(-1, 2), k=1)[0].reshape(outside.shape[:2])
+    return (distance <= reach).sum(axis=1)
 
 
-def _fit_error(cells: np.ndarray, points: np.ndarray) -> float:
-    """RMS residual (px) of the least-squares homography from cell units to the glints."""
-    if len(points) <= 4:
-        return 0.0
-    H, _ = cv2.findHomography(cells.astype(np.float64), points.astype(np.float64), 0)
-    if H is None:
-        return math.inf
-    fitted = cv2.perspectiveTransform(cells.reshape(-1, 1, 2).astype(np.float64), H).reshape(-1, 2)
-    return float(np.sqrt(np.mean(np.sum((fitted - points) ** 2, axis=1))))
+def _four_point_homographies(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Homographies ``(q, 3, 3)`` mapping the four ``src`` points onto each ``dst`` quadruple ``(q, 4, 2)``.
+
+    Solved on normalised image coordinates; a degenerate quadruple gives NaNs.
+    """
+    centre = dst.mean(axis=1)
+    scale = np.linalg.norm(dst - centre[:, None], axis=-1).mean(axis=1)
+    scale = np.where(scale > 0, scale, 1.0)
+    u = (dst - centre[:, None]) / scale[:, None, None]
+    x, y = src[:, 0][None], src[:, 1][None]
+    q = len(dst)
+    A = np.zeros((q, 8, 8))
+    A[:, 0::2, 0], A[:, 0::2, 1], A[:, 0::2, 2] = x, y, 1.0
+    A[:, 1::2, 3], A[:, 1::2, 4], A[:, 1::2, 5] = x, y, 1.0
+    A[:, 0::2, 6], A[:, 0::2, 7] = -u[..., 0] * x, -u[..., 0] * y
+    A[:, 1::2, 6], A[:, 1::2, 7] = -u[..., 1] * x, -u[..., 1] * y
+    with np.errstate(divide="ignore", invalid="ignore"):
+        solvable = np.abs(np.linalg.det(A)) > 1e-12
+    h = np.full((q, 8), np.nan)
+    if solvable.any():
+        h[solvable] = np.linalg.solve(A[solvable], u.reshape(q, 8)[solvable][..., None])[..., 0]
+    H = np.concatenate([h, np.ones((q, 1))], axis=1).reshape(q, 3, 3)
+    return _denormalise(H, centre, scale)
 
 
-def _decide(readings: list[Reading], members: np.ndarray, index: LayoutIndex, params: IdentifyParams) -> Identification | None:
-    """Lowest error wins, unless another ID reads nearly as well (or one reading fits two IDs)."""
-    readings = sorted(readings, key=lambda r: r.error_px)
-    best = readings[0]
-    if len(best.layout_ids) > 1:
-        return None
-    limit = params.ambiguity_ratio * best.error_px + params.ambiguity_slack_px
-    if any(set(r.layout_ids) - set(best.layout_ids) and r.error_px <= limit for r in readings[1:]):
-        return None
-    layout_id = best.layout_ids[0]
+def _fit_homographies(lattice: np.ndarray, points: np.ndarray, assign: np.ndarray) -> np.ndarray:
+    """Least-squares homographies (``(q, 3, 3)``) from the lattice to the assigned glints.
+
+    The algebraic least squares with h₃₃ = 1 on image coordinates centred on the glints and
+    scaled to unit RMS (so h₃₃ stays near 1): one batched 8×8 normal system per hypothesis.
+    """
+    q = len(assign)
+    mask = (assign >= 0).astype(float)  # (q, m)
+    dst = points[np.maximum(assign, 0)]  # (q, m, 2)
+    enough = mask.sum(axis=1) >= 4  # a homography needs four glints (a lost hypothesis has none)
+    count = np.maximum(mask.sum(axis=1), 1.0)
+    centre = (dst * mask[..., None]).sum(axis=1) / count[:, None]
+    scale = np.sqrt((np.sum((dst - centre[:, None]) ** 2, axis=-1) * mask).sum(axis=1) / count)
+    scale = np.where(scale > 0, scale, 1.0)
+    u = (dst - centre[:, None]) / scale[:, None, None] * mask[..., None]
+    x, y = lattice[:, 0] * mask, lattice[:, 1] * mask
+    zero = np.zeros_like(x)
+    rows_u = np.stack([x, y, mask, zero, zero, zero, -u[..., 0] * x, -u[..., 0] * y], axis=-1)  # (q, m, 8)
+    rows_v = np.stack([zero, zero, zero, x, y, mask, -u[..., 1] * x, -u[..., 1] * y], axis=-1)
+    A = np.concatenate([rows_u, rows_v], axis=1)  # (q, 2m, 8)
+    rhs = np.concatenate([u[..., 0], u[..., 1]], axis=1)[..., None]
+    normal = np.swapaxes(A, 1, 2) @ A
+    with np.errstate(divide="ignore", invalid="ignore"):
+        solvable = enough & (np.abs(np.linalg.det(normal)) > 1e-12)
+    h = np.full((q, 8), np.nan)
+    if solvable.any():
+        h[solvable] = np.linalg.solve(normal[solvable], (np.swapaxes(A, 1, 2) @ rhs)[solvable])[..., 0]
+    H = np.concatenate([h, np.ones((q, 1))], axis=1).reshape(q, 3, 3)
+    return _denormalise(H, centre, scale)
+
+
+def _denormalise(H: np.ndarray, centre: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``T⁻¹·H`` for image coordinates normalised as ``(p − centre) / scale``."""
+    T = np.zeros_like(H)
+    T[:, 0, 0] = T[:, 1, 1] = scale
+    T[:, 0, 2], T[:, 1, 2] = centre[:, 0], centre[:, 1]
+    T[:, 2, 2] = 1.0
+    return T @ H
+
+
+def _inverse(H: np.ndarray) -> np.ndarray:
+    """The inverse of every homography (its adjugate: a homography is defined up to scale); NaN for a degenerate one."""
+    a, b, c = H[:, 0, 0], H[:, 0, 1], H[:, 0, 2]
+    d, e, f = H[:, 1, 0], H[:, 1, 1], H[:, 1, 2]
+    g, h, i = H[:, 2, 0], H[:, 2, 1], H[:, 2, 2]
+    adjugate = np.stack(
+        [
+            e * i - f * h,
+            c * h - b * i,
+            b * f - c * e,
+            f * g - d * i,
+            a * i - c * g,
+            c * d - a * f,
+            d * h - e * g,
+            b * g - a * h,
+            a * e - b * d,
+        ],
+        axis=-1,
+    ).reshape(-1, 3, 3)
+    det = a * adjugate[:, 0, 0] + b * adjugate[:, 1, 0] + c * adjugate[:, 2, 0]
+    with np.errstate(invalid="ignore"):
+        scale = np.abs(H).max(axis=(1, 2), initial=0.0)
+        good = np.isfinite(det) & (np.abs(det) > 1e-12 * scale**3)
+    return np.where(good[:, None, None], adjugate, np.nan)
+
+
+def _apply(H: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``points`` ``(m, 2)`` mapped by every homography of ``H`` ``(q, 3, 3)``: ``(q, m, 2)``."""
+    mapped = points @ np.swapaxes(H[:, :, :2], 1, 2) + H[:, None, :, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return mapped[..., :2] / mapped[..., 2:3]
+
+
+# ---- 4. decision -----------------------------------------------------------------------------------
+def _decide(readings: list[Reading], blur: float, params: IdentifyParams) -> tuple[list[Reading], list[Reading]]:
+    """The non-overlapping readings kept, and those dropped as ambiguous.
+
+    Greedy by rank (score, then error), improved by exchanging one kept reading for several
+    compatible ones of a larger total score; then each kept reading is checked against its
+    credible rivals: another ID on its glints, overlapping no other kept reading.
+    """
+    if not readings:
+        return [], []
+    readings = sorted(readings, key=lambda r: r.rank)
+    size = 1 + max(max(r.glints) for r in readings)
+    incidence = np.zeros((len(readings), size), bool)
+    for i, r in enumerate(readings):
+        incidence[i, list(r.glints)] = True
+    overlap = (incidence.astype(np.int32) @ incidence.T.astype(np.int32)) > 0
+    score = np.array([r.score for r in readings])
+    kept = _improve(score, overlap, _greedy(overlap, np.arange(len(readings)), np.zeros(len(readings), bool)))
+    accepted, ambiguous = [], []
+    for i in np.flatnonzero(kept):
+        reading = readings[i]
+        others = kept.copy()
+        others[i] = False
+        credible = overlap[i] & ~overlap[:, others].any(axis=1)
+        credible[i] = False
+        limit = params.ambiguity_ratio * reading.error_px + params.ambiguity_slack_blur * blur
+        rival = any(
+            readings[j].decoded
+            and set(readings[j].layout_ids) - set(reading.layout_ids)
+            and score[j] >= score[i]
+            and readings[j].error_px <= limit
+            for j in np.flatnonzero(credible)
+        )
+        (ambiguous if rival or len(reading.layout_ids) > 1 else accepted).append(reading)
+    return accepted, ambiguous
+
+
+def _greedy(overlap: np.ndarray, order: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """Add the readings of ``order`` in turn to ``kept`` when they overlap none kept."""
+    kept = kept.copy()
+    for i in order:
+        if not overlap[i, kept].any():
+            kept[i] = True
+    return kept
+
+
+def _improve(score: np.ndarray, overlap: np.ndarray, kept: np.ndarray, passes: int = 3) -> np.ndarray:
+    """One-for-many exchanges: drop a kept reading when the readings it blocks, taken greedily, score more."""
+    for _ in range(passes):
+        changed = False
+        for i in np.flatnonzero(kept):
+            others = kept.copy()
+            others[i] = False
+            blocked = np.flatnonzero(overlap[i] & ~overlap[:, others].any(axis=1) & ~others)
+            taken = _greedy(overlap, blocked, others) & ~others
+            if score[taken].sum() > score[i] + 1e-9:
+                kept, changed = others | taken, True
+        if not changed:
+            break
+    return kept
+
+
+# ---- records -------------------------------------------------------------------------------------
+def _identification(reading: Reading, index: LayoutIndex) -> Identification:
+    layout_id = reading.layout_ids[0]
     layout = index.layout(layout_id)
-    glint_indices = tuple(int(members[i]) for i in best.glints)
-    patch_indices = tuple(index.patch_index(layout_id, cell) for cell in best.cells)
-    used = set(best.glints)
-    dropped = tuple(int(members[i]) for i in range(len(members)) if i not in used)
+    half = (layout.grid - 1) / 2.0
+    to_lattice = np.array([[1.0 / layout.pitch, 0.0, half], [0.0, -1.0 / layout.pitch, half], [0.0, 0.0, 1.0]])
+    homography_mm = reading.homography @ to_lattice  # marker-frame mm (x right, y up) → pixels
+    homography_mm = homography_mm / homography_mm[2, 2]
     return Identification(
         layout_id=layout_id,
         layout_name=layout.name,
-        glint_indices=glint_indices,
-        patch_indices=patch_indices,
-        dropped=dropped,
-        erasures=best.erasures,
-        homography=tuple(tuple(float(v) for v in row) for row in best.homography),
-        error_px=best.error_px,
-        spacing_px=best.spacing_px,
+        glint_indices=tuple(int(i) for i in reading.glints),
+        patch_indices=tuple(index.patch_index(layout_id, cell) for cell in reading.cells),
+        outliers=tuple(int(i) for i in reading.outliers),
+        erasures=reading.erasures,
+        homography=tuple(tuple(float(v) for v in row) for row in homography_mm),
+        error_px=reading.error_px,
+        spacing_px=reading.spacing_px,
+        bit_errors=reading.bit_errors,
     )
+
+
+_DETAILS = {
+    "no-corners": "no four glints form a marker's corners with a distinct anchor",
+    "undecodable": "a lattice fits, but its cells are no code of the library within the family's distance",
+    "residual": "the glints fit the lattice worse than the residual limit",
+    "ambiguous": "another ID reads as well",
+    "budget": "the hypothesis budget ran out before the cluster was searched",
+}

@@ -51,6 +51,13 @@ class Pupil:
     def centre(self) -> tuple[float, float] | None:
         return None if self.ellipse is None else self.ellipse.centre
 
+    @property
+    def dark_below(self) -> float:
+        """The level midway between pupil and iris: below it a pixel is pupil background (``inf`` when unknown)."""
+        if self.pupil_level is None or self.iris_level is None:
+            return math.inf
+        return 0.5 * (self.pupil_level + self.iris_level)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "ellipse": None if self.ellipse is None else self.ellipse.to_dict(),
@@ -64,8 +71,11 @@ class Glint:
     """One glint: sub-pixel centre, background-subtracted brightness and area, peak level.
 
     ``brightness`` is the summed background-subtracted intensity (DN·px) inside the glint's
-    Voronoi-clipped window; ``area`` counts its pixels above half the peak; ``saturated`` says
-    whether the centre came from the Gaussian fit with clipped pixels masked.
+    Voronoi-clipped window (for a clipped spot the fitted Gaussian's volume, if larger);
+    ``area`` counts its pixels above half the peak; ``scale`` is the DoG σ it responds to most;
+    ``saturated`` says whether the centre came from the Gaussian fit with clipped pixels masked;
+    ``elongation`` is √(λ_max/λ_min) of its second moments (≈ 1 for one round glint; two
+    unresolved glints, such as a stray spot on a corner, give more).
     """
 
     x: float
@@ -75,6 +85,7 @@ class Glint:
     peak: float
     scale: float
     saturated: bool = False
+    elongation: float = 1.0
 
     @property
     def xy(self) -> tuple[float, float]:
@@ -91,11 +102,10 @@ class Glint:
 
 @dataclass(frozen=True)
 class Cluster:
-    """A group of glints that may be one marker; ``indices`` point into the frame's glint tuple."""
+    """A group of glints that may hold markers; ``indices`` point into the frame's glint tuple."""
 
     indices: tuple[int, ...]
     centroid: tuple[float, float]
-    radius: float
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -103,24 +113,64 @@ class Cluster:
 
 @dataclass(frozen=True)
 class Identification:
-    """A cluster matched to a library layout.
+    """A marker read in a cluster.
 
     ``glint_indices[i]`` is the frame glint matched to ``layout.patches()[patch_indices[i]]``;
-    ``dropped`` lists the cluster's glints left out as spurious; ``erasures`` the ID bits whose
-    cells fell outside the readable region; ``homography`` maps marker-frame mm to pixels;
-    ``error_px`` is the RMS distance between the matched glints and the cells the homography
-    predicts.
+    ``outliers`` lists the frame glints inside the marker's grid that are not its patches
+    (spurious spots, or a glint on an empty cell that the code's distance absorbed:
+    ``bit_errors`` counts those and missed bits); ``erasures`` the ID bits whose cells fell
+    outside the readable region; ``homography`` (3×3) maps marker-frame millimetres
+    ``(x, y, 1)`` (``docs/frames.md``: +x right, +y up, seen from the front) to pixels;
+    ``error_px`` is the RMS distance between the matched glints and the cells it predicts;
+    ``spacing_px`` the mean image distance of adjacent cells.
     """
 
     layout_id: int
     layout_name: str
     glint_indices: tuple[int, ...]
     patch_indices: tuple[int, ...]
-    dropped: tuple[int, ...]
+    outliers: tuple[int, ...]
     erasures: tuple[int, ...]
     homography: tuple[tuple[float, ...], ...]
     error_px: float
     spacing_px: float
+    bit_errors: int = 0
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """A group of glints that could have been a marker and is not reported, with the reason.
+
+    ``stage`` is the stage that gave up (``clusters``, ``identify`` or ``pose``); ``reason`` a
+    short code (``too-few-glints``, ``unresolvable``, ``motion-blur``, ``budget``, ``no-corners``,
+    ``undecodable``, ``residual``, ``ambiguous``, ``pose-error``, ``duplicate-id``; see
+    ``docs/pipeline.md``) and ``detail`` a sentence; ``glint_indices`` point into the frame's
+    glint tuple and ``glints`` are their positions.
+    """
+
+    stage: str
+    reason: str
+    detail: str
+    glint_indices: tuple[int, ...]
+    glints: tuple[tuple[float, float], ...]
+    centroid: tuple[float, float]
+
+    @classmethod
+    def of(cls, stage: str, reason: str, detail: str, indices, positions) -> Rejection:
+        """The rejection of the frame glints ``indices`` lying at ``positions`` (``(n, 2)`` pixels)."""
+        glints = tuple((float(x), float(y)) for x, y in positions)
+        n = max(len(glints), 1)
+        centroid = (sum(x for x, _ in glints) / n, sum(y for _, y in glints) / n)
+        return cls(stage, reason, detail, tuple(int(i) for i in indices), glints, centroid)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "stage": self.stage,
+            "reason": self.reason,
+            "detail": self.detail,
+            "centroid": _point(self.centroid),
+            "glints": [_point(g) for g in self.glints],
+        }
 
 
 @dataclass(frozen=True)
@@ -210,7 +260,7 @@ class MarkerResult:
     yaw_pitch_roll_deg: tuple[float, float, float] | None = None
     distance_m: float | None = None
     erasures: tuple[int, ...] = ()
-    dropped: int = 0
+    outliers: tuple[tuple[float, float], ...] = ()
     patch_indices: tuple[int, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
@@ -226,7 +276,8 @@ class MarkerResult:
             "yaw_pitch_roll_deg": None if self.yaw_pitch_roll_deg is None else [_round(a, 3) for a in self.yaw_pitch_roll_deg],
             "distance_m": _round(self.distance_m, 4),
             "erasures": list(self.erasures),
-            "dropped_glints": self.dropped,
+            "outlier_count": len(self.outliers),
+            "outliers": [_point(g) for g in self.outliers],
         }
 
 
@@ -239,7 +290,9 @@ class FrameResult:
     ``"no-candidate"`` (no cluster within the gaze tolerance) or ``"unidentified"`` (the nearest
     cluster has no ID: unknown, never another marker). ``gazed_id_voted`` is the majority over
     the last ``vote`` frames, in which an unknown answer counts as a vote for no ID
-    (``glintmarkers.pipeline.gaze``).
+    (``glintmarkers.pipeline.gaze``). ``rejected`` holds one :class:`Rejection` per group of
+    glints that could have been a marker and is not among ``markers`` (unidentified candidates
+    for the gaze rule, and why each was not read).
     """
 
     t: float
@@ -252,6 +305,7 @@ class FrameResult:
     glint_count: int = 0
     timings_ms: dict[str, float] = field(default_factory=dict, compare=False)
     gazed_reason: str | None = None
+    rejected: tuple[Rejection, ...] = ()
 
     @property
     def blink(self) -> bool:
@@ -269,4 +323,5 @@ class FrameResult:
             "gazed_id_voted": self.gazed_id_voted,
             "gazed_reason": self.gazed_reason,
             "markers": [m.to_dict() for m in self.markers],
+            "rejected": [r.to_dict() for r in self.rejected],
         }

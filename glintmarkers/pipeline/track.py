@@ -11,7 +11,7 @@ Once a marker is identified, its glints are followed instead of detected again:
    centroid, Gaussian fit when clipped) measures it, as detection would.
 3. **Re-associate by the grid**: each glint keeps its patch; a least-squares homography from the
    marker's cells to the re-measured glints must fit as well as identification demands
-   (``max_error_px`` / ``max_error_fraction`` of :class:`IdentifyParams`).
+   (``max_error_blur`` / ``max_error_fraction`` of :class:`IdentifyParams`).
 4. **Verify the reading**: every cell read as empty at identification and still readable must
    still be dark, no cell that was erased (outside the readable region) may have come into
    view, and the orientation anchor must still be a corner identification would try as the
@@ -42,10 +42,11 @@ from typing import ClassVar
 import cv2
 import numpy as np
 
+from glintmarkers.glint_model import point_blur_sigma_px
 from glintmarkers.layout import MarkerLayout, PatchRole, bit_cells, cell_centre
 from glintmarkers.params import Params, setting
-from glintmarkers.pipeline.glints import GlintParams, ReadableRegion, refine_centres
-from glintmarkers.pipeline.identify import IdentifyParams
+from glintmarkers.pipeline.glints import GlintParams, refine_centres, window_radius
+from glintmarkers.pipeline.identify import IdentifyParams, ReadableRegion
 from glintmarkers.pipeline.results import Glint, Identification, Pupil
 
 
@@ -100,7 +101,9 @@ class Track:
     the readable region; neither is followed, both are checked, at ``empty_px`` / ``erased_px``
     (where the last homography put them). ``reference`` is each glint's brightness when the
     marker was identified, in frame ``identified_frame``. ``anchor`` and ``corners`` index the
-    orientation anchor's and the four corners' glints in ``glints``.
+    orientation anchor's and the four corners' glints in ``glints``. ``homography`` maps
+    marker-frame millimetres to pixels, as :class:`Identification`'s; ``pitch_mm`` is the
+    layout's pitch, which takes it to and from the cell units of the grid fits.
     """
 
     layout_id: int
@@ -120,6 +123,7 @@ class Track:
     erased_px: np.ndarray
     anchor: int
     corners: tuple[int, ...]
+    pitch_mm: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -153,6 +157,9 @@ class Tracker:
         self._unread = np.empty((0, 2))
         self._detected_frame = 0
         self._refresh = False
+        #: The camera's point blur σ (px), the unit of identification's residual limit
+        #: (``IdentifyParams.max_error_blur``); the detector sets it from the optics.
+        self.blur_sigma_px = point_blur_sigma_px()
         #: Why the last :meth:`follow` tracked or gave up: ``"tracked"`` or the reason detection ran.
         self.outcome = "no markers"
 
@@ -295,10 +302,11 @@ class Tracker:
             empty, empty_owner = empty[keep], empty_owner[keep]
         radius = params.search_radius * spacing
         sigma = np.array([g.scale for t in tracks for g in t.glints], np.float32)
-        crop = _Crop.around(grey, np.vstack([predicted, empty]), float(radius.max()), float(sigma.max()))
+        window = _windows([g for t in tracks for g in t.glints], sigma, self.blur_sigma_px)
+        crop = _Crop.around(grey, np.vstack([predicted, empty]), float(radius.max()), float(window.max()), float(sigma.max()))
         if crop is None:
             return "lost glint (outside the frame)"
-        glints, contrast = crop.glints(predicted, radius[owner], sigma, self.glint_params, pupil.pupil_level)
+        glints, contrast = crop.glints(predicted, radius[owner], window, sigma, self.glint_params, pupil.pupil_level)
         pixels = np.array([g.xy for g in glints])
         if np.any(np.hypot(*(pixels - predicted).T) > radius[owner]):
             return "lost glint (no peak)"
@@ -336,7 +344,7 @@ class Tracker:
         fits = _grid_fits(cells, points, [t.grid for t in tracks])
         limit = self.identify_params
         for H, error, spacing in fits:
-            if H is None or error > max(limit.max_error_px, limit.max_error_fraction * spacing):
+            if H is None or error > max(limit.max_error_blur * self.blur_sigma_px, limit.max_error_fraction * spacing):
                 return None
         return fits
 
@@ -363,12 +371,14 @@ def _readable(region: ReadableRegion, points: np.ndarray, spacing: np.ndarray, r
 
 
 def _identification(track: Track, H: np.ndarray, error: float, spacing: float, indices: range) -> Identification:
+    """The reading of a followed marker: the track's cells and code, ``H`` (cell units) in millimetres."""
+    H = H @ np.diag([1.0 / track.pitch_mm, 1.0 / track.pitch_mm, 1.0])
     return Identification(
         layout_id=track.layout_id,
         layout_name=track.layout_name,
         glint_indices=tuple(indices),
         patch_indices=track.patch_indices,
-        dropped=(),
+        outliers=(),
         erasures=track.erasures,
         homography=tuple(tuple(float(v) for v in row) for row in H),
         error_px=error,
@@ -476,7 +486,7 @@ def _track(ident: Identification, glints: Sequence[Glint], layout: MarkerLayout,
     every = {(r, c) for r in range(layout.grid) for c in range(layout.grid)}
     empty = tuple(sorted(every - set(cells) - set(erased)))
     own = tuple(glints[i] for i in ident.glint_indices)
-    H = np.asarray(ident.homography)
+    H = _cell_units(ident.homography, layout.pitch)
     return Track(
         layout_id=ident.layout_id,
         layout_name=ident.layout_name,
@@ -495,12 +505,13 @@ def _track(ident: Identification, glints: Sequence[Glint], layout: MarkerLayout,
         erased_px=_project(H, layout.grid, erased),
         anchor=next(k for k, i in enumerate(ident.patch_indices) if patches[i].role is PatchRole.ANCHOR),
         corners=tuple(k for k, i in enumerate(ident.patch_indices) if patches[i].role is not PatchRole.BIT),
+        pitch_mm=layout.pitch,
     )
 
 
 def _moved(track: Track, ident: Identification, glints: Sequence[Glint]) -> Track:
     """The track after a followed frame: its glints, homography and cells where they are now."""
-    H = np.asarray(ident.homography)
+    H = _cell_units(ident.homography, track.pitch_mm)
     return replace(
         track,
         glints=tuple(glints[i] for i in ident.glint_indices),
@@ -509,6 +520,18 @@ def _moved(track: Track, ident: Identification, glints: Sequence[Glint]) -> Trac
         empty_px=_project(H, track.grid, track.empty_cells),
         erased_px=_project(H, track.grid, track.erased_cells),
     )
+
+
+def _windows(glints: Sequence[Glint], sigma: np.ndarray, blur_sigma_px: float) -> np.ndarray:
+    """Each tracked glint's refinement window, as detection sized it (a clipped glint's plateau
+    taken as the disc of its half-maximum area)."""
+    plateau = np.array([math.sqrt(g.area / math.pi) if g.saturated else 0.0 for g in glints])
+    return window_radius(sigma, plateau, blur_sigma_px)
+
+
+def _cell_units(homography_mm: Sequence[Sequence[float]], pitch_mm: float) -> np.ndarray:
+    """A marker-frame-millimetre homography as the cell-unit one (unit pitch) the grid fits use."""
+    return np.asarray(homography_mm, float) @ np.diag([pitch_mm, pitch_mm, 1.0])
 
 
 def _unit_cells(grid: int, cells: Sequence[tuple[int, int]]) -> np.ndarray:
@@ -539,9 +562,10 @@ class _Crop:
     origin: np.ndarray
 
     @classmethod
-    def around(cls, grey: np.ndarray, points: np.ndarray, radius: float, sigma: float) -> _Crop | None:
-        """The crop holding every search window and its refinement window (``None`` off the frame)."""
-        half = int(max(3, math.ceil(3.0 * sigma)))  # the refinement's window half-width (glints.refine_centres)
+    def around(cls, grey: np.ndarray, points: np.ndarray, radius: float, window: float, sigma: float) -> _Crop | None:
+        """The crop holding every search window (``radius``) and its refinement window and annulus
+        (radius ``window``; ``None`` off the frame); ``sigma`` is the largest glint's DoG scale."""
+        half = int(math.ceil(math.sqrt(2.0) * window))  # the refinement's half-width (glints.refine_centres)
         x0, y0, x1, y1 = _box(points, math.ceil(radius) + 2 * half + 1, grey.shape)
         if x1 - x0 < 2 * half + 1 or y1 - y0 < 2 * half + 1:
             return None
@@ -565,14 +589,21 @@ class _Crop:
         return peaks, values[rows, best]
 
     def glints(
-        self, at: np.ndarray, radius: np.ndarray, sigma: np.ndarray, params: GlintParams, background: float
+        self,
+        at: np.ndarray,
+        radius: np.ndarray,
+        window: np.ndarray,
+        sigma: np.ndarray,
+        params: GlintParams,
+        background: float,
     ) -> tuple[list[Glint], np.ndarray]:
-        """The glint nearest each prediction, refined by the glint stage (frame coordinates), and
-        each one's smoothed peak above ``background`` (what an empty cell's spot is compared with)."""
+        """The glint nearest each prediction, refined by the glint stage in its ``window`` (frame
+        coordinates), and each one's smoothed peak above ``background`` (what an empty cell's
+        spot is compared with)."""
         peaks, _ = self.brightest(self.patch, at, radius)
-        refined = refine_centres(self.patch, peaks, sigma, params)
+        refined, _ = refine_centres(self.patch, peaks, window, sigma, params)
         x0, y0 = self.origin
-        glints = [Glint(g.x + x0, g.y + y0, g.brightness, g.area, g.peak, g.scale, g.saturated) for g in refined]
+        glints = [Glint(g.x + x0, g.y + y0, g.brightness, g.area, g.peak, g.scale, g.saturated, g.elongation) for g in refined]
         return glints, self.smooth[peaks[:, 1], peaks[:, 0]] - background
 
     def spot_contrast(self, at: np.ndarray, radius: np.ndarray, background: float) -> np.ndarray:

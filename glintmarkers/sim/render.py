@@ -46,6 +46,7 @@ import numpy as np
 from glintmarkers.ellipse import Ellipse
 from glintmarkers.errors import GlintError
 from glintmarkers.frames import marker_points_in_head
+from glintmarkers.glint_model import DEFOCUS_RADIUS_PX, LENS_PSF_SIGMA_PX, point_blur_sigma_px
 from glintmarkers.layout import PatchRole
 from glintmarkers.optics import EyePose, Rig, intersect_cornea, surface_normals
 from glintmarkers.photometry import SHEETINGS, angle_between_deg, observation_angle_deg, patch_glint_energy
@@ -109,8 +110,8 @@ class RenderSettings:
     noise: bool = True
     read_noise_dn: float = 1.2
     electrons_per_dn: float = 25.0
-    psf_sigma_px: float = 1.0
-    defocus_radius_px: float = 0.8
+    psf_sigma_px: float = LENS_PSF_SIGMA_PX
+    defocus_radius_px: float = DEFOCUS_RADIUS_PX
     glint_energy_ref: float = 6000.0
     sheeting: str = "diamond-grade"
     exposure_s: float = 1.0 / 30.0
@@ -138,8 +139,8 @@ class RenderSettings:
 
     @property
     def blur_sigma_px(self) -> float:
-        """Total blur of a point glint, px: PSF, defocus disc (radius²/4) and pixel box (1/12) in quadrature."""
-        return math.sqrt(self.psf_sigma_px**2 + self.defocus_radius_px**2 / 4.0 + 1.0 / 12.0)
+        """Total blur of a point glint, px (:func:`glintmarkers.glint_model.point_blur_sigma_px`)."""
+        return point_blur_sigma_px(self.psf_sigma_px, self.defocus_radius_px)
 
 
 def _circle_points(centre: np.ndarray, normal: np.ndarray, radius: float, n: int = _CIRCLE_POINTS) -> np.ndarray:

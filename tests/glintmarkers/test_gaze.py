@@ -27,8 +27,7 @@ from glintmarkers.pipeline.gaze import (
     majority,
     vote_of,
 )
-from glintmarkers.pipeline.glints import ReadableRegion
-from glintmarkers.pipeline.identify import LayoutIndex, identify
+from glintmarkers.pipeline.identify import LayoutIndex, ReadableRegion, identify
 from glintmarkers.pipeline.results import Glint
 
 FIXTURE = Path(__file__).parent / "data" / "issue14-study2-p3-glints.json"

@@ -7,6 +7,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from glintmarkers.bundled import open_library
 from glintmarkers.frames import rotation_angle_deg
@@ -14,8 +15,16 @@ from glintmarkers.layout import MarkerLayout
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.optics import Camera
 from glintmarkers.pipeline.clusters import cluster_glints
-from glintmarkers.pipeline.glints import ReadableRegion, detect_glints
-from glintmarkers.pipeline.identify import IdentifyParams, LayoutIndex, identify
+from glintmarkers.pipeline.glints import detect_glints
+from glintmarkers.pipeline.identify import (
+    Budget,
+    IdentifyParams,
+    LayoutIndex,
+    ReadableRegion,
+    _corner_hypotheses,
+    identify,
+    identify_clusters,
+)
 from glintmarkers.pipeline.pose import solve_raw_pose
 from glintmarkers.pipeline.results import Cluster, Ellipse, Glint
 
@@ -44,7 +53,7 @@ def pattern(layout, *, centre=(200.0, 200.0), px_per_mm=0.1, angle=20.0, mirrore
     pts += list(extra)
     bright += [10.0 * 12.0**2] * len(extra)
     glints = [Glint(x, y, b, 4.0, 200.0, 1.0) for (x, y), b in zip(pts, bright)]
-    return glints, Cluster(tuple(range(len(glints))), tuple(np.mean(pts, axis=0)), 30.0)
+    return glints, Cluster(tuple(range(len(glints))), tuple(np.mean(pts, axis=0)))
 
 
 @pytest.mark.parametrize("layout", list(PAPER), ids=lambda l: f"code{l.code}")
@@ -52,7 +61,7 @@ def test_every_paper_code_is_identified_in_the_mirrored_view(layout):
     glints, cluster = pattern(layout, angle=17.0 * layout.code)
     found = identify(glints, cluster, LayoutIndex(PAPER))
     assert found is not None and found.layout_id == layout.id
-    assert found.dropped == () and found.error_px < 0.5
+    assert found.outliers == () and found.error_px < 0.5
 
 
 def test_handedness_the_printed_view_reads_as_printed_only_when_not_mirrored():
@@ -66,19 +75,23 @@ def test_handedness_the_printed_view_reads_as_printed_only_when_not_mirrored():
     assert PAPER.get(reflected.layout_id).bits_string == "00011"  # top-mid → right-mid, left-mid → bottom-mid
 
 
-def test_spurious_glints_are_dropped_by_subset_matching():
+def test_spurious_glints_inside_the_marker_are_its_outliers_and_outside_it_left_over():
     layout = next(l for l in PAPER if l.dot_count == 6)
     spurious = [(197.8, 195.2), (183.3, 210.9)]  # one between cells inside the marker, one just outside it
     glints, cluster = pattern(layout, extra=spurious)
     found = identify(glints, cluster, LayoutIndex(PAPER))
     assert found is not None and found.layout_id == layout.id
-    assert sorted(found.dropped) == [len(glints) - 2, len(glints) - 1]
+    assert found.outliers == (len(glints) - 2,)
+    assert len(glints) - 1 not in found.glint_indices
 
 
-def test_three_spurious_glints_are_too_many():
+def test_three_spurious_glints_are_not_too_many():
+    """The paper's subset search gave up past two stray glints; the lattice consensus reads through them."""
     layout = next(l for l in PAPER if l.dot_count == 6)
     glints, cluster = pattern(layout, extra=[(197.8, 195.2), (183.3, 210.9), (198.0, 205.0)])
-    assert identify(glints, cluster, LayoutIndex(PAPER)) is None
+    found = identify(glints, cluster, LayoutIndex(PAPER))
+    assert found is not None and found.layout_id == layout.id
+    assert sorted(found.outliers) == [6, 8] and sorted(found.glint_indices) == list(range(6))
 
 
 def test_missing_bit_in_the_paper_family_is_a_silent_other_code():
@@ -230,7 +243,7 @@ def test_pose_on_the_mirrored_reflection_has_tiny_residuals():
 @pytest.mark.parametrize("grid", [2, 3, 4, 8])
 def test_cell_of_inverts_cell_centre_and_the_family_lattice_uses_it(grid):
     from glintmarkers.layout import cell_centre, cell_of
-    from glintmarkers.pipeline.identify import _family, _on_lattice
+    from glintmarkers.pipeline.identify import _family, _Lattice
 
     rows, cols = np.meshgrid(np.arange(grid), np.arange(grid), indexing="ij")
     x, y = cell_centre(grid, 75.0, rows.ravel(), cols.ravel())
@@ -240,13 +253,17 @@ def test_cell_of_inverts_cell_centre_and_the_family_lattice_uses_it(grid):
     layouts = [l for l in BOARD.layouts + PAPER.layouts if l.grid == grid]
     if layouts:
         family = _family(grid, layouts[0].anchor_corner, layouts[:1])
-        # the family's unit-pitch lattice holds each patch's cell centre at its (row, col)
+        # the family's unit-pitch cells hold each patch's cell centre at its (row, col), its lattice the (col, row)
         for p in layouts[0].patches():
             assert tuple(family.cells[p.row * grid + p.col] * layouts[0].pitch) == pytest.approx((p.x, p.y))
-    # through an identity homography, lattice points are on the lattice and half-cells are not
-    on = np.column_stack([x, y]) / 75.0
-    assert _on_lattice(on, np.eye(3), grid, 0.1).all()
-    assert not _on_lattice(on + 0.5, np.eye(3), grid, 0.1).any()
+            assert tuple(family.lattice[p.row * grid + p.col]) == (p.col, p.row)
+    # through an identity homography, lattice points sit on their own cells and half-cells on none
+    lattice = np.column_stack([cols.ravel(), rows.ravel()]).astype(float)
+    on = _Lattice.of(lattice, np.eye(3)[None])
+    assert np.array_equal(on.assign(grid, 0.1)[0], np.arange(grid * grid))
+    assert (_Lattice.of(lattice + 0.5, np.eye(3)[None]).assign(grid, 0.1) == -1).all()
+    # Euclidean, not per axis: 0.25 cells along each axis is 0.35 cells away
+    assert (_Lattice.of(lattice + 0.25, np.eye(3)[None]).assign(grid, 0.3) == -1).all()
 
 
 def test_raw_pose_keeps_both_ippe_solutions():
@@ -272,3 +289,157 @@ def test_raw_pose_keeps_both_ippe_solutions():
     assert rotation_angle_deg(pose.rotation, R_true) < 1.0 or rotation_angle_deg(pose.alternative_rotation, R_true) < 1.0
     alternative = pose.to_dict()["alternative"]
     assert alternative["translation_m"] == pytest.approx(pose.alternative_translation_m, abs=1e-6)
+
+
+# ---- hypothesise-and-verify on the lattice ---------------------------------------------------------
+def _board_d3_library():
+    """Four 4×4 codes pairwise ≥ 3 apart, rotation included (quarter-turns of each other are ≥ 3 from every code)."""
+    from glintdesign import codes
+
+    family = codes.search_family(codes.FamilySpec(grid=4, min_distance=3, rotation_aware=True), iterations=5)
+    layouts = [MarkerLayout(4, 120.0, 16.0, 30.0, code=c, id=i, name=f"b3-{i}") for i, c in enumerate(family.codes[:4])]
+    return LayoutLibrary(tuple(layouts), name="b3")
+
+
+def _stray(rng, centre, spread, count, brightness=10.0 * 14.0**2):
+    return [(centre[0] + dx, centre[1] + dy) for dx, dy in rng.uniform(-spread, spread, (count, 2))], brightness
+
+
+def test_a_marker_among_many_stray_glints_is_read_and_its_outliers_reported():
+    library = _board_d3_library()
+    layout = library.get(2)
+    rng = np.random.default_rng(3)
+    clean, _ = pattern(layout, px_per_mm=0.12, angle=12.0)
+    cell = math.dist(clean[0].xy, clean[1].xy)
+    extra = []
+    while len(extra) < 16:  # stray spots all over and around the board, none on its lattice
+        p = rng.uniform(120.0, 280.0, 2)
+        if min(math.dist(p, g.xy) for g in clean) > 0.3 * cell:
+            extra.append(tuple(p))
+    glints, cluster = pattern(layout, px_per_mm=0.12, angle=12.0, extra=extra)
+    found = identify(glints, cluster, LayoutIndex(library))
+    assert found is not None and found.layout_id == 2 and found.bit_errors == 0
+    assert len(found.glint_indices) == len(layout.patches())
+    inside = [i for i in found.outliers]
+    assert inside and all(i >= len(clean) for i in inside)  # only stray spots, inside the grid, are its outliers
+
+
+def test_an_extra_glint_exactly_on_an_empty_cell_is_a_bit_error_the_distance_absorbs():
+    d3 = _distance3_library()
+    layout = d3.get(2)  # 00111: bits 0 and 1 (top-middle, middle-left) empty
+    full = pattern(full_grid_of(layout))[0]
+    empty = full[1].xy  # the top-middle cell (bit 0)
+    glints, cluster = pattern(layout, extra=[empty])
+    found = identify(glints, cluster, LayoutIndex(d3))
+    assert found is not None and found.layout_id == 2 and found.bit_errors == 1
+    assert found.outliers == (len(glints) - 1,)  # the glint on the empty cell is reported, not a patch
+    # the paper's d = 1 family cannot absorb it: the extra glint is read as a set bit, another valid ID
+    paper_layout = PAPER.lookup(layout.code)[0]
+    glints, cluster = pattern(paper_layout, extra=[empty])
+    misread = identify(glints, cluster, LayoutIndex(PAPER))
+    assert misread is not None and PAPER.get(misread.layout_id).code == layout.code | 0b00001
+
+
+def full_grid_of(layout):
+    from glintmarkers.glint_model import full_grid
+
+    return full_grid(layout)
+
+
+def test_a_spot_a_quarter_cell_from_an_empty_cell_is_an_outlier_not_a_bit():
+    layout = PAPER.lookup(0b01001)[0]  # the centre cell (bit 2) empty
+    full = pattern(full_grid_of(layout))[0]
+    centre = np.array(full[4].xy)  # the (1, 1) cell
+    step = np.array(full[5].xy) - centre  # one cell along a row
+    for offset in (0.25, 0.4):
+        spot = centre + offset * np.array([step[1], -step[0]]) / np.linalg.norm(step) * np.linalg.norm(step)
+        glints, cluster = pattern(layout, extra=[tuple(spot)])
+        found = identify(glints, cluster, LayoutIndex(PAPER))
+        assert found is not None and found.layout_id == layout.id, offset
+        assert found.outliers == (len(glints) - 1,)
+
+
+def test_two_markers_two_cells_apart_are_read_marker_by_marker():
+    """15 cm markers 30 cm apart: one cluster, a lattice that straddles both, and both read."""
+    a, b = PAPER.lookup(0b00001)[0], PAPER.lookup(0b10000)[0]
+    ga, _ = pattern(a, centre=(200.0, 200.0), angle=0.0, keystone=0.0)
+    gb, _ = pattern(b, centre=(230.0, 200.0), angle=0.0, keystone=0.0)  # 300 mm × 0.1 px/mm to the right
+    glints = ga + gb
+    cluster = Cluster(tuple(range(len(glints))), tuple(np.mean([g.xy for g in glints], axis=0)))
+    found = identify_clusters(glints, [cluster], LayoutIndex(PAPER)).identifications
+    assert sorted(f.layout_id for f in found) == sorted([a.id, b.id])
+
+
+def test_hypotheses_are_bounded_per_glint_and_a_cluster_past_the_budget_is_rejected():
+    rng = np.random.default_rng(0)
+    points = rng.uniform(0.0, 400.0, (300, 2))
+    glints = [Glint(x, y, 1000.0, 4.0, 200.0, 1.0) for x, y in points]
+    cluster = Cluster(tuple(range(len(glints))), (200.0, 200.0))
+    params = IdentifyParams()
+    budget = Budget(10**9)
+    _, complete = _corner_hypotheses(points, cKDTree(points), np.full(300, 1000.0), np.zeros(300, int), None, params, budget)
+    per_anchor = params.max_neighbours * (params.max_neighbours - 1) // 2
+    assert complete.all() and 10**9 - budget.left == 300 * per_anchor  # linear in glints, never their subsets
+    # a frame budget smaller than one anchor's pairs: nothing is searched, the cluster is rejected at once
+    tight = IdentifyParams(budget_per_frame=per_anchor - 1)
+    result = identify_clusters(glints, [cluster], LayoutIndex(PAPER), params=tight)
+    assert result.identifications == () and {r.reason for r in result.rejected} == {"budget"}
+    # the per-glint budget caps a cluster whatever the frame allows
+    budget = Budget(10**9)
+    _corner_hypotheses(
+        points, cKDTree(points), np.full(300, 1000.0), np.zeros(300, int), None, IdentifyParams(budget_per_glint=10), budget
+    )
+    assert 10**9 - budget.left <= 300 * 10
+
+
+def test_the_homography_maps_marker_millimetres_to_pixels():
+    layout = PAPER.lookup(0b10110)[0]
+    glints, cluster = pattern(layout, px_per_mm=0.12, angle=25.0, keystone=0.0)
+    found = identify(glints, cluster, LayoutIndex(PAPER))
+    H = np.array(found.homography)
+    patches = layout.patches()
+    for glint, patch in zip(found.glint_indices, found.patch_indices):
+        p = H @ [patches[patch].x, patches[patch].y, 1.0]
+        assert p[:2] / p[2] == pytest.approx(glints[glint].xy, abs=1e-6)
+
+
+def test_rejections_say_why():
+    layout = PAPER.lookup(0b11111)[0]
+    hidden = next(i for i, p in enumerate(layout.patches()) if p.bit == 4)
+    glints, cluster = pattern(layout, drop=(hidden,))
+    where = pattern(layout)[0][hidden].xy
+    frame = np.full((400, 400), 22, np.uint8)
+    cv2.circle(frame, (round(where[0]), round(where[1])), 6, 140, -1)
+    readable = ReadableRegion(Ellipse(200.0, 200.0, 300.0, 300.0, 0.0), frame, 56.0)
+    result = identify_clusters(glints, [cluster], LayoutIndex(PAPER), readable)
+    assert result.identifications == () and [r.reason for r in result.rejected] == ["undecodable"]
+    same = [Glint(g.x, g.y, 10.0 * 12.0**2, g.area, g.peak, g.scale) for g in pattern(PAPER.lookup(0b01010)[0])[0]]
+    result = identify_clusters(same, [Cluster(tuple(range(len(same))), (200.0, 200.0))], LayoutIndex(PAPER))
+    assert result.identifications == () and [r.reason for r in result.rejected] == ["ambiguous"]  # no anchor stands out
+    four = [Glint(x, y, 1000.0, 4.0, 200.0, 1.0) for x, y in [(0, 0), (10, 1), (3, 20), (30, 35)]]
+    result = identify_clusters(four, [Cluster((0, 1, 2, 3), (10.0, 14.0))], LayoutIndex(PAPER))
+    assert [r.reason for r in result.rejected] == ["no-corners"]
+    assert result.rejected[0].to_dict()["centroid"] == [10.75, 14.0]
+
+
+def test_a_blend_of_two_unresolved_glints_never_decides_the_anchor():
+    """A stray spot on a corner: the blend is as bright as the anchor, but elongated; the anchor stays the anchor."""
+    layout = PAPER.lookup(0b10010)[0]
+    glints, cluster = pattern(layout)
+    anchor = next(i for i, p in enumerate(layout.patches()) if p.role.value == "anchor")
+    corner = next(i for i, p in enumerate(layout.patches()) if p.role.value == "corner")
+    brighter = [
+        Glint(
+            g.x,
+            g.y,
+            1.2 * glints[anchor].brightness if i == corner else g.brightness,
+            g.area,
+            g.peak,
+            g.scale,
+            elongation=1.6 if i == corner else 1.0,
+        )
+        for i, g in enumerate(glints)
+    ]
+    assert brighter[corner].brightness > brighter[anchor].brightness
+    found = identify(brighter, cluster, LayoutIndex(PAPER))
+    assert found is not None and found.layout_id == layout.id

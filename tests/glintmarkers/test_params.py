@@ -35,7 +35,7 @@ def test_every_setting_is_documented(record):
 
 def test_round_trip_through_json():
     params = DetectorParams()
-    changed = dataclasses.replace(params, glints=dataclasses.replace(params.glints, sigmas=(1.2, 1.92)), max_pose_error_px=3.0)
+    changed = dataclasses.replace(params, glints=dataclasses.replace(params.glints, k_noise=7.0), range_m=(1.5, 4.0))
     again = DetectorParams.from_dict(json.loads(json.dumps(changed.to_dict())))
     assert again == changed and again != params
     assert DetectorParams.from_dict({}) == params  # a subset keeps the other defaults
@@ -44,11 +44,12 @@ def test_round_trip_through_json():
 @pytest.mark.parametrize(
     ("document", "message"),
     [
-        ({"glints": {"sigmaz": [1]}}, "field 'glints.sigmaz': unknown setting of GlintParams"),
+        ({"glints": {"k_noize": 1}}, "field 'glints.k_noize': unknown setting of GlintParams"),
         ({"max_pose_error_px": "2"}, "field 'max_pose_error_px': must be a number, got '2'"),
         ({"pose_memory_frames": 1.5}, "field 'pose_memory_frames': must be a whole number, got 1.5"),
         ({"identify": {"mirrored": 1}}, "field 'identify.mirrored': must be true or false, got 1"),
-        ({"glints": {"sigmas": 2.0}}, "field 'glints.sigmas': must be a list, got 2.0"),
+        ({"range_m": 2.0}, "field 'range_m': must be a list, got 2.0"),
+        ({"range_m": [3.0, 2.0]}, "range_m must satisfy 0 < near ≤ far, got 3..2 m"),
         ({"glints": []}, "field 'glints': must be an object of settings"),
     ],
 )
@@ -78,13 +79,13 @@ def test_cli_params_then_run_with_them(tmp_path, capsys):
     assert main(["params", "-o", str(tmp_path / "p.json")]) == 0
     assert capsys.readouterr().out.startswith("Wrote ")
     document = json.loads((tmp_path / "p.json").read_text())
-    document["identify"]["max_dropped"] = 1
+    document["identify"]["max_bit_errors"] = 0
     (tmp_path / "p.json").write_text(json.dumps(document))
     frames = tmp_path / "frames"
     frames.mkdir()
     import cv2
 
-    cv2.imwrite(str(frames / "0.png"), np.full((120, 160), 120, np.uint8))
+    cv2.imwrite(str(frames / "0.png"), np.full((480, 640), 120, np.uint8))
     code = main(["run", str(frames), "--library", "paper-3x3", "--params", str(tmp_path / "p.json"), "--no-progress"])
     assert code == 0
     assert json.loads(capsys.readouterr().out.splitlines()[0])["blink"] is True

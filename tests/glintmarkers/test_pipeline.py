@@ -13,6 +13,7 @@ import pytest
 from glintmarkers.bundled import open_library
 from glintmarkers.cli import main
 from glintmarkers.errors import FormatError
+from glintmarkers.optics import Camera
 from glintmarkers.pipeline.calibration import UserCalibration, load_calibration
 from glintmarkers.pipeline.detector import Detector, DetectorParams
 from glintmarkers.pipeline.gaze import gaze_offset
@@ -22,6 +23,16 @@ PAPER = open_library("paper-3x3")
 #: The drawn frames are flat patterns, not a view through a cornea: pose them the paper's way.
 PLANAR = DetectorParams(pose=PoseParams(method="planar", through_cornea=False))
 A, B = PAPER.lookup(0b10110)[0], PAPER.lookup(0b01101)[0]
+#: The camera the drawn frames correspond to: their 15 cm markers span ≈ 20 px, as a 640×480
+#: camera with f = 2300 px sees them at about 2 m (the detector expects glint spacings from it).
+DRAWN = Camera.paper_default(640, 480, 2300.0)
+
+
+def drawn_camera(folder) -> str:
+    """``DRAWN`` as a calibration file for ``run --camera``."""
+    path = folder / "drawn-camera.yaml"
+    DRAWN.to_yaml(path)
+    return str(path)
 
 
 def marker_spots(layout, centre, px_per_mm, angle_deg):
@@ -75,7 +86,7 @@ def clip(n=8, blink_at=(5,)):
 
 def test_detector_identifies_both_markers_and_the_gazed_one():
     frames, gazed = clip()
-    detector = Detector(PAPER, params=PLANAR)
+    detector = Detector(PAPER, DRAWN, params=PLANAR)
     results = [detector.process(f, i / 15.0) for i, f in enumerate(frames)]
     for result, truth in zip(results, gazed):
         if truth is None:
@@ -112,7 +123,7 @@ def test_calibration_offsets_the_gaze_and_reports_orientation_and_distance(tmp_p
         )
     )
     calibration = load_calibration(path)
-    result = Detector(PAPER, calibration=calibration, params=PLANAR).process(frames[0], 0.0)
+    result = Detector(PAPER, DRAWN, calibration=calibration, params=PLANAR).process(frames[0], 0.0)
     # the offset moves the gaze point 40 px right, from marker A onto marker B
     assert result.gazed_id == B.id
     marker = result.markers[0]
@@ -122,7 +133,7 @@ def test_calibration_offsets_the_gaze_and_reports_orientation_and_distance(tmp_p
 
 def test_gaze_offset_is_the_median_marker_to_pupil_offset():
     frames, _gazed = clip(n=4, blink_at=())
-    detector = Detector(PAPER, params=PLANAR)
+    detector = Detector(PAPER, DRAWN, params=PLANAR)
     results = [detector.process(f, i / 15.0) for i, f in enumerate(frames)]
     expected = np.median(
         [np.subtract(next(m.centroid for m in r.markers if m.id == A.id), r.pupil.centre) for r in results], axis=0
@@ -149,8 +160,10 @@ def test_run_on_an_image_folder_writes_jsonl_csv_and_overlay(tmp_path, capsys):
     out = tmp_path / "out.jsonl"
     table = tmp_path / "out.csv"
     overlay = tmp_path / "out.avi"
+    camera = drawn_camera(tmp_path)
     code = main(
-        ["run", str(folder), "--library", "paper-3x3", "--jsonl", str(out), "--csv", str(table), "--overlay", str(overlay)]
+        ["run", str(folder), "--library", "paper-3x3", "--camera", camera, "--jsonl", str(out), "--csv", str(table)]
+        + ["--overlay", str(overlay)]
     )
     assert code == 0
     err = capsys.readouterr().err
@@ -165,7 +178,10 @@ def test_run_on_an_image_folder_writes_jsonl_csv_and_overlay(tmp_path, capsys):
     # existing outputs are refused without --force
     assert main(["run", str(folder), "--library", "paper-3x3", "--jsonl", str(out)]) == 1
     assert "already exists" in capsys.readouterr().err
-    assert main(["run", str(folder), "--library", "paper-3x3", "--jsonl", str(out), "--force", "--vote", "1"]) == 0
+    assert (
+        main(["run", str(folder), "--library", "paper-3x3", "--camera", camera, "--jsonl", str(out), "--force", "--vote", "1"])
+        == 0
+    )
 
 
 def test_run_on_a_video_prints_json_lines_on_stdout(tmp_path, capsys):
@@ -175,7 +191,7 @@ def test_run_on_a_video_prints_json_lines_on_stdout(tmp_path, capsys):
     for frame in frames:
         writer.write(frame)
     writer.release()
-    assert main(["run", str(video), "--library", "paper-3x3"]) == 0
+    assert main(["run", str(video), "--library", "paper-3x3", "--camera", drawn_camera(tmp_path)]) == 0
     lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert [line["gazed_id"] for line in lines] == gazed
     assert lines[1]["t"] == pytest.approx(1 / 15.0, abs=1e-3)
@@ -261,7 +277,7 @@ def test_overlay_writer_failure_on_the_first_frame_leaves_nothing(tmp_path, monk
 
     monkeypatch.setattr(io.cv2, "VideoWriter", Closed)
     frames, _ = clip(n=1, blink_at=())
-    result = Detector(PAPER, params=PLANAR).process(frames[0], 0.0)
+    result = Detector(PAPER, DRAWN, params=PLANAR).process(frames[0], 0.0)
     with pytest.raises(GlintError, match="cannot write"):
         sink.write(result, frames[0])
     sink.close()  # what run_stream's finally does: no FileNotFoundError, nothing left
@@ -292,7 +308,7 @@ def test_a_discarded_duplicate_reading_does_not_become_the_previous_pose():
         for (x, y), a in marker_spots(A, (pupil[0] + 30.0, pupil[1]), 0.13, -20.0)
     ]
     frame = eye_frame(pupil, good + bad, seed=1)
-    detector = Detector(PAPER, params=PLANAR)
+    detector = Detector(PAPER, DRAWN, params=PLANAR)
     result = detector.process(frame, 0.0)
     assert [m.id for m in result.markers] == [A.id]
     kept = result.markers[0]
