@@ -141,7 +141,8 @@ class Identification:
 class Rejection:
     """A group of glints that could have been a marker and is not reported, with the reason.
 
-    ``stage`` is the stage that gave up (``clusters``, ``identify`` or ``pose``); ``reason`` a
+    ``stage`` is the stage that gave up (``glints``: the camera cannot resolve the library's
+    glints, the frame is not read; ``clusters``, ``identify`` or ``pose``); ``reason`` a
     short code (``too-few-glints``, ``unresolvable``, ``motion-blur``, ``budget``, ``no-corners``,
     ``undecodable``, ``residual``, ``ambiguous``, ``pose-error``, ``duplicate-id``; see
     ``docs/pipeline.md``) and ``detail`` a sentence; ``glint_indices`` point into the frame's

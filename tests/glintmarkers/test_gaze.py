@@ -115,5 +115,5 @@ def test_detector_answers_unknown_when_the_gazed_marker_is_not_in_the_library():
 def test_a_blink_frame_says_why_it_has_no_gazed_id():
     from glintmarkers.pipeline.detector import Detector
 
-    result = Detector(open_library("paper-3x3")).process(np.full((120, 160), 120, np.uint8), 0.0)
+    result = Detector(open_library("paper-3x3")).process(np.full((480, 640), 120, np.uint8), 0.0)
     assert result.blink and result.gazed_id is None and result.gazed_reason == BLINK

@@ -15,12 +15,12 @@ from glintmarkers.frames import rotation_angle_deg
 from glintmarkers.pipeline.detector import Detector, DetectorParams
 from glintmarkers.pipeline.track import TrackParams, fit_homography
 from glintmarkers.sim import render_frame, study2
-from tests.glintmarkers.test_pipeline import PAPER, A, eye_frame, marker_spots
+from tests.glintmarkers.test_pipeline import DRAWN, PAPER, A, eye_frame, marker_spots
 
 DETECT_ONLY = DetectorParams(track=TrackParams(enabled=False))
 
 
-def _pair(library, camera=None):
+def _pair(library, camera=DRAWN):
     """A tracking detector and a detect-every-frame one, for the same stream."""
     return Detector(library, camera), Detector(library, camera, params=DETECT_ONLY)
 
@@ -88,7 +88,7 @@ def test_a_lost_glint_ends_the_track_and_the_frame_is_detected():
 
 
 def test_tracking_gives_up_on_a_blink_and_on_fast_motion():
-    tracking = Detector(PAPER)
+    tracking = Detector(PAPER, DRAWN)
     open_frames = _drawn([_spots() for _ in range(2)])
     for i, frame in enumerate(open_frames):
         tracking.process(frame, i / 90)
