@@ -20,6 +20,10 @@ the same run as the baseline it is compared with):
   parameter changed): identification rate at each over the 4K rate.
 - ``unresolvable``: 640×480 at 2 m: what ``glint-design check`` says and what the detector does.
 
+Every detector here detects every frame (tracking off, :data:`DETECT`): these benchmarks
+measure identification, which tracking would skip on most frames (``bench_pipeline.py`` times
+and scores the detector with tracking).
+
 Run::
 
     python benchmarks/bench_identify.py mechanisms --frames 300
@@ -46,13 +50,13 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import cv2
 import numpy as np
 
-import glintmarkers.pipeline.detector as detector_module
 from glintmarkers.bundled import open_library
 from glintmarkers.errors import GlintError
 from glintmarkers.evaluation.scoring import is_open
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.pipeline.detector import Detector, DetectorParams
 from glintmarkers.pipeline.results import FrameResult
+from glintmarkers.pipeline.track import TrackParams
 from glintmarkers.sim import MarkerTrack, RenderSettings, study1, study2
 from glintmarkers.sim.mechanisms import MECHANISMS, Scenario, fully_visible, marker_grid, spot_over_pupil
 
@@ -60,7 +64,9 @@ cv2.setNumThreads(1)
 #: Stage and frame times are the CPU time of the detecting thread (``time.thread_time``): the
 #: machine is shared, and wall time counts other processes' turns on the cores.
 CLOCK = time.thread_time
-detector_module.time = type("ThreadClock", (), {"perf_counter": staticmethod(CLOCK)})
+#: Detection on every frame: identification measured, not skipped by tracking.
+DETECT = DetectorParams(track=TrackParams(enabled=False))
+Detector.clock = staticmethod(CLOCK)  # the stage timings too
 
 
 # ---- running a scenario -------------------------------------------------------------------------------
@@ -79,7 +85,7 @@ def detect_stream(scenario: Scenario, frames: Iterable[int], *, mp4: bool = Fals
     rendered = scenario.frames(frames)
     if mp4:
         rendered = _through_mp4(rendered, scenario.scene.fps, scenario.rig.camera)
-    detector = Detector(library, scenario.rig.camera)
+    detector = Detector(library, scenario.rig.camera, params=DETECT)
     out = []
     for image, truth in rendered:
         start = CLOCK()
@@ -321,7 +327,7 @@ def _study2_spurious(args, family3: LayoutLibrary) -> None:
             correct = answered = total = wrong = 0
             id_of = {old: layouts[old].id for old in layouts} if family == "d≥3" else {i: i for i in sc.target_ids}
             for frames, target in scored:
-                detector = Detector(sc.library, sc.rig.camera, calibration)
+                detector = Detector(sc.library, sc.rig.camera, calibration, params=DETECT)
                 for image, truth in sc.frames(frames):
                     result = detector.process(image, truth.time_s)
                     total += 1

@@ -121,8 +121,9 @@ class GlintImaging:
     sweep_step_deg: float = 15.0
 
     def __post_init__(self) -> None:
-        if self.psf_sigma_px <= 0 or self.noise_dn <= 0:
-            raise UsageError("PSF and image noise must be positive")
+        for label, value in (("the PSF sigma", self.psf_sigma_px), ("the image noise", self.noise_dn)):
+            if not 0 < value < math.inf:
+                raise UsageError(f"{label} must be a positive number, got {value:g}")
         if self.sheeting not in SHEETINGS:
             raise UsageError(f"unknown sheeting {self.sheeting!r} (known: {', '.join(SHEETINGS)})")
 

@@ -64,14 +64,9 @@ class CheckSettings(GlintImaging):
     def __post_init__(self) -> None:
         if not 0 < self.near_m <= self.far_m:
             raise UsageError(f"range must satisfy 0 < near ≤ far, got {self.near_m:g} m..{self.far_m:g} m")
-        for label, value in (
-            ("--glint-noise", self.glint_noise_px),
-            ("the PSF sigma", self.psf_sigma_px),
-            ("the image noise", self.noise_dn),
-        ):
-            if not 0 < value < np.inf:
-                raise UsageError(f"{label} must be a positive number, got {value:g}")
-        super().__post_init__()
+        if not 0 < self.glint_noise_px < np.inf:
+            raise UsageError(f"--glint-noise must be a positive number, got {self.glint_noise_px:g}")
+        super().__post_init__()  # the imaging model's PSF, noise and sheeting
 
     @property
     def pose_distances_m(self) -> tuple[float, ...]:
