@@ -288,7 +288,7 @@ def bench_spurious(args) -> int:
     small = design_layout(grid=4, span=150.0)[0]
     small3 = distance3_library(LayoutLibrary((small.with_id(0),), name="t"), "study2-4x4-d3")
     print(f"d ≥ 3 families: {board3.name} {len(board3)} codes, {small3.name} {len(small3)} codes (rotation-aware)")
-    for distance in (2.0, 4.0):
+    for distance in (2.0, 4.0) if "board" in args.parts else ():
         clean_ms = None
         for spurious in args.levels:
             scenario = board_scenario(distance, spurious, args.frames, args.participant)
@@ -307,23 +307,51 @@ def bench_spurious(args) -> int:
                     f"wrong valid IDs {sum(wrong_ids(f) for f in frames)}; identify median {cost}",
                     flush=True,
                 )
-    _study2_spurious(args, small3)
+    if "study2" in args.parts:
+        _study2_spurious(args, small3)
     return 0
 
 
+def scored_trial_frames(trials, fps: float, duration_s: float, settle_s: float = 3.0) -> list[tuple[list[int], int]]:
+    """For each Study 2 trial, the frame indices at least ``settle_s`` after onset (until the next onset) and its target."""
+    ends = [t for t, _ in trials[1:]] + [duration_s]
+    out = []
+    for (onset, target), end in zip(trials, ends):
+        first, last = math.ceil((onset + settle_s) * fps - 1e-9), math.ceil(end * fps - 1e-9)
+        out.append((list(range(first, last)), target))
+    return out
+
+
+def calibration_offset(participant: int, library, *, seconds: float = 2.0) -> tuple[float, float] | None:
+    """The participant's gaze offset from a separate calibration recording: the first marker of a
+    fresh Study 2 session (another seed: no scored frame reused) fixated for ``seconds`` after settling."""
+    from glintmarkers.pipeline.gaze import gaze_offset
+    from glintmarkers.sim import render_frame
+
+    scene, person = study2(participant=participant, seed=1000, sweeps=1, fixation_s=1.0 + seconds)
+    rig = person.rig(0)
+    detector = Detector(library, rig.camera, params=DETECT)
+    onset, target = scene.trials[0]
+    results = []
+    for i in range(math.ceil((onset + 1.0) * scene.fps), math.ceil((onset + 1.0 + seconds) * scene.fps)):
+        t = scene.frame_time(i)
+        image, _ = render_frame(scene, rig, t, np.random.default_rng([0, participant, i, 1]), appearance=person.appearance)
+        results.append(detector.process(image, t))
+    return gaze_offset(results, [target] * len(results))
+
+
 def _study2_spurious(args, family3: LayoutLibrary) -> None:
-    from glintmarkers.evaluation.scoring import calibrate_gaze_study2, study2_scored_frames
     from glintmarkers.pipeline.calibration import UserCalibration
 
     library = open_library("paper-3x3")
-    offset = calibrate_gaze_study2(args.participant, library)
+    offset = calibration_offset(args.participant, library)
     calibration = UserCalibration(gaze_offset_px=offset) if offset is not None else None
     clean = None
     for spurious in args.levels:
         base = study2_scenario(spurious, args.participant)
         layouts = {t.layout.id: family3.layouts[k] for k, t in enumerate(base.scene.markers)}
         for family, sc in (("paper", base), ("d≥3", with_layouts(base, layouts, family3))):
-            scored = study2_scored_frames(sc.scene.trials, sc.scene.fps, sc.scene.duration_s)[: max(1, args.frames // 30)]
+            scored = scored_trial_frames(sc.scene.trials, sc.scene.fps, sc.scene.duration_s)[: max(1, args.frames // 30)]
             correct = answered = total = wrong = 0
             id_of = {old: layouts[old].id for old in layouts} if family == "d≥3" else {i: i for i in sc.target_ids}
             for frames, target in scored:
@@ -414,6 +442,7 @@ def main(argv: list[str] | None = None) -> int:
     mechanisms.add_argument("--only", nargs="+", choices=sorted(MECHANISMS), help="run only these scenarios")
     spurious = sub.add_parser("spurious", help="board and Study 2 with stray glints, paper and d ≥ 3 families")
     spurious.add_argument("--levels", type=int, nargs="+", default=[0, 4, 8, 16], help="stray glints per scene")
+    spurious.add_argument("--parts", nargs="+", choices=("board", "study2"), default=["board", "study2"], help="which scenes")
     sub.add_parser("crowd", help="six, twelve and thirty markers close together")
     sub.add_parser("resolution", help="the six-marker scene at 1080p, 4K and 8K")
     sub.add_parser("unresolvable", help="640×480 at 2 m: check and detector")
