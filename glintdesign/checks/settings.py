@@ -64,8 +64,9 @@ class CheckSettings(GlintImaging):
     def __post_init__(self) -> None:
         if not 0 < self.near_m <= self.far_m:
             raise UsageError(f"range must satisfy 0 < near ≤ far, got {self.near_m:g} m..{self.far_m:g} m")
+        flag = "--glint-noise"  # the setting as `glint-design check` names it
         if not 0 < self.glint_noise_px < np.inf:
-            raise UsageError(f"--glint-noise must be a positive number, got {self.glint_noise_px:g}")
+            raise UsageError(f"{flag} must be a positive number, got {self.glint_noise_px:g}")
         super().__post_init__()  # the imaging model's PSF, noise and sheeting
 
     @property
