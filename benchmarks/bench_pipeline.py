@@ -24,10 +24,12 @@ every variant on each frame in turn, so all of them see the same frames and the 
 - ``detect every frame``: the same detector with tracking off, every frame detected (the
   detector before tracking);
 - ``from scratch``: the detector reset before every frame (every stage from scratch, no seed);
-- ``plain``: the straightforward pipeline the design improves on — the same pupil stage, then
-  DoG candidates over the whole pupil with a fixed threshold (no noise-relative threshold, no
-  suppression, no cap), clustering without the optics, and IPPE on the reading of every subset
-  with up to two glints dropped (every corner tried as the anchor, no early exit).
+- ``plain`` (only with ``--plain``): the straightforward pipeline the design improves on — the
+  same pupil stage, then DoG candidates over the whole pupil with a fixed threshold (no
+  noise-relative threshold, no suppression, no cap), clustering without the optics, and the
+  identification and IPPE of every subset with up to two glints dropped (every corner tried as
+  the anchor, no early exit, no frame budget). Each subset now runs the lattice identification,
+  so a frame can take minutes: that cost is the point of the budgets, not a figure to wait for.
 
 It prints each one's median, mean, 90th percentile and worst frame, and the ratio of its median
 to the blur's; per-stage medians of the tracking stream (tracked and detected frames apart);
@@ -146,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="bench", required=True)
     speed = sub.add_parser("speed", help="per-stage timing and the ratio against the plain pipeline")
+    speed.add_argument("--plain", action="store_true", help="also time the plain pipeline (slow: minutes per frame)")
     speed.add_argument("--frames", type=int, default=120, help="frames to render and time (≥ 100 for the Done-when figure)")
     speed.add_argument("--start", type=float, default=8.0, help="stream start time in the Study 2 scene, s")
     speed.add_argument("--video", type=float, default=0.0, metavar="SECONDS", help="also time a rendered 4K video of this length")
@@ -174,12 +177,9 @@ def bench_speed(args) -> int:
     tracking = Detector(library, camera)
     every = Detector(library, camera, params=DetectorParams(track=TrackParams(enabled=False)))
     scratch = Detector(library, camera)
-    plain = PlainPipeline(library, camera)
     for warm in (tracking, every, scratch):  # imports and caches outside the timing
         warm.process(images[0], 0.0)
         warm.reset()
-    plain.process(images[0])
-    plain.pupil.reset()
 
     def from_scratch(image, t):
         scratch.reset()
@@ -196,8 +196,12 @@ def bench_speed(args) -> int:
         "tracking (stream)": tracked,
         "detect every frame": every.process,
         "from scratch": from_scratch,
-        "plain": lambda image, t: plain.process(image),
     }
+    if args.plain:
+        plain = PlainPipeline(library, camera)
+        plain.process(images[0])
+        plain.pupil.reset()
+        variants["plain"] = lambda image, t: plain.process(image)
     times: dict[str, list[float]] = {name: [] for name in variants}
     for i, image in enumerate(images):  # each variant on each frame in turn: the same frames, the same noise
         for name, run in variants.items():
@@ -206,10 +210,13 @@ def bench_speed(args) -> int:
     print("CPU time per frame, one core:")
     for name, values in times.items():
         describe(name, values, yardstick)
-    print(
-        f"detect every frame / tracking: {median_ms(times['detect every frame']) / median_ms(times['tracking (stream)']):.2f}×;  "
-        f"plain / tracking: {median_ms(times['plain']) / median_ms(times['tracking (stream)']):.2f}×"
-    )
+    tracking_ms = median_ms(times["tracking (stream)"])
+    ratios = [
+        f"{name} / tracking: {median_ms(times[name]) / tracking_ms:.2f}×"
+        for name in ("detect every frame", "plain")
+        if name in times
+    ]
+    print(";  ".join(ratios))
     for kind, keep in (("tracked", lambda o: o == "tracked"), ("detected", lambda o: o != "tracked")):
         chosen = [r for r, o in zip(results, outcomes) if keep(o) and not r.blink]
         stages: dict[str, list[float]] = {}
