@@ -98,7 +98,7 @@ def so3_exp(omega: np.ndarray) -> np.ndarray:
     >>> bool(np.allclose(so3_exp([0.0, 0.0, np.pi / 2]), rot_z(90.0)))
     True
     """
-    x, y, z = (float(v) for v in np.asarray(omega, dtype=float).reshape(3))
+    x, y, z = np.asarray(omega, dtype=float).reshape(3).tolist()
     theta2 = x * x + y * y + z * z
     if theta2 < 1e-16:
         a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
@@ -124,13 +124,14 @@ def so3_log(rotation: np.ndarray) -> np.ndarray:
     [0.523599, 0.0, 0.0]
     """
     R = np.asarray(rotation, dtype=float)
-    cos = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
-    theta = float(np.arccos(cos))
-    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()  # plain floats: this runs in every tracker step
+    cos = min(max((r00 + r11 + r22 - 1.0) / 2.0, -1.0), 1.0)
+    theta = math.acos(cos)
+    vee = np.array([r21 - r12, r02 - r20, r10 - r01])
     if theta < 1e-6:
         return 0.5 * vee
-    if np.pi - theta > 1e-4:
-        return theta / (2.0 * np.sin(theta)) * vee
+    if math.pi - theta > 1e-4:
+        return theta / (2.0 * math.sin(theta)) * vee
     # Near π: the axis is the dominant column of (R + I) / 2 = k kᵀ (for θ = π), signed by vee.
     B = 0.5 * (R + np.eye(3))
     k = B[:, int(np.argmax(np.diag(B)))]

@@ -223,9 +223,12 @@ class Camera:
         if len(pts) == 0:
             return np.zeros((0, 2))
         if not self.has_distortion:
-            K = self.matrix
+            (fx, skew, cx), (_, fy, cy), _ = self.K
             xy = pts[:, :2] / pts[:, 2:3]
-            return np.column_stack([K[0, 0] * xy[:, 0] + K[0, 1] * xy[:, 1] + K[0, 2], K[1, 1] * xy[:, 1] + K[1, 2]])
+            out = np.empty((len(pts), 2))
+            out[:, 0] = fx * xy[:, 0] + skew * xy[:, 1] + cx
+            out[:, 1] = fy * xy[:, 1] + cy
+            return out
         import cv2
 
         pixels, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), self.matrix, self.dist_array)
@@ -236,11 +239,13 @@ class Camera:
         px = np.asarray(pixels, dtype=float).reshape(-1, 2)
         if len(px) == 0:
             return np.zeros((0, 2))
-        K = self.matrix
         if not self.has_distortion:
-            y = (px[:, 1] - K[1, 2]) / K[1, 1]
-            x = (px[:, 0] - K[0, 2] - K[0, 1] * y) / K[0, 0]
-            return np.column_stack([x, y])
+            (fx, skew, cx), (_, fy, cy), _ = self.K
+            out = np.empty((len(px), 2))
+            out[:, 1] = (px[:, 1] - cy) / fy
+            out[:, 0] = (px[:, 0] - cx - skew * out[:, 1]) / fx
+            return out
+        K = self.matrix
         import cv2
 
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
@@ -651,7 +656,9 @@ def reflection_points(
 def camera_rays(camera: Camera, pixels: np.ndarray) -> np.ndarray:
     """Unit rays (n, 3) in the camera frame through pixels (n, 2), distortion removed."""
     norm = camera.undistort_points(pixels)
-    return _unit_rows(np.column_stack([norm, np.ones(len(norm))]))
+    rays = np.ones((len(norm), 3))
+    rays[:, :2] = norm
+    return _unit_rows(rays)
 
 
 def reflect_camera_rays(O: np.ndarray, v: np.ndarray, pose: EyePose, eye: EyeModel) -> tuple[np.ndarray, np.ndarray]:
@@ -812,27 +819,27 @@ def _refine_on_conic(O, P, pose: EyePose, eye: EyeModel, S0: np.ndarray, steps: 
     o = pose.optical_axis_head
     A = pose.apex_head_mm
     ea = _any_perpendicular(o)
-    basis = np.stack([ea, _cross3(o, ea), o])  # rows: the lateral frame's axes
+    basis = np.array([ea, _cross3(o, ea), o])  # rows: the lateral frame's axes
     O_local = basis @ (np.asarray(O, float) - A)
-    n = len(S0)
-    P_local = np.tile((np.asarray(P, float).reshape(-1, 3) - A) @ basis.T, (3, 1))
+    bx0, by0, bz0 = ((np.asarray(P, float).reshape(-1, 3) - A) @ basis.T).T
     R, Q = eye.cornea_radius_mm, eye.asphericity
     q = (S0 - A) @ basis[:2].T
     h = 1e-7
-    offsets = np.repeat(np.array([[0.0, 0.0], [h, 0.0], [0.0, h]]), n, axis=0)
+    # Rows: the point itself, moved by h along the first and along the second lateral axis.
+    dx, dy = np.array([[0.0], [h], [0.0]]), np.array([[0.0], [0.0], [h]])
     for _ in range(steps):
-        x, y = (np.tile(q, (3, 1)) + offsets).T
+        x, y = q[:, 0] + dx, q[:, 1] + dy  # (3, n)
         z = _conic_depth(x * x + y * y, R, Q)
         ax, ay, az = O_local[0] - x, O_local[1] - y, O_local[2] + z
-        bx, by, bz = P_local[:, 0] - x, P_local[:, 1] - y, P_local[:, 2] + z
+        bx, by, bz = bx0 - x, by0 - y, bz0 + z
         na, nb = np.sqrt(ax * ax + ay * ay + az * az), np.sqrt(bx * bx + by * by + bz * bz)
         cx, cy, cz = ax / na + bx / nb, ay / na + by / nb, az / na + bz / nb
         w = R - (1.0 + Q) * z
         f1, f2 = cx * w - cz * x, cy * w - cz * y
-        j11, j21 = (f1[n : 2 * n] - f1[:n]) / h, (f2[n : 2 * n] - f2[:n]) / h
-        j12, j22 = (f1[2 * n :] - f1[:n]) / h, (f2[2 * n :] - f2[:n]) / h
+        j11, j21 = (f1[1] - f1[0]) / h, (f2[1] - f2[0]) / h
+        j12, j22 = (f1[2] - f1[0]) / h, (f2[2] - f2[0]) / h
         det = j11 * j22 - j12 * j21
-        q = q - np.column_stack([(j22 * f1[:n] - j12 * f2[:n]) / det, (j11 * f2[:n] - j21 * f1[:n]) / det])
+        q = q - np.stack([(j22 * f1[0] - j12 * f2[0]) / det, (j11 * f2[0] - j21 * f1[0]) / det], axis=1)
     z = _conic_depth(q[:, 0] ** 2 + q[:, 1] ** 2, R, Q)
     return A + q @ basis[:2] - z[:, None] * o
 
@@ -857,7 +864,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
-        return v / np.linalg.norm(v, axis=-1, keepdims=True)
+        return v / np.sqrt((v * v).sum(axis=-1, keepdims=True))  # np.linalg.norm's sum, without its overhead
 
 
 def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:

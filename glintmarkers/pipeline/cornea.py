@@ -74,8 +74,11 @@ from glintmarkers.params import Params, setting
 
 #: Pixel step of the numerical Jacobian of the back-projection (the residuals' pixel scale).
 _PIXEL_STEP = 0.5
+_PIXEL_OFFSETS = np.array([[[0.0, 0.0]], [[_PIXEL_STEP, 0.0]], [[0.0, _PIXEL_STEP]]])
 #: A tiny ridge on JᵀJ: a degenerate glint set stays solvable (1e-12 px² per unit step, far below any real term).
 _DAMPING = 1e-12 * np.eye(6)
+#: The virtual camera's intrinsic matrix (its image is in normalised coordinates).
+_IDENTITY = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -181,6 +184,15 @@ class EyeRig:
     def residual(self) -> np.ndarray | None:
         return None if self.residual_rotation is None else np.array(self.residual_rotation, dtype=float)
 
+    @cached_property
+    def covariance_to_head(self) -> np.ndarray:
+        """The 6×6 map of a camera-frame pose perturbation (δω [rad], δt [mm]) to the head frame's (δω [rad], δposition [m])."""
+        R = self.R_hc if self.residual is None else self.residual @ self.R_hc
+        T = np.zeros((6, 6))
+        T[:3, :3] = R
+        T[3:, 3:] = R / 1000.0
+        return T
+
     @property
     def cornea_lever_mm(self) -> float:
         """Distance from the rotation centre to the corneal centre of curvature."""
@@ -250,7 +262,7 @@ def _axis_from_pupil(model: EyeRig, pupil: Ellipse, iterations: int) -> tuple[np
     """The optical axis whose entrance-pupil circle images to an ellipse centred on ``pupil``'s,
     and the axis's Jacobian by the observed centre (3×2, per pixel)."""
     camera = model.camera
-    E = tuple(float(v) for v in model.rotation_centre)
+    E = model.rotation_centre_cam_mm
     lever = model.pupil_lever_mm
     ox, oy = (float(v) for v in camera.undistort_points(np.array([pupil.centre]))[0])
     focal = 0.5 * (camera.K[0][0] + camera.K[1][1])
@@ -260,7 +272,7 @@ def _axis_from_pupil(model: EyeRig, pupil: Ellipse, iterations: int) -> tuple[np
     radius = model.eye.entrance_pupil_radius_mm
     sx = sy = 0.0
     for _ in range(iterations):
-        centre = [E[k] + lever * axis[k] for k in range(3)]
+        centre = (E[0] + lever * axis[0], E[1] + lever * axis[1], E[2] + lever * axis[2])
         mx, my, major, _ = circle_image(centre, axis, radius)
         sx, sy = mx - centre[0] / centre[2], my - centre[1] / centre[2]
         radius *= 0.5 * pupil.major / (focal * major)  # the pupil's size varies: match the major axis
@@ -272,7 +284,7 @@ def _axis_from_pupil(model: EyeRig, pupil: Ellipse, iterations: int) -> tuple[np
     for dx, dy in ((step, 0.0), (0.0, step)):
         moved = _axis_through(ox - sx + dx, oy - sy + dy, E, lever)
         columns.append(np.zeros(3) if moved is None else np.subtract(moved, axis))
-    return np.array(axis), np.column_stack(columns)
+    return np.array(axis), np.array(columns).T
 
 
 def _axis_through(x: float, y: float, E: tuple[float, float, float], lever: float) -> tuple[float, float, float] | None:
@@ -284,7 +296,7 @@ def _axis_through(x: float, y: float, E: tuple[float, float, float], lever: floa
     if disc < 0:
         return None
     t = b - math.sqrt(disc)
-    return tuple((t * v[k] - E[k]) / lever for k in range(3))
+    return ((t * v[0] - E[0]) / lever, (t * v[1] - E[1]) / lever, (t * v[2] - E[2]) / lever)
 
 
 @dataclass(frozen=True)
@@ -324,7 +336,7 @@ def solve_cornea_pose(
     if n < 4:
         return ()
     eye, pose = model.eye, cornea.pose
-    rays = camera_rays(model.camera, np.concatenate([px, px + [_PIXEL_STEP, 0.0], px + [0.0, _PIXEL_STEP]]))
+    rays = camera_rays(model.camera, (px + _PIXEL_OFFSETS).reshape(-1, 2))  # the glints, then moved along x, along y
     S_all, w_all = reflect_camera_rays(np.zeros(3), rays, pose, eye)
     if not np.all(np.isfinite(S_all)):
         return ()
@@ -332,26 +344,46 @@ def solve_cornea_pose(
     starts = _ippe_on_bearings(obj, S, w)
     if not starts:
         return ()
-    a, b = _ray_axes(w)
-    axes = np.stack([a, b], axis=1)  # (n, 2, 3)
-    # Local Jacobian of each ray's angles by its pixel (2×2); its inverse maps angles to pixels.
-    d_angles = np.einsum("nij,knj->nik", axes, np.stack([w_all[n : 2 * n], w_all[2 * n :]])) / _PIXEL_STEP
-    P = np.einsum("nij,njk->nik", np.linalg.inv(d_angles), axes)
-    X = np.column_stack([obj, np.zeros(n)])
-    Rs = np.stack([R for R, _ in starts])
-    ts = np.stack([t for _, t in starts])
-    Rs, ts, J, residual = _refine(Rs, ts, X, S, w, P, params.refine_steps)
-    errors = _forward_errors(Rs, ts, X, px, S, model.camera, pose, eye)
+    P = _angle_to_pixel_maps(w, w_all[n : 2 * n], w_all[2 * n :])
+    X = np.zeros((n, 3))
+    X[:, :2] = obj
+    Rs = np.array([R for R, _ in starts])
+    ts = np.array([t for _, t in starts])
+    Rs, ts, J, residual, points = _refine(Rs, ts, X, S, w, P, params.refine_steps)
+    errors = _forward_errors(points, px, S, model.camera, pose, eye)
     dof = max(2 * n - 6, 1)
     variance = np.maximum(np.einsum("kp,kp->k", residual, residual) / dof, params.glint_noise_px**2)
-    covariance_cam = variance[:, None, None] * _inverse(np.einsum("kpi,kpj->kij", J, J))
+    Jt = J.transpose(0, 2, 1)
+    covariance = _covariance_to_head(variance[:, None, None] * _inverse(Jt @ J), model)
     solutions = []
     for k in range(len(Rs)):
         R_hm, position = model.to_head(Rs[k], ts[k])
-        solutions.append(
-            CorneaSolution(R_hm, position, Rs[k], ts[k], float(errors[k]), _covariance_to_head(covariance_cam[k], model))
-        )
+        solutions.append(CorneaSolution(R_hm, position, Rs[k], ts[k], float(errors[k]), covariance[k]))
     return tuple(solutions)
+
+
+def _angle_to_pixel_maps(w: np.ndarray, w_dx: np.ndarray, w_dy: np.ndarray) -> np.ndarray:
+    """Per glint, the 2×3 map from a ray's transverse offset to pixels (n, 2, 3).
+
+    ``w`` are the reflected rays of the glints, ``w_dx`` and ``w_dy`` those of the glints moved by
+    ``_PIXEL_STEP`` along x and y. Two unit axes perpendicular to each ray and to each other,
+    a ⟂ w and +x, b = w × a, measure its angles; the local Jacobian of those angles by the pixel
+    (2×2) is inverted in closed form and applied to them. The rays of a marker 2–4 m ahead leave
+    the cornea within ~60° of the optical axis, never along the camera's x axis, so a = w × x̂
+    never degenerates.
+    """
+    wx, wy, wz = w.T
+    norm = np.sqrt(wz * wz + wy * wy)
+    a1, a2 = wz / norm, -wy / norm  # a = w × (1, 0, 0), normalised: (0, a1, a2)
+    axes = np.zeros((len(w), 2, 3))
+    axes[:, 0, 1], axes[:, 0, 2] = a1, a2
+    axes[:, 1, 0], axes[:, 1, 1], axes[:, 1, 2] = wy * a2 - wz * a1, -(wx * a2), wx * a1  # b = w × a
+    d = axes @ np.stack([w_dx, w_dy], axis=2)  # (n, 2, 2): d angle_i / d pixel_j × step
+    det = (d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]) / _PIXEL_STEP
+    inverse = np.empty_like(d)
+    inverse[:, 0, 0], inverse[:, 0, 1] = d[:, 1, 1] / det, -d[:, 0, 1] / det
+    inverse[:, 1, 0], inverse[:, 1, 1] = -d[:, 1, 0] / det, d[:, 0, 0] / det
+    return inverse @ axes
 
 
 def _inverse(M: np.ndarray) -> np.ndarray:
@@ -365,33 +397,16 @@ def _inverse(M: np.ndarray) -> np.ndarray:
 def _ippe_on_bearings(obj_mm: np.ndarray, S: np.ndarray, w: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """IPPE's solutions (R_cam, t_cam in mm) from the rays' bearings in a virtual camera at their mean origin."""
     R_cv, bearings = virtual_camera(w)
-    origin = S.mean(axis=0)
-    objects = np.column_stack([obj_mm / 1000.0, np.zeros(len(obj_mm))]).reshape(-1, 1, 3)
+    origin = S.sum(axis=0) / len(S)
+    objects = np.zeros((len(obj_mm), 1, 3))
+    objects[:, 0, :2] = obj_mm / 1000.0
     try:
         count, rvecs, tvecs, _ = cv2.solvePnPGeneric(
-            objects, bearings.reshape(-1, 1, 2), np.eye(3), None, flags=cv2.SOLVEPNP_IPPE
+            objects, bearings.reshape(-1, 1, 2), _IDENTITY, None, flags=cv2.SOLVEPNP_IPPE
         )
     except cv2.error:
         return []
-    out = []
-    for rvec, tvec in zip(rvecs[:count], tvecs[:count]):
-        R_vm = cv2.Rodrigues(rvec)[0]
-        out.append((R_cv @ R_vm, origin + 1000.0 * (R_cv @ np.asarray(tvec).ravel())))
-    return out
-
-
-def _ray_axes(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit axes perpendicular to each ray (n, 3) and to each other: a ⟂ w and +x, b = w × a.
-
-    The rays of a marker 2–4 m ahead leave the cornea within ~60° of the optical axis, never
-    along the camera's x axis, so a = w × x̂ never degenerates.
-    """
-    a = np.column_stack([np.zeros(len(w)), w[:, 2], -w[:, 1]])  # w × (1, 0, 0)
-    a /= np.sqrt(np.einsum("ij,ij->i", a, a))[:, None]
-    b = np.column_stack(
-        [w[:, 1] * a[:, 2] - w[:, 2] * a[:, 1], w[:, 2] * a[:, 0] - w[:, 0] * a[:, 2], w[:, 0] * a[:, 1] - w[:, 1] * a[:, 0]]
-    )
-    return a, b
+    return [(R_cv @ so3_exp(rvec), origin + 1000.0 * (R_cv @ tvec.ravel())) for rvec, tvec in zip(rvecs[:count], tvecs[:count])]
 
 
 def _refine(Rs, ts, X, S, w, P, steps):
@@ -402,65 +417,61 @@ def _refine(Rs, ts, X, S, w, P, steps):
     axes followed by the local angle-to-pixel Jacobian. Rotations are perturbed on the left
     (R ← exp([δω]×)·R), translations additively (mm). IPPE's starts lie in the basin of
     convergence; a start whose refined cost ends above its initial one keeps its initial pose.
-    Returns the poses, the Jacobians at them and their residuals (pixels).
+    Returns the poses, the Jacobians at them, their residuals (pixels) and the marker's patches
+    placed by each pose (m, n, 3).
     """
     m, n = len(Rs), len(X)
+    Xt = X.T
+    w_rows = w[:, None, :]  # (n, 1, 3)
 
     def evaluate(Rs, ts):
-        RX = np.einsum("kij,nj->kni", Rs, X)
-        u = RX + ts[:, None, :] - S[None]
-        depth = np.einsum("kni,ni->kn", u, w)[:, :, None]
-        res = np.einsum("nij,knj->kni", P, u) / depth
-        return RX, depth, res
+        RX = (Rs @ Xt).transpose(0, 2, 1)  # (m, n, 3)
+        u = RX + (ts[:, None, :] - S)
+        depth = (u * w).sum(axis=2)[:, :, None]
+        res = (P @ u[..., None])[..., 0] / depth
+        return RX, u, depth, res
 
     def jacobian(RX, depth, res):
-        d_u = (P[None] - res[..., None] * w[None, :, None, :]) / depth[..., None]  # (m, n, 2, 3)
+        d_u = (P - res[..., None] * w_rows) / depth[..., None]  # (m, n, 2, 3)
         p = RX[:, :, None, :]  # du/dω = −[R X]×, so each row g of d_u gives (R X) × g
-        d_omega = np.stack(
-            [
-                p[..., 1] * d_u[..., 2] - p[..., 2] * d_u[..., 1],
-                p[..., 2] * d_u[..., 0] - p[..., 0] * d_u[..., 2],
-                p[..., 0] * d_u[..., 1] - p[..., 1] * d_u[..., 0],
-            ],
-            axis=-1,
-        )
-        return np.concatenate([d_omega, d_u], axis=3).reshape(m, 2 * n, 6)
+        J = np.empty((m, n, 2, 6))
+        J[..., 0] = p[..., 1] * d_u[..., 2] - p[..., 2] * d_u[..., 1]
+        J[..., 1] = p[..., 2] * d_u[..., 0] - p[..., 0] * d_u[..., 2]
+        J[..., 2] = p[..., 0] * d_u[..., 1] - p[..., 1] * d_u[..., 0]
+        J[..., 3:] = d_u
+        return J.reshape(m, 2 * n, 6)
 
     start_R, start_t = Rs, ts
-    RX, depth, res = evaluate(Rs, ts)
-    start_cost = np.einsum("kni,kni->k", res, res)
+    RX, u, depth, res = evaluate(Rs, ts)
+    start_cost = (res * res).sum(axis=(1, 2))
     for _ in range(steps):
         J = jacobian(RX, depth, res)
-        r = res.reshape(m, 2 * n)
-        JtJ = np.einsum("kpi,kpj->kij", J, J)
-        step = -np.linalg.solve(JtJ + _DAMPING, np.einsum("kpi,kp->ki", J, r)[:, :, None])[:, :, 0]
-        Rs = np.stack([so3_exp(s[:3]) @ R for s, R in zip(step, Rs)])
+        Jt = J.transpose(0, 2, 1)
+        step = -np.linalg.solve(Jt @ J + _DAMPING, Jt @ res.reshape(m, 2 * n, 1))[:, :, 0]
+        Rs = np.array([so3_exp(s[:3]) @ R for s, R in zip(step, Rs)])
         ts = ts + step[:, 3:]
-        RX, depth, res = evaluate(Rs, ts)
-    worse = np.einsum("kni,kni->k", res, res) > start_cost
+        RX, u, depth, res = evaluate(Rs, ts)
+    worse = (res * res).sum(axis=(1, 2)) > start_cost
     if worse.any():
         Rs, ts = np.where(worse[:, None, None], start_R, Rs), np.where(worse[:, None], start_t, ts)
-        RX, depth, res = evaluate(Rs, ts)
-    return Rs, ts, jacobian(RX, depth, res), res.reshape(m, 2 * n)
+        RX, u, depth, res = evaluate(Rs, ts)
+    return Rs, ts, jacobian(RX, depth, res), res.reshape(m, 2 * n), u + S
 
 
-def _forward_errors(Rs, ts, X, pixels, S, camera: Camera, pose: EyePose, eye: EyeModel) -> np.ndarray:
-    """RMS pixel distance between observed glints and the exact forward projection of each pose's patches."""
-    m, n = len(Rs), len(X)
-    points = (np.einsum("kij,nj->kni", Rs, X) + ts[:, None, :]).reshape(-1, 3)
+def _forward_errors(points, pixels, S, camera: Camera, pose: EyePose, eye: EyeModel) -> np.ndarray:
+    """RMS pixel distance between observed glints and the exact forward projection of each pose's
+    patches (``points``: (m, n, 3), camera frame)."""
+    m, n = points.shape[:2]
     # One Newton step from the observed reflection points: the refined poses' patches reflect within a
     # few µm of them, where one step is exact to ~1e-4 px.
-    reflection = reflection_points(np.zeros(3), pose, eye, points, start=np.tile(S, (m, 1)), steps=1)
-    predicted = camera.project(reflection).reshape(m, n, 2)
-    return np.sqrt(np.mean(np.sum((predicted - pixels[None]) ** 2, axis=2), axis=1))
+    reflection = reflection_points(np.zeros(3), pose, eye, points.reshape(-1, 3), start=np.tile(S, (m, 1)), steps=1)
+    d = camera.project(reflection).reshape(m, n, 2) - pixels
+    return np.sqrt((d * d).sum(axis=(1, 2)) / n)
 
 
 def _covariance_to_head(covariance_cam: np.ndarray, model: EyeRig) -> np.ndarray:
-    """(δω_cam [rad], δt_cam [mm]) covariance → (δω_H [rad], δposition_H [m])."""
-    R = model.R_hc if model.residual is None else model.residual @ model.R_hc
-    T = np.zeros((6, 6))
-    T[:3, :3] = R
-    T[3:, 3:] = R / 1000.0
+    """(δω_cam [rad], δt_cam [mm]) covariances (..., 6, 6) → (δω_H [rad], δposition_H [m])."""
+    T = model.covariance_to_head
     return T @ covariance_cam @ T.T
 
 

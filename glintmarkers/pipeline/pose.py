@@ -51,7 +51,7 @@ import numpy as np
 
 from glintmarkers.ellipse import Ellipse
 from glintmarkers.errors import GlintError
-from glintmarkers.frames import rot_z, rotation_angle_deg, so3_exp, so3_log
+from glintmarkers.frames import rot_z, so3_exp, so3_log
 from glintmarkers.optics import Camera, camera_rays, reflect_camera_rays
 from glintmarkers.params import Params, setting
 from glintmarkers.pipeline.cornea import Cornea, CorneaParams, EyeRig, estimate_cornea, solve_cornea_pose
@@ -225,8 +225,8 @@ def _through_cornea(
     if len(planar) != 2 or len(model_based) != 2:
         return planar
     turn = 2.0 * np.outer(normal, normal) - np.eye(3)
-    mapped = [model.R_hc @ turn @ s.rotation @ MIRROR_TURN for s in planar]
-    pairs = [[rotation_angle_deg(m, c.track_rotation) for c in model_based] for m in mapped]
+    mapped = np.stack([model.R_hc @ turn @ s.rotation @ MIRROR_TURN for s in planar])
+    pairs = np.degrees(_angles_between(mapped, np.stack([c.track_rotation for c in model_based])))
     direct, swapped = pairs[0][0] + pairs[1][1], pairs[0][1] + pairs[1][0]
     if abs(direct - swapped) < margin_deg:
         return planar
@@ -266,13 +266,13 @@ class SolutionTracker:
         if len(solutions) == 1:
             self.reset()
             return 0, 1.0
-        tracks = [s.track_rotation for s in solutions]
+        tracks = np.stack([s.track_rotation for s in solutions])
         prior = 0.0  # log-odds that solution 0 is the true pose, before this frame's residuals
         if self._rotations is not None:
             dt = max(t - self._time, 1e-3)
             sigma = math.radians(p.motion_sd_deg) * max(1.0, dt * 15.0)
-            predicted = [so3_exp(v * dt) @ R for v, R in zip(self._velocities, self._rotations)]
-            d = np.array([[math.radians(rotation_angle_deg(P, R)) for R in tracks] for P in predicted])
+            predicted = np.stack([so3_exp(v * dt) @ R for v, R in zip(self._velocities, self._rotations)])
+            d = _angles_between(predicted, tracks)
             log_direct = -0.5 * (d[0, 0] ** 2 + d[1, 1] ** 2) / sigma**2
             log_swap = -0.5 * (d[0, 1] ** 2 + d[1, 0] ** 2) / sigma**2
             q = 1.0 / (1.0 + math.exp(min(log_swap - log_direct, 700.0)))  # P(direct pairing)
@@ -301,7 +301,16 @@ class SolutionTracker:
         dof = min(a.dof, b.dof)
         variance = max(p.glint_noise_px**2, min(a.cost, b.cost) / dof)
         evidence = 0.5 * (b.cost - a.cost) / variance
-        return float(np.clip(evidence, -p.max_frame_evidence, p.max_frame_evidence))
+        return float(min(max(evidence, -p.max_frame_evidence), p.max_frame_evidence))
+
+
+def _angles_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Angles (radians) of the rotations taking each of ``A`` (a, 3, 3) to each of ``B`` (b, 3, 3): (a, b).
+
+    trace(AᵀB) = Σ A∘B, one product for all pairs (what ``rotation_angle_deg`` gives one pair at a time).
+    """
+    cos = (np.einsum("aij,bij->ab", A, B) - 1.0) / 2.0
+    return np.arccos(np.clip(cos, -1.0, 1.0))
 
 
 def _raw_pose(method: str, solutions: Sequence[Solution], choice: int, confidence: float) -> RawPose:
@@ -317,7 +326,7 @@ def _raw_pose(method: str, solutions: Sequence[Solution], choice: int, confidenc
         alternative_translation_m=None if other is None else _vector(other.translation_m),
         method=method,
         confidence=float(confidence),
-        covariance=None if chosen.covariance is None else tuple(tuple(float(v) for v in row) for row in chosen.covariance),
+        covariance=None if chosen.covariance is None else _matrix(chosen.covariance),
     )
 
 
@@ -366,7 +375,7 @@ class PoseStage:
         if not self.uses_model:
             self._cornea = None
             return None
-        if self.model.camera != self.camera:
+        if self.model.camera is not self.camera and self.model.camera != self.camera:
             self.model = self.model.with_camera(self.camera)
         self._cornea = estimate_cornea(self.model, pupil, self.params.cornea)
         return self._cornea
@@ -401,9 +410,9 @@ class PoseStage:
         return _raw_pose(measurement.method, measurement.solutions, choice, confidence)
 
 
-def _matrix(R: np.ndarray) -> tuple[tuple[float, float, float], ...]:
-    return tuple(tuple(float(v) for v in row) for row in R)
+def _matrix(R: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    return tuple(map(tuple, np.asarray(R, dtype=float).tolist()))
 
 
 def _vector(t: np.ndarray) -> tuple[float, float, float]:
-    return tuple(float(v) for v in np.asarray(t).ravel())
+    return tuple(np.asarray(t, dtype=float).ravel().tolist())
