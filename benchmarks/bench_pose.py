@@ -450,22 +450,58 @@ def bench_study1(args) -> int:
 
 def bench_study3(args) -> int:
     params = PoseParams(glint_noise_px=max(args.noise, 0.02))
-    by_user = {p: study3_sessions(p, args) for p in range(args.first, args.first + args.participants)}
+    start = time.perf_counter()
+    by_user = {}
+    for p in range(args.first, args.first + args.participants):
+        by_user[p] = study3_sessions(p, args)
+        print(f"participant {p}: 6 sessions in {time.perf_counter() - start:.0f} s", flush=True)
     result = evaluate(by_user, None, params, Protocol.paper(), (10.0, 20.0), methods(args))
+    print_study3(result, by_user)
+    print(f"total {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+def print_study3(result: dict, by_user: dict[int, list[Session]]) -> None:
+    """Study 3 as Study 1 is printed: orientation MAE per gaze offset and distance, distance per
+    offset, the frames each offset posed (a glint counts only over the pupil, so a board far
+    enough from the gaze leaves none), the solution choice, each beside the paper's figures."""
     scores = result["scores"]
-    print("\n=== Study 3 (peripheral board), full board ===")
+    print("\n=== Study 3 (gaze held beside the board), full board ===")
     for offset in (10.0, 20.0):
+        posed = {name: scores[name][offset].frames()[0] for name in scores}
+        sessions = [s for sessions in by_user.values() for s in sessions if s.condition == offset]
+        seen = sum(1 for s in sessions for r in s.recording.results if r.markers)
+        total = sum(len(s.recording.results) for s in sessions)
+        print(
+            f"gaze {offset:g}° beside the board: board posed in {seen}/{total} frames; scored orientation frames "
+            + ", ".join(f"{name} {n}" for name, n in posed.items())
+        )
+        print("orientation MAE (yaw / pitch / roll, degrees; mean over participants):")
         for distance in DISTANCES:
-            row = f"  gaze {offset:g}° {distance:g} m"
+            row = f"  {distance:g} m"
+            if offset == 20.0:
+                row += f"   paper: {PAPER['study3']['20']}"
             for name in scores:
                 mae, _ = scores[name][offset].orientation_mae(distance)
                 row += f" | {name}: {mae[0]:.2f} / {mae[1]:.2f} / {mae[2]:.2f}"
             print(row)
+        for name in scores:
+            s = scores[name][offset]
+            per = "  ".join(f"{d:g} m {100 * s.distance_mae(d)[0]:.1f} cm" for d in DISTANCES)
+            mae, sd = s.distance_mae()
+            print(f"  distance {name:<20} MAE {mae:.3f} m (sd across users {sd:.3f}), R² {s.r2():.4f}; {per}")
+    print("distance, both offsets:")
     for name in scores:
         s = scores[name]["all"]
-        print(f"  distance {name:<20} MAE {s.distance_mae()[0]:.3f} m, R² {s.r2():.4f}")
+        print(f"  {name:<20} MAE {s.distance_mae()[0]:.3f} m, R² {s.r2():.4f}")
     print(f"  paper (20°): {PAPER['study3']['20']}; distance {PAPER['study3']['distance']}")
-    return 0
+    for method, shares in result["shares"].items():
+        hits, total = shares["head"]
+        if total:
+            print(
+                f"kept solution = nearer one, frames with |yaw| or |pitch| ≥ 10° ({method}, {total} frames): "
+                f"sequential test {100 * hits[0] / total:.2f}%, lower error per frame {100 * hits[2] / total:.2f}%"
+            )
 
 
 def bench_turned_start(args) -> int:

@@ -395,7 +395,7 @@ def _inverse(M: np.ndarray) -> np.ndarray:
 
 
 def _ippe_on_bearings(obj_mm: np.ndarray, S: np.ndarray, w: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """IPPE's solutions (R_cam, t_cam in mm) from the rays' bearings in a virtual camera at their mean origin."""
+    """IPPE's finite solutions (R_cam, t_cam in mm) from the rays' bearings in a virtual camera at their mean origin."""
     R_cv, bearings = virtual_camera(w)
     origin = S.sum(axis=0) / len(S)
     objects = np.zeros((len(obj_mm), 1, 3))
@@ -406,7 +406,11 @@ def _ippe_on_bearings(obj_mm: np.ndarray, S: np.ndarray, w: np.ndarray) -> list[
         )
     except cv2.error:
         return []
-    return [(R_cv @ so3_exp(rvec), origin + 1000.0 * (R_cv @ tvec.ravel())) for rvec, tvec in zip(rvecs[:count], tvecs[:count])]
+    return [
+        (R_cv @ so3_exp(rvec), origin + 1000.0 * (R_cv @ tvec.ravel()))
+        for rvec, tvec in zip(rvecs[:count], tvecs[:count])
+        if np.isfinite(rvec).all() and np.isfinite(tvec).all()  # IPPE gives NaN for collinear points
+    ]
 
 
 def _refine(Rs, ts, X, S, w, P, steps):

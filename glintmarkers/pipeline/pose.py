@@ -176,7 +176,8 @@ def solve_raw_pose(
 
 
 def planar_solutions(object_points_m: np.ndarray, pixels: np.ndarray, camera: Camera) -> tuple[Solution, ...]:
-    """IPPE's solutions on the glint pixels (the paper's pose), in IPPE's order; empty on failure."""
+    """IPPE's solutions on the glint pixels (the paper's pose), in IPPE's order; empty on failure
+    (non-finite solutions, as IPPE gives for collinear points, are dropped)."""
     obj = np.asarray(object_points_m, dtype=np.float64).reshape(-1, 3)
     if len(obj) < 4:
         return ()
@@ -190,6 +191,8 @@ def planar_solutions(object_points_m: np.ndarray, pixels: np.ndarray, camera: Ca
     focal = 0.5 * (camera.K[0][0] + camera.K[1][1])
     out = []
     for k in range(count):
+        if not (np.all(np.isfinite(rvecs[k])) and np.all(np.isfinite(tvecs[k]))):
+            continue  # IPPE's NaN pose of collinear points (a marker seen by one row of glints)
         R = cv2.Rodrigues(rvecs[k])[0]
         error = float(np.asarray(errors).ravel()[k]) * focal
         out.append(

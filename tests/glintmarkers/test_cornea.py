@@ -15,6 +15,7 @@ from glintmarkers.optics import (
     virtual_camera,
 )
 from glintmarkers.pipeline.cornea import CorneaParams, EyeRig, estimate_cornea, solve_cornea_pose
+from glintmarkers.pipeline.pose import PoseParams, PoseStage
 from glintmarkers.sim.glintlevel import pupil_ellipse
 
 ASPHERIC = Rig.paper_prototype(eye=EyeModel(cornea_radius_mm=7.6, asphericity=-0.3, kappa_deg=(4.0, 1.0)), angle_side_deg=4.0)
@@ -124,3 +125,15 @@ def test_the_covariance_predicts_the_scatter_of_noisy_poses():
 def test_fewer_than_four_glints_give_no_pose():
     model = EyeRig.from_rig(ASPHERIC)
     assert solve_cornea_pose(SQUARE[:3], np.zeros((3, 2)), model, estimate_cornea(model, None)) == ()
+
+
+def test_one_column_of_glints_gives_no_pose_rather_than_nan():
+    """Four collinear patches (a board seen by one column, as at Study 3's gaze offsets) leave IPPE
+    undetermined: it returns NaN, which neither method may report."""
+    model = EyeRig.from_rig(ASPHERIC)
+    column = SQUARE[[1, 5, 9, 13]]
+    pixels = glints(ASPHERIC, rotation_from_angles(10.0, 5.0, 0.0), (0.0, 0.0, 2.0), points=column)
+    assert solve_cornea_pose(column, pixels, model, estimate_cornea(model, None)) == ()
+    stage = PoseStage(PoseParams(method="planar"), model)
+    stage.begin_frame(None)
+    assert stage.measure(column, pixels) is None
