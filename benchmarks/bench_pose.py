@@ -19,7 +19,9 @@ Subcommands (one command each):
 - ``turned-start``: sessions starting with the board at yaw ±30° (issue 18, mechanism 4): the
   share in which the kept solution is the nearer one on every frame from 1 s to 3 s with |yaw|
   or |pitch| ≥ 10°, and on the first frame.
-- ``speed``: cost of the pose stage per marker per frame, ``cornea`` against ``planar``.
+- ``speed``: cost of the pose stage per marker per frame, ``cornea`` against ``planar``: the variants
+  take turns on every frame and each frame keeps its quietest of five passes, so a shared
+  machine's load hits them alike and the ratio is measured in one run.
 - ``default-model``: fit the bundled shared model (``templates/calibration/shared-model.json``)
   on simulated participants 100–109 (disjoint from the benchmark's).
 
@@ -565,29 +567,30 @@ def bench_speed(args) -> int:
         "planar, scored through the cornea": PoseParams(method="planar"),
         "cornea": PoseParams(method="cornea"),
     }
-    times = {}
-    for name, params in variants.items():
-        stage = PoseStage(params, model, rig.camera)
-        passes = []
-        for repeat in range(4):  # one warm-up pass, then the quietest of three (the machine is shared)
+    stages = {name: PoseStage(params, model, rig.camera) for name, params in variants.items()}
+    frames = [f for f in frames if f.markers[0].seen.sum() >= 4]
+    passes = 5
+    per = {name: np.full((passes, len(frames)), np.inf) for name in variants}
+    for k in range(passes + 1):  # one warm-up pass; in each frame the variants take turns, so load hits them alike
+        for stage in stages.values():
             stage.reset()
-            per = []
-            for f in frames:
-                m = f.markers[0]
-                if m.seen.sum() < 4:
-                    continue
+        for i, f in enumerate(frames):
+            m = f.markers[0]
+            for name, stage in stages.items():
                 start = time.perf_counter()
                 stage.begin_frame(f.pupil)
                 measurement = stage.measure(m.patches_mm[m.seen], m.pixels[m.seen])
                 stage.choose(m.id, measurement, f.time_s, f.index)
-                per.append(1000.0 * (time.perf_counter() - start))
-            if repeat:
-                passes.append(per)
-        per = min(passes, key=np.median)
-        times[name] = float(np.median(per))
+                if k:
+                    per[name][k - 1, i] = 1000.0 * (time.perf_counter() - start)
+    times = {}
+    for name in variants:
+        quietest = per[name].min(axis=0)  # each frame's least disturbed pass (the machine is shared)
+        times[name] = float(np.median(quietest))
         print(
-            f"{name:<36} median {times[name]:.3f} ms per marker per frame (p10 {np.percentile(per, 10):.3f}, "
-            f"p90 {np.percentile(per, 90):.3f}; cornea placed from the pupil included; quietest of 3 passes)"
+            f"{name:<36} median {times[name]:.3f} ms per marker per frame (p10 {np.percentile(quietest, 10):.3f}, "
+            f"p90 {np.percentile(quietest, 90):.3f}; median of one pass {np.median(per[name], axis=1).min():.3f}; "
+            f"cornea placed from the pupil included; {len(frames)} frames, quietest of {passes} passes per frame)"
         )
     base = times["planar (paper: IPPE on pixels)"]
     print(f"ratio cornea / planar: {times['cornea'] / base:.2f}×")

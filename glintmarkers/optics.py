@@ -687,12 +687,13 @@ def virtual_camera(directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     these bearings then sees the marker unmirrored and at its true scale.
     """
     d = np.asarray(directions, dtype=float)
-    if d.ndim == 2:  # one bundle: the same steps without the batch axis (this runs per marker per frame)
-        z = d.sum(axis=0)
-        z /= math.sqrt(z @ z)
-        x = _cross3(np.array([0.0, 1.0, 0.0]), z)
-        x /= math.sqrt(x @ x)
-        R = np.column_stack([x, _cross3(z, x), z])
+    if d.ndim == 2:  # one bundle: the same steps on plain floats (this runs per marker per frame)
+        zx, zy, zz = d.sum(axis=0).tolist()
+        norm = math.sqrt(zx * zx + zy * zy + zz * zz)
+        zx, zy, zz = zx / norm, zy / norm, zz / norm
+        norm = math.sqrt(zz * zz + zx * zx)
+        xx, xz = zz / norm, -zx / norm  # x = (0, 1, 0) × z, normalised (its y is 0)
+        R = np.array([[xx, zy * xz, zx], [0.0, zz * xx - zx * xz, zy], [xz, -zy * xx, zz]])  # columns x, z × x, z
         local = d @ R
         return R, np.ascontiguousarray(local[:, :2] / local[:, 2:3])
     z = d.mean(axis=1)

@@ -74,6 +74,7 @@ from glintmarkers.params import Params, setting
 
 #: Pixel step of the numerical Jacobian of the back-projection (the residuals' pixel scale).
 _PIXEL_STEP = 0.5
+#: The glints, then moved by that step along x and along y (broadcast over the glints: (3, 1, 2)).
 _PIXEL_OFFSETS = np.array([[[0.0, 0.0]], [[_PIXEL_STEP, 0.0]], [[0.0, _PIXEL_STEP]]])
 #: A tiny ridge on JᵀJ: a degenerate glint set stays solvable (1e-12 px² per unit step, far below any real term).
 _DAMPING = 1e-12 * np.eye(6)
@@ -336,7 +337,7 @@ def solve_cornea_pose(
     if n < 4:
         return ()
     eye, pose = model.eye, cornea.pose
-    rays = camera_rays(model.camera, (px + _PIXEL_OFFSETS).reshape(-1, 2))  # the glints, then moved along x, along y
+    rays = camera_rays(model.camera, (px + _PIXEL_OFFSETS).reshape(-1, 2))
     S_all, w_all = reflect_camera_rays(np.zeros(3), rays, pose, eye)
     if not np.all(np.isfinite(S_all)):
         return ()
@@ -409,7 +410,7 @@ def _ippe_on_bearings(obj_mm: np.ndarray, S: np.ndarray, w: np.ndarray) -> list[
     return [
         (R_cv @ so3_exp(rvec), origin + 1000.0 * (R_cv @ tvec.ravel()))
         for rvec, tvec in zip(rvecs[:count], tvecs[:count])
-        if np.isfinite(rvec).all() and np.isfinite(tvec).all()  # IPPE gives NaN for collinear points
+        if math.isfinite(rvec.sum() + tvec.sum())  # IPPE gives NaN for collinear points
     ]
 
 

@@ -269,12 +269,12 @@ class SolutionTracker:
         if len(solutions) == 1:
             self.reset()
             return 0, 1.0
-        tracks = np.stack([s.track_rotation for s in solutions])
+        tracks = np.array([s.track_rotation for s in solutions])
         prior = 0.0  # log-odds that solution 0 is the true pose, before this frame's residuals
         if self._rotations is not None:
             dt = max(t - self._time, 1e-3)
             sigma = math.radians(p.motion_sd_deg) * max(1.0, dt * 15.0)
-            predicted = np.stack([so3_exp(v * dt) @ R for v, R in zip(self._velocities, self._rotations)])
+            predicted = np.array([so3_exp(v * dt) @ R for v, R in zip(self._velocities, self._rotations)])
             d = _angles_between(predicted, tracks)
             log_direct = -0.5 * (d[0, 0] ** 2 + d[1, 1] ** 2) / sigma**2
             log_swap = -0.5 * (d[0, 1] ** 2 + d[1, 0] ** 2) / sigma**2
