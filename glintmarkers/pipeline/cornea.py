@@ -339,7 +339,7 @@ def solve_cornea_pose(
     eye, pose = model.eye, cornea.pose
     rays = camera_rays(model.camera, (px + _PIXEL_OFFSETS).reshape(-1, 2))
     S_all, w_all = reflect_camera_rays(np.zeros(3), rays, pose, eye)
-    if not np.all(np.isfinite(S_all)):
+    if not math.isfinite(S_all.sum()):  # a ray missed the cornea
         return ()
     S, w = S_all[:n], w_all[:n]
     starts = _ippe_on_bearings(obj, S, w)
@@ -353,7 +353,7 @@ def solve_cornea_pose(
     Rs, ts, J, residual, points = _refine(Rs, ts, X, S, w, P, params.refine_steps)
     errors = _forward_errors(points, px, S, model.camera, pose, eye)
     dof = max(2 * n - 6, 1)
-    variance = np.maximum(np.einsum("kp,kp->k", residual, residual) / dof, params.glint_noise_px**2)
+    variance = np.maximum((residual * residual).sum(axis=1) / dof, params.glint_noise_px**2)
     Jt = J.transpose(0, 2, 1)
     covariance = _covariance_to_head(variance[:, None, None] * _inverse(Jt @ J), model)
     solutions = []
