@@ -160,3 +160,10 @@ def test_compressing_the_eye_window_equals_compressing_the_whole_frame():
     inner = (slice((y0 // 8) * 8, -(-y1 // 8) * 8), slice((x0 // 8) * 8, -(-x1 // 8) * 8))
     assert np.array_equal(window[inner], whole[inner])
     assert not np.array_equal(window[inner], image[inner])
+
+
+def test_the_command_lines_condition_names_are_the_realism_presets():
+    """``evaluate`` and ``demo`` list the names without importing the renderer (fast ``--help``)."""
+    from glintmarkers.commands.evaluate import CONDITION_NAMES
+
+    assert tuple(CONDITIONS) == CONDITION_NAMES
