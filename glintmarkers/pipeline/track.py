@@ -103,7 +103,9 @@ class Track:
     marker was identified, in frame ``identified_frame``. ``anchor`` and ``corners`` index the
     orientation anchor's and the four corners' glints in ``glints``. ``homography`` maps
     marker-frame millimetres to pixels, as :class:`Identification`'s; ``pitch_mm`` is the
-    layout's pitch, which takes it to and from the cell units of the grid fits.
+    layout's pitch, which takes it to and from the cell units of the grid fits. ``cell_units``,
+    ``empty_units`` and ``erased_units`` are those cells' centres in cell units (unit pitch),
+    computed once per track: every followed frame fits and projects them.
     """
 
     layout_id: int
@@ -123,6 +125,9 @@ class Track:
     erased_px: np.ndarray
     anchor: int
     corners: tuple[int, ...]
+    cell_units: np.ndarray
+    empty_units: np.ndarray
+    erased_units: np.ndarray
     pitch_mm: float = 1.0
 
 
@@ -151,6 +156,7 @@ class Tracker:
         self.glint_params = glint_params or GlintParams()
         self.identify_params = identify_params or IdentifyParams()
         self._tracks: tuple[Track, ...] = ()
+        self._followed: _Followed | None = None
         self._previous: tuple[np.ndarray, tuple[int, int, int, int]] | None = None
         self._pupil: Pupil | None = None
         self._shape: tuple[int, ...] = ()
@@ -165,7 +171,7 @@ class Tracker:
 
     def reset(self, reason: str = "no markers") -> None:
         """Forget every track (a blink, a new stream): the next frame is detected."""
-        self._tracks, self._previous, self._pupil = (), None, None
+        self._tracks, self._followed, self._previous, self._pupil = (), None, None, None
         self.outcome = reason
 
     @property
@@ -188,8 +194,7 @@ class Tracker:
             self.outcome = measured
             return None
         self.outcome = "tracked"
-        before = np.array([g.xy for t in self._tracks for g in t.glints])
-        self._unread = self._unread + np.mean(predicted - before, axis=0)  # moved as the glints moved
+        self._unread = self._unread + np.mean(predicted - self._followed.points, axis=0)  # moved as the glints moved
         return replace(measured, unread=tuple((float(x), float(y)) for x, y in self._unread))
 
     def _why_not(self, pupil: Pupil, frame: int) -> str:
@@ -238,6 +243,7 @@ class Tracker:
                 _track(ident, glints, layouts[ident.layout_id], frame) if before is None else _moved(before, ident, glints)
             )
         self._tracks = tuple(tracks)
+        self._followed = _Followed.of(self._tracks, self.blur_sigma_px) if tracks else None
         self._previous = self._keep(grey, pupil) if tracks else None
         self._pupil, self._shape = pupil, grey.shape
         if detected:
@@ -247,24 +253,23 @@ class Tracker:
 
     def _window(self) -> int:
         """The Lucas–Kanade window (odd, px) for the tracks' smallest cell spacing."""
-        spacing = min(t.spacing_px for t in self._tracks)
+        spacing = float(self._followed.spacing.min())
         return max(self.params.min_flow_window, 2 * int(self.params.flow_window * spacing / 2) + 1)
 
     def _keep(self, grey: np.ndarray, pupil: Pupil) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         """A copy of the frame around the tracked glints, as far as the next frame's flow can reach
         (the caller may reuse its frame buffer), and where it lies."""
-        points = np.array([g.xy for t in self._tracks for g in t.glints])
         reach = self._window() * 2**self.params.flow_levels + self.params.max_pupil_shift * pupil.ellipse.major / 2.0
-        x0, y0, x1, y1 = box = _box(points, reach, grey.shape)
+        x0, y0, x1, y1 = box = _box(self._followed.points, reach, grey.shape)
         return grey[y0:y1, x0:x1].copy(), box
 
     # ---- 1. predict -------------------------------------------------------------------------
     def _predict(self, grey: np.ndarray, pupil: Pupil) -> np.ndarray | None:
         """Every tracked glint's position in ``grey`` by pyramidal LK from the previous frame, ``(n, 2)``."""
         params = self.params
-        before = np.array([g.xy for t in self._tracks for g in t.glints], np.float32)
         previous, (x0, y0, x1, y1) = self._previous
         origin = np.array([x0, y0], np.float32)
+        before = self._followed.points.astype(np.float32)
         shift = np.subtract(pupil.centre, self._pupil.centre).astype(np.float32)
         guess = np.clip(before + shift - origin, 0, [x1 - x0 - 1, y1 - y0 - 1]).astype(np.float32).reshape(-1, 1, 2)
         window = self._window()
@@ -272,7 +277,7 @@ class Tracker:
             previous,
             grey[y0:y1, x0:x1],
             (before - origin).reshape(-1, 1, 2),
-            guess.copy(),
+            guess,
             winSize=(window, window),
             maxLevel=params.flow_levels,
             criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, params.flow_iterations, params.flow_epsilon),
@@ -285,63 +290,55 @@ class Tracker:
     # ---- 2–4. re-measure, re-associate, verify ----------------------------------------------
     def _remeasure(self, grey: np.ndarray, pupil: Pupil, predicted: np.ndarray) -> Tracked | str:
         """Steps 2–4 for every track at once: one refinement, one check, one fit per glint count."""
-        params, tracks = self.params, self._tracks
-        counts = np.array([len(t.glints) for t in tracks])
-        starts = np.concatenate([[0], np.cumsum(counts)])
-        owner = np.repeat(np.arange(len(tracks)), counts)
-        spacing = np.array([t.spacing_px for t in tracks])
-        before = np.array([g.xy for t in tracks for g in t.glints])
-        shift = np.add.reduceat(predicted - before, starts[:-1], axis=0) / counts[:, None]  # each marker's mean flow
-        readable = ReadableRegion.of_pupil(grey, pupil)
-        erased, erased_owner = _cells_now(tracks, shift, "erased_px")
-        if len(erased) and _readable(readable, erased, spacing[erased_owner], _READ_RADIUS).any():
-            return "a cell came into view"
-        empty, empty_owner = _cells_now(tracks, shift, "empty_px")
-        if len(empty):
-            keep = _readable(readable, empty, spacing[empty_owner], _READ_RADIUS)
-            empty, empty_owner = empty[keep], empty_owner[keep]
-        radius = params.search_radius * spacing
-        sigma = np.array([g.scale for t in tracks for g in t.glints], np.float32)
-        window = _windows([g for t in tracks for g in t.glints], sigma, self.blur_sigma_px)
-        crop = _Crop.around(grey, np.vstack([predicted, empty]), float(radius.max()), float(window.max()), float(sigma.max()))
+        params, f = self.params, self._followed
+        shift = np.add.reduceat(predicted - f.points, f.starts[:-1], axis=0) / f.counts[:, None]  # each marker's mean flow
+        cells = np.vstack([f.erased_px + shift[f.erased_owner], f.empty_px + shift[f.empty_owner]])
+        cell_owner = np.concatenate([f.erased_owner, f.empty_owner])
+        if len(cells):  # one look at every followed cell: erased ones must stay out of view, empty ones are checked
+            in_view = ReadableRegion.of_pupil(grey, pupil).contains(cells, _READ_RADIUS * f.spacing[cell_owner])
+            if in_view[: len(f.erased_owner)].any():
+                return "a cell came into view"
+            in_view[: len(f.erased_owner)] = False
+            empty, empty_owner = cells[in_view], cell_owner[in_view]
+        else:
+            empty, empty_owner = cells, cell_owner
+        radius = params.search_radius * f.spacing
+        crop = _Crop.around(grey, np.vstack([predicted, empty]), float(radius.max()), float(f.window.max()), float(f.sigma.max()))
         if crop is None:
             return "lost glint (outside the frame)"
-        glints, contrast = crop.glints(predicted, radius[owner], window, sigma, self.glint_params, pupil.pupil_level)
+        glints, contrast = crop.glints(predicted, radius[f.owner], f.window, f.sigma, self.glint_params, pupil.pupil_level)
         pixels = np.array([g.xy for g in glints])
-        if np.any(np.hypot(*(pixels - predicted).T) > radius[owner]):
+        if np.any(np.hypot(*(pixels - predicted).T) > radius[f.owner]):
             return "lost glint (no peak)"
         if np.any(pupil.ellipse.normalised_radius(pixels) >= self.glint_params.inside):
             return "lost glint (left the pupil)"
-        ratio = np.array([g.brightness for g in glints]) / np.concatenate([t.reference for t in tracks])
+        brightness = np.array([g.brightness for g in glints])
+        ratio = brightness / f.reference
         if np.any(ratio < params.min_brightness) or np.any(ratio > params.max_brightness):
             return "lost glint (brightness)"
-        brightness = np.array([g.brightness for g in glints])
-        for track, start in zip(tracks, starts):
-            corners = brightness[start + np.array(track.corners)]
-            if brightness[start + track.anchor] * self.identify_params.anchor_ratio < corners.max():
-                return "anchor no longer the brightest corner"
+        if np.any(
+            brightness[f.anchors] * self.identify_params.anchor_ratio
+            < np.maximum.reduceat(brightness[f.corners], f.corner_starts)
+        ):
+            return "anchor no longer the brightest corner"
         if len(empty):
             spots = crop.spot_contrast(empty, radius[empty_owner], pupil.pupil_level)
-            dimmest = np.minimum.reduceat(contrast, starts[:-1])
+            dimmest = np.minimum.reduceat(contrast, f.starts[:-1])
             if np.any(spots > params.empty_cell * dimmest[empty_owner]):
                 return "new glint on an empty cell"
-        fits = self._on_grid(tracks, pixels, starts)
+        fits = self._on_grid(pixels)
         if fits is None:
             return "glint off the grid"
         identifications = tuple(
-            _identification(t, H, error, spacing, range(starts[i], starts[i + 1]))
-            for i, (t, (H, error, spacing)) in enumerate(zip(tracks, fits))
+            _identification(t, H, error, spacing, range(f.starts[i], f.starts[i + 1]))
+            for i, (t, (H, error, spacing)) in enumerate(zip(self._tracks, fits))
         )
         return Tracked(tuple(glints), identifications)
 
-    def _on_grid(
-        self, tracks: Sequence[Track], pixels: np.ndarray, starts: np.ndarray
-    ) -> list[tuple[np.ndarray, float, float]] | None:
+    def _on_grid(self, pixels: np.ndarray) -> list[tuple[np.ndarray, float, float]] | None:
         """Each track's least-squares homography, RMS residual and spacing, if every residual is
         within identification's limit; ``None`` when a glint is off its marker's grid."""
-        cells = [_unit_cells(t.grid, t.cells) for t in tracks]
-        points = [pixels[starts[i] : starts[i + 1]] for i in range(len(tracks))]
-        fits = _grid_fits(cells, points, [t.grid for t in tracks])
+        fits = _grid_fits(self._followed, pixels)
         limit = self.identify_params
         for H, error, spacing in fits:
             if H is None or error > max(limit.max_error_blur * self.blur_sigma_px, limit.max_error_fraction * spacing):
@@ -353,21 +350,83 @@ class Tracker:
 _READ_RADIUS = 0.4
 
 
-def _cells_now(tracks: Sequence[Track], shift: np.ndarray, which: str) -> tuple[np.ndarray, np.ndarray]:
-    """Every track's empty (or erased) cells moved by its glints' flow, and the track of each."""
-    parts = [getattr(t, which) + shift[i] for i, t in enumerate(tracks)]
-    owner = np.concatenate([np.full(len(p), i) for i, p in enumerate(parts)]).astype(int)
-    return (np.vstack(parts) if parts else np.empty((0, 2))), owner
+@dataclass(frozen=True, eq=False)
+class _Followed:
+    """The tracks of one frame as flat arrays, built once per frame for the next one's follow.
+
+    Glint arrays run over every track's glints in order (``starts`` delimits them, ``owner``
+    is each glint's track); ``window`` is each glint's refinement radius; ``anchors`` and
+    ``corners`` index the anchor's and the corners' glints (``corner_starts`` delimits each
+    track's corners); ``empty_px`` / ``erased_px`` are the checked cells, ``*_owner`` their
+    tracks; ``grids`` groups the tracks whose fits batch (same glint count and grid): the
+    grid, the tracks, their cells in cell units, their glints' indices and the grid's corners.
+    """
+
+    points: np.ndarray
+    counts: np.ndarray
+    starts: np.ndarray
+    owner: np.ndarray
+    spacing: np.ndarray
+    sigma: np.ndarray
+    window: np.ndarray
+    reference: np.ndarray
+    anchors: np.ndarray
+    corners: np.ndarray
+    corner_starts: np.ndarray
+    empty_px: np.ndarray
+    empty_owner: np.ndarray
+    erased_px: np.ndarray
+    erased_owner: np.ndarray
+    grids: tuple[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], ...]
+
+    @classmethod
+    def of(cls, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
+        glints = [g for t in tracks for g in t.glints]
+        counts = np.array([len(t.glints) for t in tracks])
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        sigma = np.array([g.scale for g in glints], np.float32)
+        corners = [starts[i] + np.array(t.corners, int) for i, t in enumerate(tracks)]
+        groups: dict[tuple[int, int], list[int]] = {}
+        for i, t in enumerate(tracks):
+            if len(t.glints) >= 4:
+                groups.setdefault((len(t.glints), t.grid), []).append(i)
+        grids = tuple(
+            (
+                grid,
+                np.array(which),
+                np.stack([tracks[i].cell_units for i in which]),
+                np.stack([np.arange(starts[i], starts[i + 1]) for i in which]),
+                _unit_cells(grid, [(0, 0), (0, grid - 1), (grid - 1, grid - 1), (grid - 1, 0)]),
+            )
+            for (_, grid), which in groups.items()
+        )
+        empty_px, empty_owner = _cells_of(tracks, "empty_px")
+        erased_px, erased_owner = _cells_of(tracks, "erased_px")
+        return cls(
+            points=np.array([g.xy for g in glints], float),
+            counts=counts,
+            starts=starts,
+            owner=np.repeat(np.arange(len(tracks)), counts),
+            spacing=np.array([t.spacing_px for t in tracks]),
+            sigma=sigma,
+            window=_windows(glints, sigma, blur_sigma_px),
+            reference=np.concatenate([t.reference for t in tracks]),
+            anchors=np.array([starts[i] + t.anchor for i, t in enumerate(tracks)]),
+            corners=np.concatenate(corners),
+            corner_starts=np.concatenate([[0], np.cumsum([len(c) for c in corners])[:-1]]).astype(int),
+            empty_px=empty_px,
+            empty_owner=empty_owner,
+            erased_px=erased_px,
+            erased_owner=erased_owner,
+            grids=grids,
+        )
 
 
-def _readable(region: ReadableRegion, points: np.ndarray, spacing: np.ndarray, ring: float) -> np.ndarray:
-    """:meth:`ReadableRegion.contains` with each point's own ring (``ring`` × its marker's spacing),
-    one call per distinct spacing (one in the usual frame, where the markers share a range)."""
-    out = np.zeros(len(points), bool)
-    for value in np.unique(spacing):
-        mine = spacing == value
-        out[mine] = region.contains(points[mine], ring * float(value))
-    return out
+def _cells_of(tracks: Sequence[Track], which: str) -> tuple[np.ndarray, np.ndarray]:
+    """Every track's empty (or erased) cells in the image, and the track of each."""
+    parts = [getattr(t, which) for t in tracks]
+    owner = np.repeat(np.arange(len(parts)), [len(p) for p in parts]).astype(int)
+    return np.vstack(parts).reshape(-1, 2), owner
 
 
 def _identification(track: Track, H: np.ndarray, error: float, spacing: float, indices: range) -> Identification:
@@ -386,22 +445,14 @@ def _identification(track: Track, H: np.ndarray, error: float, spacing: float, i
     )
 
 
-def _grid_fits(
-    cells: Sequence[np.ndarray], points: Sequence[np.ndarray], grids: Sequence[int]
-) -> list[tuple[np.ndarray | None, float, float]]:
-    """For each marker: the homography from its cells to its glints, the RMS residual and the
-    cell spacing it implies; batched over markers with the same glint count and grid."""
-    out: list[tuple[np.ndarray | None, float, float]] = [(None, math.inf, 0.0)] * len(cells)
-    groups: dict[tuple[int, int], list[int]] = {}
-    for i, (c, g) in enumerate(zip(cells, grids)):
-        groups.setdefault((len(c), g), []).append(i)
-    for (n, grid), which in groups.items():
-        if n < 4:
-            continue
-        src, dst = np.stack([cells[i] for i in which]), np.stack([points[i] for i in which])
+def _grid_fits(followed: _Followed, pixels: np.ndarray) -> list[tuple[np.ndarray | None, float, float]]:
+    """For each track: the homography from its cells to its glints (``pixels``), the RMS residual
+    and the cell spacing it implies; batched over tracks with the same glint count and grid."""
+    out: list[tuple[np.ndarray | None, float, float]] = [(None, math.inf, 0.0)] * len(followed.counts)
+    for grid, which, src, indices, corners in followed.grids:
+        dst = pixels[indices]
         H, ok = _dlt(src, dst)
         residual = np.sqrt(np.mean(np.sum((_apply_many(H, src) - dst) ** 2, axis=2), axis=1))
-        corners = _unit_cells(grid, [(0, 0), (0, grid - 1), (grid - 1, grid - 1), (grid - 1, 0)])
         px = _apply_many(H, np.broadcast_to(corners, (len(which), 4, 2)))
         spacing = np.mean(np.linalg.norm(np.roll(px, -1, axis=1) - px, axis=2), axis=1) / (grid - 1)
         for k, i in enumerate(which):
@@ -473,10 +524,6 @@ def _apply(H: np.ndarray, points: np.ndarray) -> np.ndarray:
     return p[:, :2] / p[:, 2:]
 
 
-#: Radius (cell spacings) of the ring whose darkness makes a cell readable: identification's.
-_READ_RADIUS = 0.4
-
-
 def _track(ident: Identification, glints: Sequence[Glint], layout: MarkerLayout, frame: int) -> Track:
     """A new track from a detection's identification."""
     patches = layout.patches()
@@ -487,6 +534,7 @@ def _track(ident: Identification, glints: Sequence[Glint], layout: MarkerLayout,
     empty = tuple(sorted(every - set(cells) - set(erased)))
     own = tuple(glints[i] for i in ident.glint_indices)
     H = _cell_units(ident.homography, layout.pitch)
+    units = {name: _unit_cells(layout.grid, c) for name, c in (("cells", cells), ("empty", empty), ("erased", erased))}
     return Track(
         layout_id=ident.layout_id,
         layout_name=ident.layout_name,
@@ -501,10 +549,13 @@ def _track(ident: Identification, glints: Sequence[Glint], layout: MarkerLayout,
         spacing_px=ident.spacing_px,
         homography=ident.homography,
         identified_frame=frame,
-        empty_px=_project(H, layout.grid, empty),
-        erased_px=_project(H, layout.grid, erased),
+        empty_px=_apply(H, units["empty"]),
+        erased_px=_apply(H, units["erased"]),
         anchor=next(k for k, i in enumerate(ident.patch_indices) if patches[i].role is PatchRole.ANCHOR),
         corners=tuple(k for k, i in enumerate(ident.patch_indices) if patches[i].role is not PatchRole.BIT),
+        cell_units=units["cells"],
+        empty_units=units["empty"],
+        erased_units=units["erased"],
         pitch_mm=layout.pitch,
     )
 
@@ -517,8 +568,8 @@ def _moved(track: Track, ident: Identification, glints: Sequence[Glint]) -> Trac
         glints=tuple(glints[i] for i in ident.glint_indices),
         spacing_px=ident.spacing_px,
         homography=ident.homography,
-        empty_px=_project(H, track.grid, track.empty_cells),
-        erased_px=_project(H, track.grid, track.erased_cells),
+        empty_px=_apply(H, track.empty_units),
+        erased_px=_apply(H, track.erased_units),
     )
 
 
@@ -539,11 +590,6 @@ def _unit_cells(grid: int, cells: Sequence[tuple[int, int]]) -> np.ndarray:
     rows = np.array([r for r, _ in cells], float)
     cols = np.array([c for _, c in cells], float)
     return np.column_stack(cell_centre(grid, 1.0, rows, cols)).astype(np.float64)
-
-
-def _project(H: np.ndarray, grid: int, cells: Sequence[tuple[int, int]]) -> np.ndarray:
-    """Where cells (row, col) fall in the image under a cell-unit homography, ``(n, 2)``."""
-    return _apply(H, _unit_cells(grid, cells)) if cells else np.empty((0, 2))
 
 
 def _box(points: np.ndarray, margin: float, shape: tuple[int, int]) -> tuple[int, int, int, int]:
