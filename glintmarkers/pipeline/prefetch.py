@@ -13,12 +13,16 @@ at once.
   frame; a frame replaced before the detector took it is *dropped* and counted
   (:attr:`PrefetchSource.dropped`), so a run reports how far behind it was.
 - **A video file** whose frames are planar YUV (MPEG-4, H.264, ... as ``cv2.VideoCapture``
-  decodes them) can be decoded to its luma plane only (``luma=True``), mapped to full range:
-  the grey the detector wants without the colour conversion to BGR and back. The first frame
-  is decoded both ways when the file is opened, and the luma path is used only when the two
-  agree within ``LUMA_TOLERANCE`` DN. It is off by default: its grey differs from the BGR
-  path's by rounding (±1 DN), so a run would not give exactly the frames another tool
-  (``glint-markers view``) decodes, and the saving is a few percent of the decoding.
+  decodes them) is decoded to its luma plane only (``luma=True``, the default), mapped to
+  full range by a table: the grey the detector wants without FFmpeg's conversion to BGR and
+  OpenCV's back to grey (about a third of a 4K mp4v frame's decoding CPU, measured by
+  ``benchmarks/bench_pipeline.py speed --video``). The first frame is decoded both ways when
+  the file is opened; the table is the range mapping FFmpeg's BGR conversion applies
+  (limited range truncated, as libswscale does, or full range), corrected to the grey the BGR
+  path gave for every level that frame holds, and the luma path is used only when the two
+  then agree within ``LUMA_TOLERANCE`` DN. On a grey video (an NIR eye camera's) they agree
+  exactly (every frame of the benchmark's 4K mp4v clip), so the detector sees the frames the
+  BGR path would give it; a colour video whose BGR grey is not its luma keeps the BGR path.
 
 Examples
 --------
@@ -47,16 +51,20 @@ import numpy as np
 
 from glintmarkers.errors import GlintError
 from glintmarkers.pipeline.pupil import to_grey
-from glintmarkers.pipeline.sources import FrameSource, SourceFrame, VideoSource
+from glintmarkers.pipeline.sources import FrameSource, SourceFrame, VideoSource, quiet_opencv
 
 #: How long (s) a waiting thread sleeps before looking whether it was asked to stop.
 _POLL_S = 0.05
 #: Largest difference (DN) between luma-only and BGR-then-grey decoding of a file's first frame
-#: for which the luma path is used (rounding in the two conversions differs by one).
+#: for which the luma path is used (another build's rounding may differ by one on levels that frame lacks).
 LUMA_TOLERANCE = 2
-#: Video (MPEG, "limited") range luma 16–235 to full range 0–255, and full range unchanged.
-_LIMITED_TO_FULL = np.clip(np.round((np.arange(256) - 16) * 255.0 / 219.0), 0, 255).astype(np.uint8)
-_FULL = np.arange(256, dtype=np.uint8)
+#: Video (MPEG, "limited") range luma 16–235 to full range 0–255, truncated as libswscale's
+#: BGR conversion does (then rounded, for another build), and full range unchanged.
+_LEVELS = np.arange(256)
+_RANGE_TABLES = tuple(
+    np.clip(table, 0, 255).astype(np.uint8)
+    for table in (np.floor((_LEVELS - 16) * 255.0 / 219.0), np.round((_LEVELS - 16) * 255.0 / 219.0), _LEVELS)
+)
 
 
 class PrefetchSource(FrameSource):
@@ -74,10 +82,11 @@ class PrefetchSource(FrameSource):
     grey : bool
         Reduce frames to 8-bit grey on the reading thread (the detector's input).
     luma : bool
-        Decode a planar-YUV video file to its luma plane only (see the module docstring).
+        With ``grey``, decode a planar-YUV video file to its luma plane only when that gives
+        the BGR path's grey (see the module docstring); false always decodes to BGR.
     """
 
-    def __init__(self, source: FrameSource, *, live: bool | None = None, depth: int = 2, grey: bool = True, luma: bool = False):
+    def __init__(self, source: FrameSource, *, live: bool | None = None, depth: int = 2, grey: bool = True, luma: bool = True):
         if depth < 1:
             raise GlintError(f"prefetch depth must be at least 1, got {depth}")
         self.source = source
@@ -162,7 +171,9 @@ def luma_table(source: FrameSource) -> np.ndarray | None:
 
     Returns the table mapping its luma to full-range grey (``cv2.LUT``), or ``None`` (and the
     source untouched) for anything but a :class:`VideoSource` file not yet read whose first
-    frame decodes, both ways, to the same grey within :data:`LUMA_TOLERANCE` DN.
+    frame decodes, both ways, to the same grey within :data:`LUMA_TOLERANCE` DN. The table is
+    the range mapping closest to the BGR path on that frame, with every level the frame holds
+    mapped to the grey the BGR path gave it (when that is one grey per level).
     """
     if not isinstance(source, VideoSource) or source.live or not Path(source.label).is_file():
         return None
@@ -170,20 +181,33 @@ def luma_table(source: FrameSource) -> np.ndarray | None:
         return None
     colour, plane = cv2.VideoCapture(source.label), cv2.VideoCapture(source.label)
     try:
-        plane.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        with quiet_opencv():  # OpenCV warns that raw planes are "at your own risk": the check below is ours
+            plane.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+            ok_plane, y = plane.read()
         ok_colour, bgr = colour.read()
-        ok_plane, y = plane.read()
     finally:
         colour.release()
         plane.release()
     if not (ok_colour and ok_plane) or y.ndim != 2 or y.shape != bgr.shape[:2]:
         return None
-    grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.int16)
-    for table in (_LIMITED_TO_FULL, _FULL):
-        if np.abs(cv2.LUT(y, table).astype(np.int16) - grey).max() <= LUMA_TOLERANCE:
-            source.capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)
-            return table
-    return None
+    grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+    table = _fitted_table(y, grey)
+    if np.abs(cv2.LUT(y, table).astype(np.int16) - grey).max() > LUMA_TOLERANCE:
+        return None
+    source.decode_luma()
+    return table
+
+
+def _fitted_table(y: np.ndarray, grey: np.ndarray) -> np.ndarray:
+    """The range table that maps luma ``y`` closest to ``grey`` (fewest pixels off), with each
+    level of ``y`` that the frame shows as one grey set to that grey."""
+    pixels = [np.count_nonzero(cv2.LUT(y, table) != grey) for table in _RANGE_TABLES]
+    table = _RANGE_TABLES[int(np.argmin(pixels))].copy()
+    pairs = np.unique(y.astype(np.int32).ravel() * 256 + grey.ravel())
+    levels, counts = np.unique(pairs // 256, return_counts=True)
+    single = np.isin(pairs // 256, levels[counts == 1])
+    table[pairs[single] // 256] = pairs[single] % 256
+    return table
 
 
 class _Failure:

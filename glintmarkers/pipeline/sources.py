@@ -141,11 +141,23 @@ class VideoSource(FrameSource):
         fps = self.capture.get(cv2.CAP_PROP_FPS)
         self.fps = fps if fps and fps > 0 else 15.0
         self.max_bad = max_bad
+        self._raw = False
+
+    def decode_luma(self) -> None:
+        """Decode planar-YUV frames to their luma plane only from now on (raw, not range-mapped:
+        :func:`glintmarkers.pipeline.prefetch.luma_table` checks and maps it)."""
+        with quiet_opencv():  # OpenCV warns on switching, and on a raw frame until a warning gets through
+            self.capture.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        self._raw = True
 
     def __iter__(self) -> Iterator[SourceFrame]:
         index, bad, start = 0, 0, None
         while True:
-            ok, image = self.capture.read()
+            if self._raw:
+                with quiet_opencv():
+                    ok, image = self.capture.read()
+            else:
+                ok, image = self.capture.read()
             if not ok:
                 if self.live or self.total is None or index >= self.total or bad >= self.max_bad:
                     return
@@ -166,6 +178,18 @@ class VideoSource(FrameSource):
 
     def close(self) -> None:
         self.capture.release()
+
+
+class quiet_opencv:
+    """OpenCV's log held at errors for a ``with`` block, its level restored after (the level is
+    the process's: keep the block short)."""
+
+    def __enter__(self) -> None:
+        self._level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+
+    def __exit__(self, *exc: object) -> None:
+        cv2.utils.logging.setLogLevel(self._level)
 
 
 def open_source(spec: str, *, fps: float = 15.0, eye: int | None = None, camera: CameraSettings | None = None) -> FrameSource:

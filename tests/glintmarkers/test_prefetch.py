@@ -101,15 +101,29 @@ def test_a_video_file_decodes_through_the_prefetcher(tmp_path):
         writer.write(np.full((48, 64), 40 * i, np.uint8))
     writer.release()
     colour = [cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY) for f in open_source(str(path))]  # the usual way
-    with PrefetchSource(open_source(str(path))) as source:
-        assert [np.array_equal(f.image, g) for f, g in zip(source, colour)] == [True] * 5  # by default: the same grey
+    with PrefetchSource(open_source(str(path)), luma=False) as source:
+        assert [np.array_equal(f.image, g) for f, g in zip(source, colour)] == [True] * 5
         assert not source.luma
-    with PrefetchSource(open_source(str(path)), luma=True) as source:
+    with PrefetchSource(open_source(str(path))) as source:
         got = list(source)
-        assert source.luma  # an mp4v file is planar YUV: only its luma plane is decoded
+        assert source.luma  # by default an mp4v file (planar YUV) is decoded to its luma plane only
     assert [f.index for f in got] == list(range(5))
-    for frame, grey in zip(got, colour):  # and it is the grey the BGR decoding gives
-        assert frame.image.ndim == 2 and np.abs(frame.image.astype(int) - grey).max() <= 2
+    # and it is exactly the grey the BGR decoding gives, also on levels the first frame lacks
+    assert [f.image.ndim == 2 and np.array_equal(f.image, grey) for f, grey in zip(got, colour)] == [True] * 5
+
+
+def test_luma_decoding_is_refused_for_a_colour_video_whose_grey_is_not_its_luma(tmp_path):
+    path = tmp_path / "colour.mp4"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (64, 48))
+    rng = np.random.default_rng(0)
+    for _ in range(3):  # colour noise: subsampled chroma moves each pixel's BGR grey off its luma
+        writer.write(rng.integers(0, 256, (48, 64, 3), dtype=np.uint8))
+    writer.release()
+    colour = [cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY) for f in open_source(str(path))]
+    with PrefetchSource(open_source(str(path))) as source:
+        got = [f.image for f in source]
+        assert not source.luma
+    assert [np.array_equal(g, c) for g, c in zip(got, colour)] == [True] * 3
 
 
 class SlowDetector:
