@@ -34,8 +34,9 @@ every variant on each frame in turn, so all of them see the same frames and the 
 It prints each one's median, mean, 90th percentile and worst frame, and the ratio of its median
 to the blur's; per-stage medians of the tracking stream (tracked and detected frames apart);
 how often frames were tracked and why the others were detected. ``--video SECONDS`` also writes
-a rendered 4K video and measures decoding alone and decoding + detection, sequential (one
-thread) and prefetched (decoding on a second thread, ``glintmarkers.pipeline.prefetch``): the
+a rendered 4K video and measures decoding alone (to BGR then grey, and to the luma plane only)
+and decoding + detection, sequential (one thread) and prefetched (decoding on a second thread,
+``glintmarkers.pipeline.prefetch``, to BGR then grey as before and to the luma plane as now): the
 rate sustained (wall clock, so it depends on the machine's load) and, from the CPU time of the
 detecting thread and of the rest of the process (decoding: FFmpeg's threads may use both cores),
 the rate two free cores would sustain, min(1 / detect, 2 / (detect + decode)).
@@ -305,17 +306,20 @@ def time_video(library, camera, seconds: float, start_s: float, yardstick: float
             writer.write(image)
         writer.release()
         print(f"video: {frames} frames ({seconds:g} s at {scene.fps:g} fps, 4K mp4v)")
-        for name, prefetch in (("decode only (BGR, then grey)", False), ("decode only (luma plane)", True)):
-            source = PrefetchSource(open_source(path), luma=True) if prefetch else open_source(path)
+        for name, luma in (("decode only (BGR, then grey)", False), ("decode only (luma plane)", True)):
+            source = PrefetchSource(open_source(path), luma=luma)  # the reading thread's work, alone
             start, count = time.process_time(), 0
-            for item in source:
-                if not prefetch:
-                    to_grey(item.image)
+            for _ in source:
                 count += 1
             source.close()
             per = (time.process_time() - start) * 1000.0 / count
             print(f"  {name:<34} {per:6.2f} ms CPU per frame (all threads)  = {per / yardstick:5.2f} × the blur")
-        for name, prefetch in (("decode + detect, one thread", False), ("decode + detect, prefetched", True)):
+        variants = (
+            ("decode + detect, one thread", None),
+            ("decode + detect, prefetched BGR", False),
+            ("decode + detect, prefetched luma", True),
+        )
+        for name, luma in variants:
             detector = Detector(library, camera)
             detect_cpu = [0.0]
             process = detector.process
@@ -327,18 +331,18 @@ def time_video(library, camera, seconds: float, start_s: float, yardstick: float
                 return result
 
             detector.process = timed
-            source = open_source(path)
+            source = open_source(path) if luma is None else PrefetchSource(open_source(path), luma=luma)
             cpu0 = time.process_time()
-            summary = run_stream(source, detector, [], prefetch=prefetch)
+            summary = run_stream(source, detector, [], prefetch=luma is not None)
             source.close()
             total = (time.process_time() - cpu0) * 1000.0 / summary.frames
             detect = detect_cpu[0] * 1000.0 / summary.frames
             other = total - detect
             # detection is one thread; the decoder's (FFmpeg's frame threads) can use both cores
-            bound = min(1000.0 / detect, 2000.0 / total) if prefetch else 1000.0 / total
+            bound = min(1000.0 / detect, 2000.0 / total) if luma is not None else 1000.0 / total
             print(
                 f"  {name:<34} {summary.fps:6.1f} fps sustained (wall clock, this machine now); CPU per frame: detect {detect:.2f} ms, "
-                f"decode and the rest {other:.2f} ms -> {bound:.0f} fps on {'two free cores' if prefetch else 'one free core'}"
+                f"decode and the rest {other:.2f} ms -> {bound:.0f} fps on {'two free cores' if luma is not None else 'one free core'}"
             )
 
 

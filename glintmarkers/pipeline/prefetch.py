@@ -61,9 +61,13 @@ LUMA_TOLERANCE = 2
 #: Video (MPEG, "limited") range luma 16–235 to full range 0–255, truncated as libswscale's
 #: BGR conversion does (then rounded, for another build), and full range unchanged.
 _LEVELS = np.arange(256)
+_LIMITED_GAIN = 255.0 / 219.0
+#: Added to the half-pixel offset that turns rounding into truncation: below the map's smallest
+#: fraction (1/219), above float32's error on it.
+_TRUNCATE = 1e-3
 _RANGE_TABLES = tuple(
     np.clip(table, 0, 255).astype(np.uint8)
-    for table in (np.floor((_LEVELS - 16) * 255.0 / 219.0), np.round((_LEVELS - 16) * 255.0 / 219.0), _LEVELS)
+    for table in (np.floor((_LEVELS - 16) * _LIMITED_GAIN), np.round((_LEVELS - 16) * _LIMITED_GAIN), _LEVELS)
 )
 
 
@@ -144,7 +148,7 @@ class PrefetchSource(FrameSource):
     def _grey(self, image: np.ndarray) -> np.ndarray | None:
         """8-bit grey (luma mapped to full range on the luma path); ``None`` for an unusable frame."""
         if self._luma is not None and image.ndim == 2:
-            return cv2.LUT(image, self._luma)
+            return to_full_range(image, self._luma)
         try:
             return to_grey(image)
         except GlintError:
@@ -208,6 +212,21 @@ def _fitted_table(y: np.ndarray, grey: np.ndarray) -> np.ndarray:
     single = np.isin(pairs // 256, levels[counts == 1])
     table[pairs[single] // 256] = pairs[single] % 256
     return table
+
+
+def to_full_range(luma: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """A decoded luma plane (the decoder's own buffer, overwritten) through ``table``.
+
+    The standard tables take the fast way: full range is returned as it is, and limited range
+    truncated is one affine pass (``cv2.addWeighted``, which rounds: the half-pixel offset
+    makes that the truncation, exact since the map's fractions are multiples of 1/219), about
+    half a table lookup's time on a 4K frame; any other table is a lookup.
+    """
+    if table is _RANGE_TABLES[2] or np.array_equal(table, _RANGE_TABLES[2]):
+        return luma
+    if np.array_equal(table, _RANGE_TABLES[0]):
+        return cv2.addWeighted(luma, _LIMITED_GAIN, luma, 0.0, -16.0 * _LIMITED_GAIN - 0.5 + _TRUNCATE, dst=luma)
+    return cv2.LUT(luma, table, dst=luma)
 
 
 class _Failure:

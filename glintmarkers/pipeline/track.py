@@ -358,8 +358,9 @@ class _Followed:
     is each glint's track); ``window`` is each glint's refinement radius; ``anchors`` and
     ``corners`` index the anchor's and the corners' glints (``corner_starts`` delimits each
     track's corners); ``empty_px`` / ``erased_px`` are the checked cells, ``*_owner`` their
-    tracks; ``grids`` groups the tracks whose fits batch (same glint count and grid): the
-    grid, the tracks, their cells in cell units, their glints' indices and the grid's corners.
+    tracks. The grid fits of all tracks run as one batch padded to the most glints:
+    ``fit_cells`` (cell units), ``fit_glints`` (indices) and ``fit_mask`` (which are real) per
+    track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``.
     """
 
     points: np.ndarray
@@ -377,7 +378,11 @@ class _Followed:
     empty_owner: np.ndarray
     erased_px: np.ndarray
     erased_owner: np.ndarray
-    grids: tuple[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray], ...]
+    fit_cells: np.ndarray
+    fit_glints: np.ndarray
+    fit_mask: np.ndarray
+    fit_corners: np.ndarray
+    grids: np.ndarray
 
     @classmethod
     def of(cls, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
@@ -386,20 +391,12 @@ class _Followed:
         starts = np.concatenate([[0], np.cumsum(counts)])
         sigma = np.array([g.scale for g in glints], np.float32)
         corners = [starts[i] + np.array(t.corners, int) for i, t in enumerate(tracks)]
-        groups: dict[tuple[int, int], list[int]] = {}
-        for i, t in enumerate(tracks):
-            if len(t.glints) >= 4:
-                groups.setdefault((len(t.glints), t.grid), []).append(i)
-        grids = tuple(
-            (
-                grid,
-                np.array(which),
-                np.stack([tracks[i].cell_units for i in which]),
-                np.stack([np.arange(starts[i], starts[i + 1]) for i in which]),
-                _unit_cells(grid, [(0, 0), (0, grid - 1), (grid - 1, grid - 1), (grid - 1, 0)]),
-            )
-            for (_, grid), which in groups.items()
-        )
+        widest = int(counts.max())
+        fit_mask = np.arange(widest)[None] < counts[:, None]
+        fit_cells = np.zeros((len(tracks), widest, 2))
+        fit_cells[fit_mask] = np.vstack([t.cell_units for t in tracks])
+        fit_glints = np.where(fit_mask, starts[:-1, None] + np.arange(widest)[None], 0)
+        grids = np.array([t.grid for t in tracks])
         empty_px, empty_owner = _cells_of(tracks, "empty_px")
         erased_px, erased_owner = _cells_of(tracks, "erased_px")
         return cls(
@@ -418,6 +415,10 @@ class _Followed:
             empty_owner=empty_owner,
             erased_px=erased_px,
             erased_owner=erased_owner,
+            fit_cells=fit_cells,
+            fit_glints=fit_glints,
+            fit_mask=fit_mask,
+            fit_corners=np.stack([_unit_cells(g, [(0, 0), (0, g - 1), (g - 1, g - 1), (g - 1, 0)]) for g in grids]),
             grids=grids,
         )
 
@@ -447,17 +448,18 @@ def _identification(track: Track, H: np.ndarray, error: float, spacing: float, i
 
 def _grid_fits(followed: _Followed, pixels: np.ndarray) -> list[tuple[np.ndarray | None, float, float]]:
     """For each track: the homography from its cells to its glints (``pixels``), the RMS residual
-    and the cell spacing it implies; batched over tracks with the same glint count and grid."""
-    out: list[tuple[np.ndarray | None, float, float]] = [(None, math.inf, 0.0)] * len(followed.counts)
-    for grid, which, src, indices, corners in followed.grids:
-        dst = pixels[indices]
-        H, ok = _dlt(src, dst)
-        residual = np.sqrt(np.mean(np.sum((_apply_many(H, src) - dst) ** 2, axis=2), axis=1))
-        px = _apply_many(H, np.broadcast_to(corners, (len(which), 4, 2)))
-        spacing = np.mean(np.linalg.norm(np.roll(px, -1, axis=1) - px, axis=2), axis=1) / (grid - 1)
-        for k, i in enumerate(which):
-            out[i] = (H[k] if ok[k] else None, float(residual[k]), float(spacing[k]))
-    return out
+    and the cell spacing it implies (``None``, ∞, 0 with fewer than four glints); one batch."""
+    f = followed
+    src, dst, mask = f.fit_cells, pixels[f.fit_glints], f.fit_mask
+    H, ok = _dlt(src, dst, mask)
+    count = mask.sum(axis=1)
+    residual = np.sqrt(np.sum(np.where(mask, np.sum((_apply_many(H, src) - dst) ** 2, axis=2), 0.0), axis=1) / count)
+    px = _apply_many(H, f.fit_corners)
+    spacing = np.mean(np.linalg.norm(np.roll(px, -1, axis=1) - px, axis=2), axis=1) / (f.grids - 1)
+    return [
+        (H[i] if ok[i] else None, float(residual[i]), float(spacing[i])) if count[i] >= 4 else (None, math.inf, 0.0)
+        for i in range(len(count))
+    ]
 
 
 def fit_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
@@ -482,13 +484,18 @@ def fit_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray | None:
     return H[0] if ok[0] else None
 
 
-def _dlt(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _dlt(src: np.ndarray, dst: np.ndarray, mask: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Normalised DLT for ``m`` sets of ``n`` points, ``(m, n, 2)``: ``(m, 3, 3)`` homographies
-    (scaled to ``H[2, 2] = 1``) and which of them are well defined (not from collinear points)."""
-    Ts, Td = _normalisers(src), _normalisers(dst)
+    (scaled to ``H[2, 2] = 1``) and which of them are well defined (not from collinear points).
+
+    ``mask`` ``(m, n)`` marks the real points of sets padded to one length: the others are
+    left out of the normalisation and give zero rows, which leave the solution unchanged.
+    """
+    weight = np.ones(src.shape[:2]) if mask is None else mask.astype(float)
+    Ts, Td = _normalisers(src, weight), _normalisers(dst, weight)
     a, b = _apply_many(Ts, src), _apply_many(Td, dst)
     m, n, _ = a.shape
-    xy1 = np.concatenate([a, np.ones((m, n, 1))], axis=2)
+    xy1 = np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None]
     zero = np.zeros((m, n, 3))
     rows = np.concatenate(
         [np.concatenate([xy1, zero, -b[..., :1] * xy1], axis=2), np.concatenate([zero, xy1, -b[..., 1:] * xy1], axis=2)], axis=1
@@ -500,10 +507,12 @@ def _dlt(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return H / np.where(ok, scale, 1.0)[:, None, None], ok
 
 
-def _normalisers(points: np.ndarray) -> np.ndarray:
-    """For ``(m, n, 2)`` point sets, the ``(m, 3, 3)`` similarities that centre each and scale it to RMS radius √2."""
-    mean = points.mean(axis=1)
-    rms = np.sqrt(np.mean(np.sum((points - mean[:, None]) ** 2, axis=2), axis=1))
+def _normalisers(points: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """For ``(m, n, 2)`` point sets, the ``(m, 3, 3)`` similarities that centre each and scale it
+    to RMS radius √2, over the points of weight 1 (``(m, n)``, 1 or 0)."""
+    count = weight.sum(axis=1)
+    mean = np.sum(points * weight[..., None], axis=1) / count[:, None]
+    rms = np.sqrt(np.sum(np.sum((points - mean[:, None]) ** 2, axis=2) * weight, axis=1) / count)
     scale = math.sqrt(2.0) / np.maximum(rms, 1e-12)
     T = np.zeros((len(points), 3, 3))
     T[:, 0, 0] = T[:, 1, 1] = scale

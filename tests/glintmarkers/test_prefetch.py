@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from glintmarkers.errors import GlintError
+from glintmarkers.pipeline import prefetch
 from glintmarkers.pipeline.prefetch import PrefetchSource
 from glintmarkers.pipeline.runner import RunSummary, run_stream
 from glintmarkers.pipeline.sources import FrameSource, SourceFrame, open_source
@@ -168,3 +169,14 @@ def _set():
     event = threading.Event()
     event.set()
     return event
+
+
+@pytest.mark.parametrize("which", range(3))
+def test_the_fast_range_maps_are_the_tables(which):
+    """Full range passes through and limited range truncated is one affine pass: the same grey as the table, every level."""
+    levels = np.arange(256, dtype=np.uint8).reshape(16, 16)
+    table = prefetch._RANGE_TABLES[which]
+    assert np.array_equal(prefetch.to_full_range(levels.copy(), table), cv2.LUT(levels, table))
+    learned = table.copy()
+    learned[100] += 1  # a table corrected on a frame: looked up as it is
+    assert np.array_equal(prefetch.to_full_range(levels.copy(), learned), cv2.LUT(levels, learned))
