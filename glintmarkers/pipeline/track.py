@@ -242,8 +242,12 @@ class Tracker:
             tracks.append(
                 _track(ident, glints, layouts[ident.layout_id], frame) if before is None else _moved(before, ident, glints)
             )
+        continued = not detected and self._followed is not None and [t.layout_id for t in tracks] == list(previous)
         self._tracks = tuple(tracks)
-        self._followed = _Followed.of(self._tracks, self.blur_sigma_px) if tracks else None
+        if continued:  # every track followed and reported: the same glints in the same order, moved
+            self._followed = self._followed.moved(self._tracks, self.blur_sigma_px)
+        else:
+            self._followed = _Followed.of(self._tracks, self.blur_sigma_px) if tracks else None
         self._previous = self._keep(grey, pupil) if tracks else None
         self._pupil, self._shape = pupil, grey.shape
         if detected:
@@ -420,6 +424,18 @@ class _Followed:
             fit_mask=fit_mask,
             fit_corners=np.stack([_unit_cells(g, [(0, 0), (0, g - 1), (g - 1, g - 1), (g - 1, 0)]) for g in grids]),
             grids=grids,
+        )
+
+    def moved(self, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
+        """The same tracks after a followed frame: only their glints, spacings and cells changed."""
+        glints = [g for t in tracks for g in t.glints]
+        return replace(
+            self,
+            points=np.array([g.xy for g in glints], float),
+            spacing=np.array([t.spacing_px for t in tracks]),
+            window=_windows(glints, self.sigma, blur_sigma_px),
+            empty_px=_cells_of(tracks, "empty_px")[0],
+            erased_px=_cells_of(tracks, "erased_px")[0],
         )
 
 
