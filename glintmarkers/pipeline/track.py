@@ -261,27 +261,38 @@ class Tracker:
         return max(self.params.min_flow_window, 2 * int(self.params.flow_window * spacing / 2) + 1)
 
     def _keep(self, grey: np.ndarray, pupil: Pupil) -> tuple[np.ndarray, tuple[int, int, int, int]]:
-        """A copy of the frame around the tracked glints, as far as the next frame's flow can reach
+        """A copy of the frame around the tracked glints, as far as the flow's pyramid reaches
         (the caller may reuse its frame buffer), and where it lies."""
-        reach = self._window() * 2**self.params.flow_levels + self.params.max_pupil_shift * pupil.ellipse.major / 2.0
-        x0, y0, x1, y1 = box = _box(self._followed.points, reach, grey.shape)
+        x0, y0, x1, y1 = box = _box(self._followed.points, self._reach(), grey.shape)
         return grey[y0:y1, x0:x1].copy(), box
+
+    def _reach(self) -> int:
+        """How far (px) the Lucas–Kanade pyramid reads around a glint: its window at the coarsest level."""
+        return self._window() * 2**self.params.flow_levels
 
     # ---- 1. predict -------------------------------------------------------------------------
     def _predict(self, grey: np.ndarray, pupil: Pupil) -> np.ndarray | None:
-        """Every tracked glint's position in ``grey`` by pyramidal LK from the previous frame, ``(n, 2)``."""
+        """Every tracked glint's position in ``grey`` by pyramidal LK from the previous frame, ``(n, 2)``.
+
+        The previous frame's crop around its glints is compared with a crop of this frame of
+        the same size moved by the pupil's displacement (kept inside the frame), where the
+        flow starts: each crop holds the pyramid's reach around its own points.
+        """
         params = self.params
         previous, (x0, y0, x1, y1) = self._previous
-        origin = np.array([x0, y0], np.float32)
+        h, w = grey.shape
+        shift = np.subtract(pupil.centre, self._pupil.centre)
+        nx0 = int(np.clip(x0 + round(float(shift[0])), 0, w - (x1 - x0)))
+        ny0 = int(np.clip(y0 + round(float(shift[1])), 0, h - (y1 - y0)))
+        origin, moved = np.array([x0, y0], np.float32), np.array([nx0, ny0], np.float32)
         before = self._followed.points.astype(np.float32)
-        shift = np.subtract(pupil.centre, self._pupil.centre).astype(np.float32)
-        guess = np.clip(before + shift - origin, 0, [x1 - x0 - 1, y1 - y0 - 1]).astype(np.float32).reshape(-1, 1, 2)
+        guess = np.clip(before + shift.astype(np.float32) - moved, 0, [x1 - x0 - 1, y1 - y0 - 1]).astype(np.float32)
         window = self._window()
         after, status, _ = cv2.calcOpticalFlowPyrLK(
             previous,
-            grey[y0:y1, x0:x1],
+            grey[ny0 : ny0 + y1 - y0, nx0 : nx0 + x1 - x0],
             (before - origin).reshape(-1, 1, 2),
-            guess,
+            guess.reshape(-1, 1, 2),
             winSize=(window, window),
             maxLevel=params.flow_levels,
             criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, params.flow_iterations, params.flow_epsilon),
@@ -289,7 +300,7 @@ class Tracker:
         )
         if after is None or not status.all():
             return None
-        return after.reshape(-1, 2) + origin
+        return after.reshape(-1, 2) + moved
 
     # ---- 2–4. re-measure, re-associate, verify ----------------------------------------------
     def _remeasure(self, grey: np.ndarray, pupil: Pupil, predicted: np.ndarray) -> Tracked | str:
