@@ -12,6 +12,7 @@ import pytest
 
 from glintmarkers.bundled import open_library
 from glintmarkers.frames import rotation_angle_deg
+from glintmarkers.pipeline import track
 from glintmarkers.pipeline.detector import Detector, DetectorParams
 from glintmarkers.pipeline.track import TrackParams, fit_homography
 from glintmarkers.sim import render_frame, study2
@@ -134,6 +135,25 @@ def test_fit_homography_matches_opencv_on_a_marker_grid():
     assert np.abs(a - b).max() < 0.02  # the same grid, to a fiftieth of a pixel
     assert fit_homography(cells[:3], pixels[:3]) is None
     assert fit_homography(np.array([[0, 0], [1, 1], [2, 2], [3, 3]], float), pixels[:4]) is None  # collinear
+
+
+def test_the_padded_batch_of_grid_fits_is_each_markers_own_fit():
+    """Markers with 6 and 4 glints fitted in one batch, the shorter padded: each fit is its own."""
+    rng = np.random.default_rng(7)
+    cells = np.array([[-1, 1], [1, 1], [1, -1], [-1, -1], [0, 1], [0, 0]], float)
+    H = [
+        np.array([[14.0, 1.5, 2000.0], [-0.8, -13.0, 800.0], [2e-4, -1e-4, 1.0]]),
+        np.array([[9.0, -2.0, 300.0], [1.0, 10.0, 90.0], [0.0, 3e-4, 1.0]]),
+    ]
+    pixels = [track._apply(h, cells) + rng.normal(0, 0.05, (6, 2)) for h in H]
+    mask = np.array([[True] * 6, [True] * 4 + [False] * 2])
+    padded = [pixels[0], np.vstack([pixels[1][:4], [[5e3, -7e3], [0.0, 0.0]]])]  # junk where the mask is off
+    src = np.stack([cells, np.vstack([cells[:4], [[9.0, 9.0], [0.0, 0.0]]])])
+    batch, ok = track._dlt(src, np.stack(padded), mask)
+    assert ok.all()
+    for k, n in enumerate((6, 4)):
+        alone = fit_homography(cells[:n], pixels[k][:n])
+        assert np.allclose(batch[k], alone, rtol=1e-9, atol=1e-9)
 
 
 # ---- rendered 4K sequences at 90 Hz -----------------------------------------------------------
