@@ -248,7 +248,7 @@ class Tracker:
             self._followed = self._followed.moved(self._tracks, self.blur_sigma_px)
         else:
             self._followed = _Followed.of(self._tracks, self.blur_sigma_px) if tracks else None
-        self._previous = self._keep(grey, pupil) if tracks else None
+        self._previous = self._keep(grey) if tracks else None
         self._pupil, self._shape = pupil, grey.shape
         if detected:
             self._detected_frame = frame
@@ -260,7 +260,7 @@ class Tracker:
         spacing = float(self._followed.spacing.min())
         return max(self.params.min_flow_window, 2 * int(self.params.flow_window * spacing / 2) + 1)
 
-    def _keep(self, grey: np.ndarray, pupil: Pupil) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+    def _keep(self, grey: np.ndarray) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         """A copy of the frame around the tracked glints, as far as the flow's pyramid reaches
         (the caller may reuse its frame buffer), and where it lies."""
         x0, y0, x1, y1 = box = _box(self._followed.points, self._reach(), grey.shape)
@@ -304,7 +304,7 @@ class Tracker:
 
     # ---- 2–4. re-measure, re-associate, verify ----------------------------------------------
     def _remeasure(self, grey: np.ndarray, pupil: Pupil, predicted: np.ndarray) -> Tracked | str:
-        """Steps 2–4 for every track at once: one refinement, one check, one fit per glint count."""
+        """Steps 2–4 for every track at once: one refinement, one check, one batch of grid fits."""
         params, f = self.params, self._followed
         shift = np.add.reduceat(predicted - f.points, f.starts[:-1], axis=0) / f.counts[:, None]  # each marker's mean flow
         cells = np.vstack([f.erased_px + shift[f.erased_owner], f.empty_px + shift[f.empty_owner]])
