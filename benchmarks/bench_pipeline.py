@@ -33,7 +33,9 @@ every variant on each frame in turn, so all of them see the same frames and the 
 
 It prints each one's median, mean, 90th percentile and worst frame, and the ratio of its median
 to the blur's; per-stage medians of the tracking stream (tracked and detected frames apart);
-how often frames were tracked and why the others were detected. ``--video SECONDS`` also writes
+how often frames were tracked and why the others were detected. ``--track-from TRACK.py`` also
+times the stream with another version's tracker (e.g. main's), the two taking turns right
+after the blur, and says whether both report the same IDs. ``--video SECONDS`` also writes
 a rendered 4K video and measures decoding alone (to BGR then grey, and to the luma plane only)
 and decoding + detection, sequential (one thread) and prefetched (decoding on a second thread,
 ``glintmarkers.pipeline.prefetch``, to BGR then grey as before and to the luma plane as now): the
@@ -43,7 +45,7 @@ the rate two free cores would sustain, min(1 / detect, 2 / (detect + decode)).
 
 Run::
 
-    python benchmarks/bench_pipeline.py speed --frames 120 [--video 60] [--fps 15]
+    python benchmarks/bench_pipeline.py speed --frames 120 [--video 60] [--fps 15] [--track-from OTHER/track.py]
     python benchmarks/bench_pipeline.py study2 --participants 10 [--condition realistic]
     python benchmarks/bench_pipeline.py study1 --participants 10 --seconds 8 [--condition realistic]
 """
@@ -140,7 +142,7 @@ def cpu_ms(run, *args) -> float:
 
 def describe(name: str, times: list[float], yardstick: float) -> None:
     print(
-        f"{name:<22} median {median_ms(times):7.2f} ms  mean {np.mean(times):7.2f}  p90 {np.percentile(times, 90):7.2f}  "
+        f"{name:<26} median {median_ms(times):7.2f} ms  mean {np.mean(times):7.2f}  p90 {np.percentile(times, 90):7.2f}  "
         f"worst {max(times):7.2f}   = {median_ms(times) / yardstick:5.2f} × the blur"
     )
 
@@ -154,6 +156,12 @@ def main(argv: list[str] | None = None) -> int:
     speed.add_argument("--start", type=float, default=8.0, help="stream start time in the Study 2 scene, s")
     speed.add_argument("--video", type=float, default=0.0, metavar="SECONDS", help="also time a rendered 4K video of this length")
     speed.add_argument("--fps", type=float, default=15.0, help="frame rate of the rendered stream (the paper's camera: 15)")
+    speed.add_argument(
+        "--track-from",
+        metavar="TRACK.py",
+        help="also time the stream with the tracker of another track.py beside this one (e.g. main's: "
+        "git show main:glintmarkers/pipeline/track.py > /tmp/track_main.py)",
+    )
     s2 = sub.add_parser("study2", help="the Study 2 replica (object identification)")
     s2.add_argument("--participants", type=int, default=10)
     s2.add_argument("--sweeps", type=int, default=3)
@@ -186,18 +194,26 @@ def bench_speed(args) -> int:
         scratch.reset()
         scratch.process(image, t)
 
-    results, outcomes = [], []
+    streams = {"tracking (stream)": (tracking, [], [])}  # detector, results, outcomes
+    if args.track_from:
+        streams[f"tracking ({os.path.basename(args.track_from)})"] = (
+            other_tracker(library, camera, args.track_from, images[0]),
+            [],
+            [],
+        )
 
-    def tracked(image, t):
-        results.append(tracking.process(image, t))
-        outcomes.append(tracking.tracker.outcome)
+    def follow(name):
+        detector, results, outcomes = streams[name]
 
-    variants = {
-        "blur (4K, σ 2 px)": lambda image, t: cv2.GaussianBlur(image, (0, 0), 2.0),
-        "tracking (stream)": tracked,
-        "detect every frame": every.process,
-        "from scratch": from_scratch,
-    }
+        def run(image, t):
+            results.append(detector.process(image, t))
+            outcomes.append(detector.tracker.outcome)
+
+        return run
+
+    variants = {"blur (4K, σ 2 px)": lambda image, t: cv2.GaussianBlur(image, (0, 0), 2.0)}
+    variants.update({name: follow(name) for name in streams})
+    variants.update({"detect every frame": every.process, "from scratch": from_scratch})
     if args.plain:
         plain = PlainPipeline(library, camera)
         plain.process(images[0])
@@ -205,8 +221,11 @@ def bench_speed(args) -> int:
         variants["plain"] = lambda image, t: plain.process(image)
     times: dict[str, list[float]] = {name: [] for name in variants}
     for i, image in enumerate(images):  # each variant on each frame in turn: the same frames, the same noise
-        for name, run in variants.items():
-            times[name].append(cpu_ms(run, image, i / args.fps))
+        order = list(variants)
+        if len(streams) > 1 and i % 2:  # the two trackers take turns to run right after the blur (a cold cache)
+            order[1], order[2] = order[2], order[1]
+        for name in order:
+            times[name].append(cpu_ms(variants[name], image, i / args.fps))
     yardstick = median_ms(times["blur (4K, σ 2 px)"])
     print("CPU time per frame, one core:")
     for name, values in times.items():
@@ -218,14 +237,23 @@ def bench_speed(args) -> int:
         if name in times
     ]
     print(";  ".join(ratios))
-    for kind, keep in (("tracked", lambda o: o == "tracked"), ("detected", lambda o: o != "tracked")):
-        chosen = [r for r, o in zip(results, outcomes) if keep(o) and not r.blink]
-        stages: dict[str, list[float]] = {}
-        for r in chosen:
-            for stage, ms in r.timings_ms.items():
-                stages.setdefault(stage, []).append(ms)
-        shown = ", ".join(f"{stage} {median_ms(v):.2f}" for stage, v in stages.items())
-        print(f"  {kind} frames ({len(chosen)}): per-stage medians (ms, CPU): {shown}")
+    for name, (_, results, outcomes) in streams.items():
+        print(f"{name}:")
+        for kind, keep in (("tracked", lambda o: o == "tracked"), ("detected", lambda o: o != "tracked")):
+            chosen = [r for r, o in zip(results, outcomes) if keep(o) and not r.blink]
+            stages: dict[str, list[float]] = {}
+            for r in chosen:
+                for stage, ms in r.timings_ms.items():
+                    stages.setdefault(stage, []).append(ms)
+            shown = ", ".join(f"{stage} {median_ms(v):.2f} ({median_ms(v) / yardstick:.3f}×)" for stage, v in stages.items())
+            print(f"  {kind} frames ({len(chosen)}): per-stage medians (ms, CPU; × the blur): {shown}")
+    _, results, outcomes = streams["tracking (stream)"]
+    if len(streams) > 1:
+        _, theirs, _ = list(streams.values())[1]
+        same = all(
+            a.gazed_id == b.gazed_id and [m.id for m in a.markers] == [m.id for m in b.markers] for a, b in zip(results, theirs)
+        )
+        print(f"the two trackers report the same IDs and gazed IDs on every frame: {same}")
     counts = Counter(outcomes)
     reasons = ", ".join(f"{reason}: {n}" for reason, n in counts.most_common() if reason != "tracked")
     print(f"frames tracked: {counts['tracked']}/{len(outcomes)}; detected because: {reasons}")
@@ -234,6 +262,24 @@ def bench_speed(args) -> int:
     if args.video > 0:
         time_video(library, camera, args.video, args.start, yardstick)
     return 0
+
+
+def other_tracker(library, camera, path: str, warm: np.ndarray) -> Detector:
+    """A detector whose tracker is the ``Tracker`` of another ``track.py`` (another version, for
+    a before/after in one run), warmed up like the others."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("other_track", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    detector = Detector(library, camera)
+    blur_sigma = detector.tracker.blur_sigma_px  # set from the optics by the detector
+    detector.tracker = module.Tracker(detector.params.track, detector.params.glints, detector.params.identify)
+    detector.tracker.blur_sigma_px = blur_sigma
+    detector.process(warm, 0.0)
+    detector.reset()
+    return detector
 
 
 def _evaluate(study: str, args):
