@@ -18,8 +18,9 @@
 5. **Edges**: Canny on the inpainted, smoothed region; keep edge pixels near the first ellipse
    whose gradient points outward, drop those next to a glint and those whose outside is much
    brighter than the iris (eyelid skin); move each to the gradient peak along its gradient.
-6. **Fit**: RANSAC over the edge points (5-point ellipses, radial distance), then a least-squares
-   refit on the inliers.
+   Points whose measurement reads a filled glint are marked imprecise.
+6. **Fit**: RANSAC over the precise edge points (5-point ellipses, radial distance), then a
+   least-squares refit on the inliers.
 7. **Confidence**: the fraction of the outline where the outside is clearly brighter than the
    inside (outline contrast), averaged with the fraction of the outline the inliers cover.
    Below ``blink_threshold`` (less than about 60 % of the outline seen) the frame is a blink.
@@ -147,6 +148,12 @@ class PupilParams(Params):
         2,
         "working px",
         "Edge pixels within this radius of the (grown) glint mask are dropped: a glint's own edge is not the pupil's.",
+    )
+    fit_clearance: float = setting(
+        0.0,
+        "working px",
+        "Added to the reach of an edge point's measurement (3 σ of the edge smoothing plus the sub-pixel stencil): points "
+        "that close to the grown glint mask read the glint's fill, so the fit leaves them out (the confidence still counts them).",
     )
     min_outward: float = setting(
         0.5,
@@ -405,9 +412,11 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     first = None if blob is None else _ellipse_from_contour(blob, params)
     if first is None:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
-    points = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
-    fitted = ransac_ellipse(points, first, params) if len(points) >= 5 else None
-    ellipse, inliers = fitted if fitted is not None else (first, np.empty((0, 2)))
+    points, precise = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
+    fitting = points[precise] if precise.sum() >= 5 else points
+    fitted = ransac_ellipse(fitting, first, params) if len(fitting) >= 5 else None
+    ellipse = fitted[0] if fitted is not None else first
+    inliers = points[ellipse.radial_distance(points) < inlier_threshold(first, params)] if fitted is not None else points[:0]
     confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
     found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
     return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
@@ -507,12 +516,18 @@ def outline_points(
     iris_level: float,
     pupil_level: float,
     params: PupilParams,
-) -> np.ndarray:
-    """Edge pixels that can be the pupil's outline, with sub-pixel positions along the gradient.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Edge pixels that can be the pupil's outline, with sub-pixel positions along the gradient,
+    and which of them are *precise*.
 
     Kept: Canny edges within ``edge_band`` (relative radius) of the first ellipse, whose
-    gradient points outward (dark inside), not next to a glint, and whose outside is not far
-    brighter than the iris (an eyelid crossing the pupil).
+    gradient points outward (dark inside), not on a glint's own edge (``glint_clearance``),
+    and whose outside is not far brighter than the iris (an eyelid crossing the pupil).
+    Precise: those whose measurement — the smoothing kernel (:data:`_EDGE_SUPPORT_SIGMAS` σ)
+    and the sub-pixel stencil, plus ``fit_clearance`` — reads no filled glint pixel. A glint
+    filled on the pupil's border leaves a mid-grey patch whose rim is a false edge up to a few
+    pixels inside the pupil, and an edge measured across the fill is pulled toward it: they
+    show an outline is there (the confidence) but must not place it (the fit).
     """
     sigma = max(params.min_edge_sigma, params.edge_smoothing * first.minor)
     smooth = cv2.GaussianBlur(clean, (0, 0), sigma)
@@ -520,7 +535,7 @@ def outline_points(
     edges = cv2.Canny(smooth, params.canny_low * contrast, params.canny_high * contrast, L2gradient=True)
     found = cv2.findNonZero(edges)
     if found is None:
-        return np.empty((0, 2))
+        return np.empty((0, 2)), np.empty(0, bool)
     found = found.reshape(-1, 2)
     xs, ys = found[:, 0], found[:, 1]
     pts = found.astype(float)
@@ -530,6 +545,10 @@ def outline_points(
         near_glint = cv2.dilate(glint_mask.view(np.uint8), _disc(params.glint_clearance))
         keep &= ~near_glint.view(bool)[ys, xs]
     pts, xs, ys = pts[keep], xs[keep], ys[keep]
+    precise = np.ones(len(pts), bool)
+    if glint_mask.any():
+        reach = _EDGE_SUPPORT_SIGMAS * sigma + max(_STENCIL) + params.fit_clearance
+        precise = ~cv2.dilate(glint_mask.view(np.uint8), _disc(reach)).view(bool)[ys, xs]
     smooth_f = smooth.astype(np.float32)
     h, w = smooth_f.shape
     gx = smooth_f[ys, np.minimum(xs + 1, w - 1)] - smooth_f[ys, np.maximum(xs - 1, 0)]
@@ -544,7 +563,7 @@ def outline_points(
     samples = _sample(smooth_f, probes).reshape(1 + len(_STENCIL), -1)
     not_lid = samples[0] < iris_level + params.lid_margin * contrast
     keep = outward & not_lid
-    return _subpixel_along(pts[keep], direction[keep], samples[1:, keep].T)
+    return _subpixel_along(pts[keep], direction[keep], samples[1:, keep].T), precise[keep]
 
 
 def _sample(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -565,6 +584,8 @@ def _sample(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 #: Offsets (px, along the gradient) of the five samples the sub-pixel edge step reads.
 _STENCIL = (-2.0, -1.0, 0.0, 1.0, 2.0)
+#: Half-width of the edge smoothing kernel in σ (OpenCV sizes an 8-bit Gaussian kernel to ±3 σ).
+_EDGE_SUPPORT_SIGMAS = 3.0
 
 
 def _subpixel_along(pts: np.ndarray, direction: np.ndarray, samples: np.ndarray) -> np.ndarray:
@@ -594,7 +615,7 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
     plausible next to the first estimate (``max_size_ratio``, ``min_aspect``,
     ``max_centre_shift``), so a lid line or lash arc cannot win.
     """
-    threshold = max(params.inlier_px, params.inlier_fraction * first.minor)
+    threshold = inlier_threshold(first, params)
 
     def accept(candidate: Ellipse) -> bool:
         return _plausible(candidate, first, params)
@@ -610,6 +631,11 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
         max_points=params.ransac_points,
         accept=accept,
     )
+
+
+def inlier_threshold(first: Ellipse, params: PupilParams) -> float:
+    """Radial distance (working px) within which an edge point supports an ellipse."""
+    return max(params.inlier_px, params.inlier_fraction * first.minor)
 
 
 def _consensus_fit(

@@ -15,20 +15,57 @@ FIXTURE = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures" / "
 #: Published PuRe output for the fixture (fixtures/nir-eyes/README.md): centre and full axes.
 PURE_CENTRE = (347.73, 259.92)
 PURE_AXES = (78.58, 92.72)
+#: An independent PuRe build's centre on the fixture (the same README).
+PURE_INDEPENDENT_CENTRE = (348.0, 260.5)
+#: PuRe's preprocessing shrinks a frame larger than 192×192 px of area by this factor (INTER_AREA)
+#: and multiplies the centre it finds by its inverse, which leaves out the half-pixel offset of
+#: pixel centres: a shift of −(1/f − 1)/2 px per axis, −0.94 px for a 640×480 frame.
+PURE_SHRINK = math.sqrt(192 * 192 / (640 * 480))
+
+
+def _pixel_centred(centre: tuple[float, float], factor: float) -> tuple[float, float]:
+    """A centre scaled back by ``1 / factor`` the naive way, re-expressed with pixel centres aligned."""
+    return tuple(c - 0.5 + 0.5 / factor for c in centre)
 
 
 def test_real_eye_matches_published_pure_result():
+    """Within 0.6 px of both PuRe runs once the published centre's scaling convention is undone
+    (the two runs are 0.76 px apart themselves), and within 1.2 px of the published number as is."""
     if not FIXTURE.exists():
         pytest.skip(f"fixture {FIXTURE} not available")
     frame = cv2.imread(str(FIXTURE))
     pupil = PupilDetector().detect(frame)
     assert not pupil.blink
-    error = math.dist(pupil.centre, PURE_CENTRE)
-    print(f"centre error {error:.2f} px, axes {pupil.ellipse.minor:.2f}×{pupil.ellipse.major:.2f}")
-    assert error <= 1.2
+    published = _pixel_centred(PURE_CENTRE, PURE_SHRINK)
+    errors = [math.dist(pupil.centre, c) for c in (PURE_CENTRE, published, PURE_INDEPENDENT_CENTRE)]
+    print(
+        f"centre error {errors[0]:.2f} px from the published centre, {errors[1]:.2f} px from it with pixel centres "
+        f"aligned, {errors[2]:.2f} px from the independent build; axes {pupil.ellipse.minor:.2f}×{pupil.ellipse.major:.2f}"
+    )
+    assert errors[0] <= 1.2
+    assert max(errors[1:]) <= 0.6
     assert pupil.ellipse.minor == pytest.approx(PURE_AXES[0], rel=0.05)
     assert pupil.ellipse.major == pytest.approx(PURE_AXES[1], rel=0.05)
     assert pupil.confidence > 0.8
+
+
+def test_published_pure_centre_carries_the_shrunk_frames_pixel_convention():
+    """Our detector on the fixture shrunk as PuRe's preprocessing shrinks it: its centre scaled back
+    PuRe's way (× 1/f) lands within 0.4 px of PuRe's published centre; scaled back with pixel
+    centres aligned, within 0.25 px of our full-resolution result. So the published centre's
+    0.9 px from ours is mostly that convention (−0.94 px per axis), not an edge bias of either."""
+    if not FIXTURE.exists():
+        pytest.skip(f"fixture {FIXTURE} not available")
+    grey = cv2.cvtColor(cv2.imread(str(FIXTURE)), cv2.COLOR_BGR2GRAY)
+    full = PupilDetector().detect(grey)
+    small = PupilDetector().detect(cv2.resize(grey, None, fx=PURE_SHRINK, fy=PURE_SHRINK, interpolation=cv2.INTER_AREA))
+    assert not small.blink
+    naive = tuple(c / PURE_SHRINK for c in small.centre)
+    aligned = _pixel_centred(naive, PURE_SHRINK)
+    print(f"shrunk: × 1/f {math.dist(naive, PURE_CENTRE):.2f} px from PuRe's published centre; aligned "
+          f"{math.dist(aligned, full.centre):.2f} px from full resolution")  # fmt: skip
+    assert math.dist(naive, PURE_CENTRE) < 0.4
+    assert math.dist(aligned, full.centre) < 0.25
 
 
 def test_real_eye_gives_the_same_pupil_at_every_resolution():
