@@ -22,8 +22,9 @@
 6. **Fit**: RANSAC over the precise edge points (5-point ellipses, radial distance), then a
    least-squares refit on the inliers.
 7. **Confidence**: the fraction of the outline where the outside is clearly brighter than the
-   inside (outline contrast), averaged with the fraction of the outline the inliers cover.
-   Below ``blink_threshold`` (less than about 60 % of the outline seen) the frame is a blink.
+   inside (outline contrast), averaged with the fraction of the outline covered by edge points
+   (precise or not) within the inlier distance of the fit. Below ``blink_threshold`` (less
+   than about 60 % of the outline seen) the frame is a blink.
 
 Every number the steps use is a field of :class:`PupilParams` (``docs/parameters.md``).
 
@@ -154,6 +155,12 @@ class PupilParams(Params):
         "working px",
         "Added to the reach of an edge point's measurement (3 σ of the edge smoothing plus the sub-pixel stencil): points "
         "that close to the grown glint mask read the glint's fill, so the fit leaves them out (the confidence still counts them).",
+    )
+    fill_margin: float = setting(
+        0.3,
+        "pupil–iris contrasts",
+        "An edge point within reach of a glint's fill stays precise when its outside is within this of the iris level: "
+        "the edge is the pupil's own, whereas a fill's rim has a mid-grey outside.",
     )
     min_outward: float = setting(
         0.5,
@@ -413,7 +420,7 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     if first is None:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
     points, precise = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
-    fitting = points[precise] if precise.sum() >= 5 else points
+    fitting = points[precise] if precise.sum() >= 5 else points  # glints all round: the imprecise rather than none
     fitted = ransac_ellipse(fitting, first, params) if len(fitting) >= 5 else None
     ellipse = fitted[0] if fitted is not None else first
     inliers = points[ellipse.radial_distance(points) < inlier_threshold(first, params)] if fitted is not None else points[:0]
@@ -562,6 +569,7 @@ def outline_points(
     probes = np.concatenate([pts + radial * params.lid_probe * sigma, *(pts + k * direction for k in _STENCIL)])
     samples = _sample(smooth_f, probes).reshape(1 + len(_STENCIL), -1)
     not_lid = samples[0] < iris_level + params.lid_margin * contrast
+    precise |= samples[0] > iris_level - params.fill_margin * contrast  # the outside is iris: no fill in between
     keep = outward & not_lid
     return _subpixel_along(pts[keep], direction[keep], samples[1:, keep].T), precise[keep]
 
