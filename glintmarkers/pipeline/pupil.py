@@ -18,7 +18,8 @@
 5. **Edges**: Canny on the inpainted, smoothed region; keep edge pixels near the first ellipse
    whose gradient points outward, drop those next to a glint and those whose outside is much
    brighter than the iris (eyelid skin); move each to the gradient peak along its gradient.
-   Points whose measurement reads a filled glint are marked imprecise.
+   Points whose measurement reads a filled glint and whose outside falls short of the iris
+   (a fill's rim) are marked imprecise.
 6. **Fit**: RANSAC over the precise edge points (5-point ellipses, radial distance), then a
    least-squares refit on the inliers.
 7. **Confidence**: the fraction of the outline where the outside is clearly brighter than the
@@ -531,10 +532,11 @@ def outline_points(
     gradient points outward (dark inside), not on a glint's own edge (``glint_clearance``),
     and whose outside is not far brighter than the iris (an eyelid crossing the pupil).
     Precise: those whose measurement — the smoothing kernel (:data:`_EDGE_SUPPORT_SIGMAS` σ)
-    and the sub-pixel stencil, plus ``fit_clearance`` — reads no filled glint pixel. A glint
-    filled on the pupil's border leaves a mid-grey patch whose rim is a false edge up to a few
-    pixels inside the pupil, and an edge measured across the fill is pulled toward it: they
-    show an outline is there (the confidence) but must not place it (the fit).
+    and the sub-pixel stencil, plus ``fit_clearance`` — reads no filled glint pixel, or whose
+    outside (``lid_probe`` σ out) is within ``fill_margin`` of the iris level. A glint filled
+    on the pupil's border leaves a mid-grey patch whose rim is a false edge up to a few pixels
+    inside the pupil, with a mid-grey outside: such points show an outline is there (the
+    confidence) but must not place it (the fit).
     """
     sigma = max(params.min_edge_sigma, params.edge_smoothing * first.minor)
     smooth = cv2.GaussianBlur(clean, (0, 0), sigma)
