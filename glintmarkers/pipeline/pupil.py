@@ -18,8 +18,8 @@
 5. **Edges**: Canny on the inpainted, smoothed region; keep edge pixels near the first ellipse
    whose gradient points outward, drop those next to a glint and those whose outside is much
    brighter than the iris (eyelid skin); move each to the gradient peak along its gradient.
-   Points whose measurement reads a filled glint and whose outside falls short of the iris
-   (a fill's rim) are marked imprecise.
+   Points whose measurement reads a filled glint and whose outside is not iris (a fill's rim,
+   a glint's halo) are marked imprecise.
 6. **Fit**: RANSAC over the precise edge points (5-point ellipses, radial distance), then a
    least-squares refit on the inliers.
 7. **Confidence**: the fraction of the outline where the outside is clearly brighter than the
@@ -160,8 +160,8 @@ class PupilParams(Params):
     fill_margin: float = setting(
         0.3,
         "pupil–iris contrasts",
-        "An edge point within reach of a glint's fill stays precise when its outside is within this of the iris level: "
-        "the edge is the pupil's own, whereas a fill's rim has a mid-grey outside.",
+        "An edge point within reach of a glint's fill stays precise when its outside is within this of the iris level "
+        "(either way): the edge is the pupil's own, whereas a fill's rim has a mid-grey outside and a glint's halo a bright one.",
     )
     min_outward: float = setting(
         0.5,
@@ -535,7 +535,8 @@ def outline_points(
     and the sub-pixel stencil, plus ``fit_clearance`` — reads no filled glint pixel, or whose
     outside (``lid_probe`` σ out) is within ``fill_margin`` of the iris level. A glint filled
     on the pupil's border leaves a mid-grey patch whose rim is a false edge up to a few pixels
-    inside the pupil, with a mid-grey outside: such points show an outline is there (the
+    inside the pupil, with a mid-grey outside, and the halo a glint's threshold leaves unfilled
+    brightens the outside and pulls the edge inward: such points show an outline is there (the
     confidence) but must not place it (the fit).
     """
     sigma = max(params.min_edge_sigma, params.edge_smoothing * first.minor)
@@ -571,7 +572,7 @@ def outline_points(
     probes = np.concatenate([pts + radial * params.lid_probe * sigma, *(pts + k * direction for k in _STENCIL)])
     samples = _sample(smooth_f, probes).reshape(1 + len(_STENCIL), -1)
     not_lid = samples[0] < iris_level + params.lid_margin * contrast
-    precise |= samples[0] > iris_level - params.fill_margin * contrast  # the outside is iris: no fill in between
+    precise |= np.abs(samples[0] - iris_level) < params.fill_margin * contrast  # the outside is iris: no fill, no halo
     keep = outward & not_lid
     return _subpixel_along(pts[keep], direction[keep], samples[1:, keep].T), precise[keep]
 

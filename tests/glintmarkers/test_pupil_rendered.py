@@ -38,7 +38,7 @@ def test_glints_filled_on_the_border_do_not_pull_the_fit():
 
 def test_edge_points_measured_across_a_glint_fill_are_marked_imprecise_and_are_the_biased_ones():
     """The points ``outline_points`` marks imprecise (their smoothing kernel or stencil reads a
-    filled glint and their outside falls short of the iris: a fill's rim) lie farther from the
+    filled glint and their outside is not iris: a fill's rim, a glint's halo) lie farther from the
     true outline than the precise ones."""
     import glintmarkers.pipeline.pupil as pupil_module
 
