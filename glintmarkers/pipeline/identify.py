@@ -84,6 +84,10 @@ _CLOCKWISE = tuple(Corner)
 #: reports the furthest any of its hypotheses reached.
 REASONS = ("no-corners", "residual", "undecodable", "ambiguous")
 
+#: A k-d tree look-up bounded by a distance returns only neighbours strictly nearer: the bound is
+#: widened by this factor so a glint exactly at a tolerance is still found (then judged by ``<=``).
+_BOUND_SLACK = 1.0 + 1e-9
+
 
 @dataclass(frozen=True, eq=False)
 class ReadableRegion:
@@ -509,7 +513,9 @@ def _corner_hypotheses(
     a, b, d = a[ok], b[ok], d[ok]
     predicted = points[b] + points[d] - points[a]
     diagonal = 0.5 * (np.linalg.norm(predicted - points[a], axis=1) + np.linalg.norm(points[b] - points[d], axis=1))
-    gap, c = tree.query(predicted, k=1)
+    gap, c = tree.query(
+        predicted, k=1, distance_upper_bound=_BOUND_SLACK * 2.0 * params.max_skew * float(diagonal.max(initial=0.0))
+    )
     c = np.minimum(c, n - 1)
     ok = (gap <= 2.0 * params.max_skew * diagonal) & (c != a) & (c != b) & (c != d) & (label[c] == label[a])
     ok &= brightness[c] <= params.anchor_ratio * brightness[a]
@@ -589,7 +595,7 @@ def _verify(
 ) -> list[Reading]:
     """The readings of ``family`` that the corner hypotheses ``quads`` verify (vectorised over hypotheses)."""
     g, lattice = family.grid, family.lattice
-    quads = quads[_quiet_corners(points, tree, quads, g, params.cell_tolerance) <= params.max_border]
+    quads = quads[_quiet_corners(points, tree, quads, g, params.cell_tolerance, params.max_border)]
     if not len(quads):
         return []
     H = _four_point_homographies(lattice[family.corner_cells], points[quads])
@@ -688,19 +694,32 @@ def _without_doubtful(
     return H
 
 
-def _quiet_corners(points: np.ndarray, tree: cKDTree, quads: np.ndarray, grid: int, tolerance: float) -> np.ndarray:
-    """How many glints sit one cell beyond each corner along its two edges (8 places per hypothesis).
+def _quiet_corners(points: np.ndarray, tree: cKDTree, quads: np.ndarray, grid: int, tolerance: float, allowed: int) -> np.ndarray:
+    """Which hypotheses have at most ``allowed`` glints one cell beyond their corners along their two edges (8 places each).
 
     A cheap, affine look at the quiet zone before the lattice is fitted: a sub-grid of a larger
-    pattern (most parallelograms of a dense board) has glints there, a marker none.
+    pattern (most parallelograms of a dense board, or of neighbouring markers) has glints
+    there, a marker none. The places are looked up corner by corner, and only for hypotheses
+    still within ``allowed``: most fail at their first corner, so a crowd's thousands of
+    hypotheses cost about two look-ups each rather than eight.
     """
     corners = points[quads]  # (q, 4, 2) in cyclic order
     step = (np.roll(corners, -1, axis=1) - corners) / (grid - 1)  # towards the next corner, one cell
     back = (np.roll(corners, 1, axis=1) - corners) / (grid - 1)  # towards the previous one
-    outside = np.concatenate([corners - step, corners - back], axis=1)  # (q, 8, 2)
-    reach = tolerance * np.concatenate([np.linalg.norm(step, axis=-1), np.linalg.norm(back, axis=-1)], axis=1)
-    distance = tree.query(outside.reshape(-1, 2), k=1)[0].reshape(outside.shape[:2])
-    return (distance <= reach).sum(axis=1)
+    outside = np.stack([corners - step, corners - back], axis=2)  # (q, 4, 2 places, 2)
+    reach = tolerance * np.stack([np.linalg.norm(step, axis=-1), np.linalg.norm(back, axis=-1)], axis=2)  # (q, 4, 2)
+    count = np.zeros(len(quads), int)
+    alive = np.arange(len(quads))
+    for k in range(4):
+        if not len(alive):
+            break
+        near = reach[alive, k]
+        distance = tree.query(outside[alive, k].reshape(-1, 2), k=1, distance_upper_bound=_BOUND_SLACK * float(near.max()))[0]
+        count[alive] += (distance.reshape(-1, 2) <= near).sum(axis=1)
+        alive = alive[count[alive] <= allowed]
+    quiet = np.zeros(len(quads), bool)
+    quiet[alive] = True
+    return quiet
 
 
 def _four_point_homographies(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
