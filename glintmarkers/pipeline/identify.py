@@ -373,12 +373,12 @@ def identify_clusters(
         label[members] = k
         brightness[members] = _anchor_brightness([glints[i] for i in members], params)
     tree = cKDTree(points)
-    quads, complete = _corner_hypotheses(points, tree, brightness, label, scales, params, Budget(params.budget_per_frame))
+    grids = sorted({family.grid for family in index.families})
+    quads, complete = _corner_hypotheses(points, tree, brightness, label, scales, params, Budget(params.budget_per_frame), grids)
     blur = point_blur_sigma_px() if scales is None else scales.point_sigma_px
     reached = np.zeros(n, int)  # per glint, the furthest REASONS stage a hypothesis on it reached
     readings = []
     if len(quads):
-        reached[quads.ravel()] = REASONS.index("residual")
         for family in index.families:
             readings += _verify(points, tree, quads, family, index, readable, blur, params, reached)
     kept, ambiguous = _decide(_distinct(readings), blur, params)
@@ -448,6 +448,7 @@ def _corner_hypotheses(
     scales: GlintScales | None,
     params: IdentifyParams,
     budget: Budget,
+    grids: Sequence[int] = (),
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(q, 4)`` glint indices (anchor, next, opposite, previous) of the parallelograms worth verifying.
 
@@ -455,6 +456,13 @@ def _corner_hypotheses(
     ``brightness`` is :func:`_anchor_brightness` (0: a blend, never the anchor). Also returns,
     per cluster, whether every one of its anchors was examined (``False``: the cluster's or the
     frame's budget ran out first).
+
+    With the library's ``grids``, an anchor's edge to a candidate corner is first looked at on
+    its own: half of a hypothesis' quiet-zone places (:func:`_quiet_corners`) lie one cell
+    behind the anchor and one beyond the corner, along that edge, so a pair of edges whose
+    places already hold more than ``max_border`` glints (for every grid) is never expanded: in
+    a crowd most edges run into the neighbouring marker. The same places are checked again,
+    with the rest, when the hypothesis is verified: this only skips what would fail there.
     """
     n = len(points)
     clusters = int(label.max()) + 1 if len(label) else 0
@@ -494,7 +502,11 @@ def _corner_hypotheses(
     i, j = np.triu_indices(neighbour.shape[1], 1)
     a = np.repeat(anchors, len(i))
     b, d = neighbour[:, i].ravel(), neighbour[:, j].ravel()
-    ok = (usable[:, i] & usable[:, j]).ravel()
+    ok = usable[:, i] & usable[:, j]
+    if len(grids):
+        crowded = _edge_quiet_counts(points, tree, points[anchors], neighbour, usable, grids, params.cell_tolerance)
+        ok &= ((crowded[:, :, i] + crowded[:, :, j]) <= params.max_border).any(axis=0)
+    ok = ok.ravel()
     a, b, d = a[ok], b[ok], d[ok]
     ab, ad = points[b] - points[a], points[d] - points[a]
     cross = ab[:, 0] * ad[:, 1] - ab[:, 1] * ad[:, 0]
@@ -521,6 +533,35 @@ def _corner_hypotheses(
     ok &= brightness[c] <= params.anchor_ratio * brightness[a]
     quads = np.column_stack([a, b, c, d])[ok]
     return quads[_skews(points[quads]) <= params.max_skew], complete
+
+
+def _edge_quiet_counts(
+    points: np.ndarray,
+    tree: cKDTree,
+    anchor_xy: np.ndarray,
+    neighbour: np.ndarray,
+    usable: np.ndarray,
+    grids: Sequence[int],
+    tolerance: float,
+) -> np.ndarray:
+    """``(grids, anchors, k)``: glints one cell behind each anchor and one cell beyond each usable neighbour, along their edge.
+
+    The places and reaches are computed exactly as :func:`_quiet_corners` computes them for a
+    hypothesis with that edge (the anchor's step towards the next corner or back to the
+    previous one), so the counts are a lower bound of that check's.
+    """
+    rows, cols = np.nonzero(usable)
+    counts = np.zeros((len(grids),) + neighbour.shape, int)
+    if not len(rows):
+        return counts
+    a, corner = anchor_xy[rows], points[neighbour[rows, cols]]
+    for k, grid in enumerate(grids):
+        step = (corner - a) / (grid - 1)
+        places = np.stack([a - step, corner + step], axis=1)  # (pairs, 2, 2)
+        reach = tolerance * np.linalg.norm(step, axis=-1)
+        distance = tree.query(places.reshape(-1, 2), k=1, distance_upper_bound=_BOUND_SLACK * float(reach.max()))[0]
+        counts[k, rows, cols] = (distance.reshape(-1, 2) <= reach[:, None]).sum(axis=1)
+    return counts
 
 
 def _skews(corners: np.ndarray) -> np.ndarray:
@@ -598,6 +639,7 @@ def _verify(
     quads = quads[_quiet_corners(points, tree, quads, g, params.cell_tolerance, params.max_border)]
     if not len(quads):
         return []
+    reached[quads.ravel()] = np.maximum(reached[quads.ravel()], REASONS.index("residual"))  # corners with a quiet zone
     H = _four_point_homographies(lattice[family.corner_cells], points[quads])
     assign = _Lattice.of(points, H).assign(g, params.cell_tolerance)
     more = (assign >= 0).sum(axis=1) > 4  # four corners alone fit their homography exactly: nothing to refit
@@ -905,7 +947,7 @@ def _identification(reading: Reading, index: LayoutIndex) -> Identification:
 
 
 _DETAILS = {
-    "no-corners": "no four glints form a marker's corners with a distinct anchor",
+    "no-corners": "no four glints form a marker's corners with a distinct anchor and a quiet zone around them",
     "undecodable": "a lattice fits, but its cells are no code of the library within the family's distance",
     "residual": "the glints fit the lattice worse than the residual limit",
     "ambiguous": "another ID reads as well",
