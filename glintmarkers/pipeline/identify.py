@@ -19,7 +19,8 @@ with the number of glints, never with the number of their subsets:
    and a glint sits where the parallelogram's fourth corner C falls; the four must be nearly a
    parallelogram (:func:`corner_skew`). At most ``max_neighbours``·(``max_neighbours`` − 1)/2
    pairs per anchor, within a budget per cluster (``budget_per_glint`` × its glints) and per
-   frame (``budget_per_frame``): a cluster whose hypotheses run out is rejected (``budget``).
+   frame (:meth:`IdentifyParams.frame_budget`: sized from the glints the library's markers can
+   show at once): a cluster whose hypotheses run out is rejected (``budget``).
 2. **Verification**, for all clusters' hypotheses at once, vectorised, for every family of
    the library (layouts of one grid and anchor corner): the homography from the four corners
    to the family's lattice maps every glint into cell units. Glints within ``cell_tolerance``
@@ -214,11 +215,30 @@ class IdentifyParams(Params):
         "hypotheses",
         "Most corner pairs examined per glint of a cluster (the default neighbours need ≤ 120): lower it to bound a cluster harder; past it, `budget`.",
     )
-    budget_per_frame: int = setting(
-        40000,
+    budget_per_frame: int | None = setting(
+        None,
         "hypotheses",
-        "Most corner pairs examined per frame (≈ 330 clustered glints, some 40 markers; 30 markers take 14 000): clusters beyond it are rejected (`budget`).",
+        "Most corner pairs examined per frame, clusters beyond it rejected (`budget`); null sizes it from the library (`frame_budget`): 28 800 for paper-3x3.",
     )
+    budget_stray_glints: int = setting(
+        32,
+        "glints",
+        "The library-sized frame budget covers all glints of the library's markers in view at once (each ID once) and this many stray ones (the glint stage's allowance)",
+    )
+
+    def frame_budget(self, index: LayoutIndex) -> int:
+        """The corner pairs one frame may examine: ``budget_per_frame``, or sized from the library.
+
+        A frame shows each of the library's IDs at most once (a second copy of a marker is never
+        reported), so its markers put at most ``index.glints_in_view`` glints in view; with
+        ``budget_stray_glints`` more, at ``budget_per_glint`` pairs each, every cluster of a
+        frame the library can explain is searched in full, and a frame of junk glints (a
+        reflection streak, hundreds of maxima in chains) runs out after as many pairs as the
+        library's markers would need: a small library rejects it sooner than a large one.
+        """
+        if self.budget_per_frame is not None:
+            return self.budget_per_frame
+        return self.budget_per_glint * (index.glints_in_view + self.budget_stray_glints)
 
 
 @dataclass(frozen=True)
@@ -259,6 +279,8 @@ class LayoutIndex:
             for (grid, corner), layouts in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1].value))
         )
         self._patch_of_cell: dict[int, dict[tuple[int, int], int]] = {}  # filled as layouts are read
+        #: Glints of every layout of the library, each once: the most its markers can show in one frame.
+        self.glints_in_view = sum(len(layout.patches()) for layout in library)
 
     def layout(self, layout_id: int) -> MarkerLayout:
         return self.library.get(layout_id)
@@ -374,7 +396,9 @@ def identify_clusters(
         brightness[members] = _anchor_brightness([glints[i] for i in members], params)
     tree = cKDTree(points)
     grids = sorted({family.grid for family in index.families})
-    quads, complete = _corner_hypotheses(points, tree, brightness, label, scales, params, Budget(params.budget_per_frame), grids)
+    quads, complete = _corner_hypotheses(
+        points, tree, brightness, label, scales, params, Budget(params.frame_budget(index)), grids
+    )
     blur = point_blur_sigma_px() if scales is None else scales.point_sigma_px
     reached = np.zeros(n, int)  # per glint, the furthest REASONS stage a hypothesis on it reached
     readings = []

@@ -392,6 +392,47 @@ def test_hypotheses_are_bounded_per_glint_and_a_cluster_past_the_budget_is_rejec
     assert 10**9 - budget.left <= 300 * 10
 
 
+def test_the_frame_budget_is_sized_from_the_library():
+    """Every glint the library's markers can show at once (each ID once), plus the stray allowance, at the per-glint rate."""
+    board = open_library("paper-board-4x4")
+    params = IdentifyParams()
+    assert LayoutIndex(PAPER).glints_in_view == sum(len(layout.patches()) for layout in PAPER) == 208
+    assert params.frame_budget(LayoutIndex(PAPER)) == params.budget_per_glint * (208 + params.budget_stray_glints)
+    assert params.frame_budget(LayoutIndex(board)) == params.budget_per_glint * (16 + params.budget_stray_glints)
+    assert IdentifyParams(budget_per_frame=500).frame_budget(LayoutIndex(PAPER)) == 500  # an explicit budget stands
+    # a frame of 300 junk glints: one board's budget runs out after a tenth of them, and the cluster is rejected
+    rng = np.random.default_rng(1)
+    points = rng.uniform(0.0, 400.0, (300, 2))
+    glints = [Glint(x, y, 1000.0, 4.0, 200.0, 1.0) for x, y in points]
+    result = identify_clusters(glints, [Cluster(tuple(range(300)), (200.0, 200.0))], LayoutIndex(board))
+    assert result.identifications == () and {r.reason for r in result.rejected} == {"budget"}
+
+
+def test_the_edge_quiet_zone_check_only_skips_hypotheses_that_verification_rejects():
+    """Two 15 cm markers 30 cm apart, a stray spot and a random crowd: the same hypotheses survive the
+    quiet-zone check of verification with and without the check along each anchor's edges first."""
+    from glintmarkers.pipeline.identify import _quiet_corners
+
+    a, b = PAPER.lookup(0b00001)[0], PAPER.lookup(0b10110)[0]
+    ga, _ = pattern(a, centre=(200.0, 200.0), angle=10.0)
+    gb, _ = pattern(b, centre=(230.0, 200.0), angle=10.0, extra=[(236.0, 214.0)])
+    rng = np.random.default_rng(3)
+    crowd = [Glint(x, y, 1000.0, 4.0, 200.0, 1.0) for x, y in rng.uniform(100.0, 300.0, (60, 2))]
+    for glints in (ga + gb, ga + gb + crowd):
+        points = np.array([g.xy for g in glints])
+        tree, n = cKDTree(points), len(points)
+        brightness = np.array([g.brightness for g in glints])
+        params = IdentifyParams()
+        surviving, found = [], []
+        for grids in ((), (3,)):
+            quads, _ = _corner_hypotheses(points, tree, brightness, np.zeros(n, int), None, params, Budget(10**9), grids)
+            quiet = quads[_quiet_corners(points, tree, quads, 3, params.cell_tolerance, params.max_border)]
+            surviving.append({tuple(q) for q in quiet.tolist()})
+            found.append(len(quads))
+        assert surviving[0] and surviving[0] == surviving[1]
+        assert found[1] < found[0]  # the edges' check skipped some
+
+
 def test_the_homography_maps_marker_millimetres_to_pixels():
     layout = PAPER.lookup(0b10110)[0]
     glints, cluster = pattern(layout, px_per_mm=0.12, angle=25.0, keystone=0.0)
