@@ -15,7 +15,8 @@ the same run as the baseline it is compared with):
   (``glint-design`` codes), and the identify stage's cost per frame over the clean run's.
 - ``crowd``: six and twelve 15 cm markers at 30 and 40 cm centre spacing at 2 m, and thirty in
   view: fully visible markers identified, wrong IDs, worst and median frame time, identify cost
-  per marker.
+  per marker; the worst frame's stages, and beside the raw worst (which a shared machine's load
+  inflates) the slowest frames re-timed, each by its quietest of a few passes.
 - ``resolution``: the six-marker scene at 1080p, 4K and 8K (same scene, intrinsics scaled, no
   parameter changed): identification rate at each over the 4K rate.
 - ``unresolvable``: 640×480 at 2 m: what ``glint-design check`` says and what the detector does.
@@ -395,13 +396,48 @@ def _grid_report(scenario: Scenario, frames: list[Frame]) -> tuple[float, str]:
     )
 
 
+STAGES = ("pupil", "glints", "clusters", "identify", "pose")
+
+
+def _stages(timings: dict[str, float]) -> str:
+    return " ".join(f"{stage} {timings.get(stage, 0.0):.1f}" for stage in STAGES)
+
+
+def retime(scenario: Scenario, frames: list[Frame], *, worst: int, passes: int) -> list[tuple[int, float, dict[str, float]]]:
+    """The ``worst`` slowest open frames re-rendered and re-timed: each by its quietest of ``passes``
+    passes through a detector warmed on it (the load of a shared machine only ever adds time),
+    slowest first: ``(frame, ms, stage timings of that pass)``."""
+    slowest = sorted((f for f in frames if not f.result.blink), key=lambda f: -f.ms)[:worst]
+    out = []
+    for image, truth in scenario.frames([f.truth.frame for f in slowest]):
+        detector = Detector(scenario.library, scenario.rig.camera, params=DETECT)
+        detector.process(image, truth.time_s)  # caches outside the timing
+        best = (math.inf, {})
+        for _ in range(passes):
+            start = CLOCK()
+            result = detector.process(image, truth.time_s)
+            best = min(best, ((CLOCK() - start) * 1000.0, result.timings_ms), key=lambda b: b[0])
+        out.append((truth.frame, *best))
+    return sorted(out, key=lambda r: -r[1])
+
+
 def bench_crowd(args) -> int:
     seconds = args.frames / 15.0
     layouts = [(2, 3, 0.30), (2, 3, 0.40), (3, 4, 0.30), (3, 4, 0.40), (5, 6, 0.30)]
     for rows, cols, spacing in layouts:
         scenario = marker_grid(rows, cols, spacing, seconds=seconds, participant=args.participant)
         frames = detect_stream(scenario, range(scenario.scene.frame_count))
-        print(f"{rows * cols:2d} markers at {spacing * 100:.0f} cm, 2 m: {_grid_report(scenario, frames)[1]}", flush=True)
+        label = f"{rows * cols:2d} markers at {spacing * 100:.0f} cm"
+        print(f"{label}, 2 m: {_grid_report(scenario, frames)[1]}", flush=True)
+        worst = max((f for f in frames if not f.result.blink), key=lambda f: f.ms)
+        print(f"{label}: worst frame {worst.truth.frame}, {worst.ms:.1f} ms: {_stages(worst.result.timings_ms)} ms", flush=True)
+        if args.retime:
+            frame, ms, timings = retime(scenario, frames, worst=args.retime, passes=args.passes)[0]
+            print(
+                f"{label}: worst of the {args.retime} slowest frames re-timed (quietest of {args.passes} passes): "
+                f"frame {frame}, {ms:.1f} ms: {_stages(timings)} ms",
+                flush=True,
+            )
     return 0
 
 
@@ -443,7 +479,9 @@ def main(argv: list[str] | None = None) -> int:
     spurious = sub.add_parser("spurious", help="board and Study 2 with stray glints, paper and d ≥ 3 families")
     spurious.add_argument("--levels", type=int, nargs="+", default=[0, 4, 8, 16], help="stray glints per scene")
     spurious.add_argument("--parts", nargs="+", choices=("board", "study2"), default=["board", "study2"], help="which scenes")
-    sub.add_parser("crowd", help="six, twelve and thirty markers close together")
+    crowd = sub.add_parser("crowd", help="six, twelve and thirty markers close together")
+    crowd.add_argument("--retime", type=int, default=3, help="re-time this many slowest frames (0: none)")
+    crowd.add_argument("--passes", type=int, default=5, help="passes per re-timed frame (the quietest counts)")
     sub.add_parser("resolution", help="the six-marker scene at 1080p, 4K and 8K")
     sub.add_parser("unresolvable", help="640×480 at 2 m: check and detector")
     for name, p in sub.choices.items():
