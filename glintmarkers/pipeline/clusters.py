@@ -34,8 +34,6 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from glintmarkers.glint_model import GlintScales
@@ -77,14 +75,17 @@ class ClusterParams(Params):
     )
 
 
-def local_spacing(points: np.ndarray, params: ClusterParams, scales: GlintScales | None = None) -> np.ndarray:
+def local_spacing(
+    points: np.ndarray, params: ClusterParams, scales: GlintScales | None = None, tree: cKDTree | None = None
+) -> np.ndarray:
     """Each point's local cell spacing (px): a quantile of the nearest-neighbour distances around it, clamped to the optics.
 
     "Around" is its ``neighbourhood`` nearest points within one marker span of it (the optics'
     largest, with the margin): glints elsewhere in the pupil say nothing about this marker.
+    ``tree`` is the points' k-d tree, if the caller has one.
     """
     n = len(points)
-    tree = cKDTree(points)
+    tree = tree if tree is not None else cKDTree(points)
     nearest = tree.query(points, k=2)[0][:, 1]
     reach = np.inf if scales is None else scales.span_px[1] * (1.0 + params.spacing_margin)
     distance, around = tree.query(points, k=min(n, params.neighbourhood), distance_upper_bound=reach)
@@ -101,18 +102,38 @@ def local_spacing(points: np.ndarray, params: ClusterParams, scales: GlintScales
     return spacing
 
 
-def linked_groups(points: np.ndarray, reach: np.ndarray) -> list[np.ndarray]:
-    """Connected groups (index arrays, each sorted) of points linked when closer than the smaller of their ``reach``."""
+def linked_groups(points: np.ndarray, reach: np.ndarray, tree: cKDTree | None = None) -> list[np.ndarray]:
+    """Connected groups (index arrays, each sorted; ordered by their first point) of points linked when
+    closer than the smaller of their ``reach``. ``tree`` is the points' k-d tree, if the caller has one."""
     n = len(points)
     if n == 0:
         return []
-    pairs = cKDTree(points).query_pairs(float(reach.max()), output_type="ndarray")
+    tree = tree if tree is not None else cKDTree(points)
+    pairs = tree.query_pairs(float(reach.max()), output_type="ndarray")
     if len(pairs):
         length = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
         pairs = pairs[length <= np.minimum(reach[pairs[:, 0]], reach[pairs[:, 1]])]
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else coo_matrix((n, n))
-    count, labels = connected_components(graph, directed=False)
-    return [np.flatnonzero(labels == k) for k in range(count)]
+    labels = _component_labels(n, pairs)
+    return [np.flatnonzero(labels == root) for root in np.unique(labels)]
+
+
+def _component_labels(n: int, pairs: np.ndarray) -> np.ndarray:
+    """Each point's component, labelled by its lowest point: minimum labels spread over the links, with
+    pointer jumping (rounds grow with the log of a group's diameter; a frame's few hundred links
+    cost less than building a sparse graph)."""
+    labels = np.arange(n)
+    if not len(pairs):
+        return labels
+    i, j = pairs[:, 0], pairs[:, 1]
+    while True:
+        low = np.minimum(labels[i], labels[j])
+        spread = labels.copy()
+        np.minimum.at(spread, i, low)
+        np.minimum.at(spread, j, low)
+        spread = spread[spread]
+        if np.array_equal(spread, labels):
+            return labels
+        labels = spread
 
 
 def glint_groups(points: np.ndarray, params: ClusterParams | None = None, scales: GlintScales | None = None) -> list[np.ndarray]:
@@ -120,7 +141,8 @@ def glint_groups(points: np.ndarray, params: ClusterParams | None = None, scales
     params = params or ClusterParams()
     if len(points) < 2:
         return [np.arange(len(points))] if len(points) else []
-    return linked_groups(points, params.link_factor * local_spacing(points, params, scales))
+    tree = cKDTree(points)
+    return linked_groups(points, params.link_factor * local_spacing(points, params, scales, tree), tree)
 
 
 def cluster_glints(
