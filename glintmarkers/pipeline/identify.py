@@ -210,6 +210,11 @@ class IdentifyParams(Params):
         "blur σ",
         "Added to that limit so two near-perfect readings (errors of a few hundredths of a pixel) still count as ambiguous.",
     )
+    local_glints_per_cell: int = setting(
+        8,
+        "glints",
+        "Verify a hypothesis on this many glints per cell of its grid nearest its centre (on all if its grid reaches further): same readings, less cost with many.",
+    )
     budget_per_glint: int = setting(
         120,
         "hypotheses",
@@ -658,33 +663,132 @@ def _verify(
     params: IdentifyParams,
     reached: np.ndarray,
 ) -> list[Reading]:
-    """The readings of ``family`` that the corner hypotheses ``quads`` verify (vectorised over hypotheses)."""
+    """The readings of ``family`` that the corner hypotheses ``quads`` verify (vectorised over hypotheses).
+
+    Each hypothesis is judged on its *local* glints (:func:`_local_glints`): the few that can
+    fall on, inside or just around its grid, instead of every glint of the frame, so a frame
+    of hundreds of glints costs what its hypotheses' neighbourhoods cost. A hypothesis whose
+    homographies reach beyond its local glints is judged again on all of them, so the readings
+    are exactly those the whole frame gives.
+    """
     g, lattice = family.grid, family.lattice
     quads = quads[_quiet_corners(points, tree, quads, g, params.cell_tolerance, params.max_border)]
     if not len(quads):
         return []
     reached[quads.ravel()] = np.maximum(reached[quads.ravel()], REASONS.index("residual"))  # corners with a quiet zone
     H = _four_point_homographies(lattice[family.corner_cells], points[quads])
-    assign = _Lattice.of(points, H).assign(g, params.cell_tolerance)
+    local = _local_glints(points, tree, quads, g, params)
+    found, covered = [], np.zeros(len(quads), bool)
+    if local is not None:
+        members, cover = local
+        covered, found = _verify_hypotheses(points, members, cover, quads, H, family, index, readable, blur, params, reached)
+    if not covered.all():
+        rows = np.flatnonzero(~covered)
+        _, more = _verify_hypotheses(points, None, None, quads[rows], H[rows], family, index, readable, blur, params, reached)
+        found += [(rows[q], reading) for q, reading in more]
+    return [reading for _, reading in sorted(found, key=lambda item: item[0])]
+
+
+def _region_margin(params: IdentifyParams) -> float:
+    """How far beyond the grid's outer cells (cells) a glint can still count: on the ring just outside, within a tolerance."""
+    return 1.0 + max(params.cell_tolerance, params.inlier_tolerance, 0.5)
+
+
+def _region_radius(H: np.ndarray, grid: int, margin: float, centre: np.ndarray) -> np.ndarray:
+    """Per homography, the pixel radius around ``centre`` that holds every pixel whose cells lie within
+    ``margin`` of the grid (the image of that square, convex while it keeps to one side of the
+    homography's vanishing line); infinite where it does not."""
+    low, high = -margin, grid - 1 + margin
+    square = np.array([[low, low], [high, low], [high, high], [low, high]])
+    w = square @ H[:, 2, :2].T + H[:, 2, 2]  # (4, q): the homogeneous scale at the square's corners
+    with np.errstate(invalid="ignore"):
+        one_side = np.all(w > 0, axis=0) | np.all(w < 0, axis=0)
+        radius = np.linalg.norm(_apply(H, square) - centre[:, None], axis=-1).max(axis=1)
+    return np.where(one_side & np.isfinite(radius), radius, np.inf)
+
+
+def _local_glints(
+    points: np.ndarray, tree: cKDTree, quads: np.ndarray, grid: int, params: IdentifyParams
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each hypothesis' local glints: the ``(q, k)`` nearest its centre, and the radius ``(q,)`` they cover.
+
+    ``k`` is ``local_glints_per_cell`` per cell of the grid; every glint nearer the centre than
+    the returned radius (the k-th distance) is among them. ``None`` when the frame has no more
+    glints than that: then every glint is every hypothesis' glint.
+    """
+    k = params.local_glints_per_cell * grid * grid
+    if len(points) <= k:
+        return None
+    distance, members = tree.query(points[quads].mean(axis=1), k=k)
+    return members, distance[:, -1]
+
+
+def _verify_hypotheses(
+    points: np.ndarray,
+    members: np.ndarray | None,
+    cover: np.ndarray | None,
+    quads: np.ndarray,
+    H: np.ndarray,
+    family: Family,
+    index: LayoutIndex,
+    readable: ReadableRegion | None,
+    blur: float,
+    params: IdentifyParams,
+    reached: np.ndarray,
+) -> tuple[np.ndarray, list[tuple[int, Reading]]]:
+    """Which hypotheses the local glints ``members`` cover, and the readings of those (with their row).
+
+    Without ``members`` every glint is every hypothesis' glint (all covered). Glint indices in
+    the lattices are then positions in each hypothesis' row of ``members``.
+    """
+    g, lattice = family.grid, family.lattice
+    if members is None:
+        pts, glint_of = points, None
+        covered = np.ones(len(quads), bool)
+    else:
+        pts = points[members]  # (q, k, 2)
+        glint_of = members
+        centre = points[quads].mean(axis=1)
+        margin = _region_margin(params)
+
+        def covers(homographies: np.ndarray, rows: np.ndarray) -> np.ndarray:
+            return _region_radius(homographies, g, margin, centre[rows]) < cover[rows]
+
+        covered = covers(H, np.arange(len(quads)))
+    assign = _Lattice.of(pts, H).assign(g, params.cell_tolerance)
     more = (assign >= 0).sum(axis=1) > 4  # four corners alone fit their homography exactly: nothing to refit
     if more.any():
-        refit, coarse = H[more], assign[more]
+        rows = np.flatnonzero(more)
+        refit, coarse, local = H[rows], assign[rows], _rows(pts, rows)
         for _ in range(2):  # least-squares refit, then inliers by the finer tolerance, refit once more
-            refit = _fit_homographies(lattice, points, coarse)
-            coarse = _Lattice.of(points, refit).assign(g, params.inlier_tolerance)
-        H[more] = _without_doubtful(lattice, points, refit, coarse, family.corner_cells, params.inlier_tolerance)
-    where = _Lattice.of(points, H)
+            refit = _fit_homographies(lattice, local, coarse)
+            coarse = _Lattice.of(local, refit).assign(g, params.inlier_tolerance)
+            if members is not None:
+                covered[rows] &= covers(refit, rows)
+        H = H.copy()
+        H[rows] = _without_doubtful(lattice, local, refit, coarse, family.corner_cells, params.inlier_tolerance)
+        if members is not None:
+            covered[rows] &= covers(H[rows], rows)
+    keep = np.flatnonzero(covered)
+    H, quads, pts = H[keep], quads[keep], _rows(pts, keep)
+    glint_of = None if glint_of is None else glint_of[keep]
+    where = _Lattice.of(pts, H)
     assign = where.assign(g, params.inlier_tolerance)
-    keep = np.all(assign[:, family.corner_cells] == quads, axis=1)  # the hypothesis' corners stay its corners
-    if not keep.any():
-        return []
-    H, quads, assign = H[keep], quads[keep], assign[keep]
-    where = _Lattice(where.cells[keep], where.nearest[keep], where.offset[keep])
+    glint_assign = (
+        assign if glint_of is None else np.where(assign >= 0, np.take_along_axis(glint_of, np.maximum(assign, 0), 1), -1)
+    )
+    stays = np.all(glint_assign[:, family.corner_cells] == quads, axis=1)  # the hypothesis' corners stay its corners
+    if not stays.any():
+        return covered, []
+    H, quads, assign, glint_assign, keep = H[stays], quads[stays], assign[stays], glint_assign[stays], keep[stays]
+    pts = _rows(pts, np.flatnonzero(stays))
+    glint_of = None if glint_of is None else glint_of[stays]
+    where = _Lattice(where.cells[stays], where.nearest[stays], where.offset[stays])
     predicted = _apply(H, lattice)  # (q, g², 2)
     corner_px = predicted[:, family.corner_cells]
     spacing = np.mean(np.linalg.norm(np.roll(corner_px, -1, axis=1) - corner_px, axis=-1), axis=1) / (g - 1)
     matched = assign >= 0
-    residual = np.where(matched, np.linalg.norm(predicted - points[np.maximum(assign, 0)], axis=-1), 0.0)
+    residual = np.where(matched, np.linalg.norm(predicted - _gather(pts, assign), axis=-1), 0.0)
     error = np.sqrt((residual**2).sum(axis=1) / matched.sum(axis=1))
     limit = np.maximum(params.max_error_blur * blur, params.max_error_fraction * spacing)
     read = matched[:, family.bit_cells]
@@ -708,26 +812,37 @@ def _verify(
     out = []
     for q in np.flatnonzero(competes):
         ids = tuple(family.layout_ids[i] for i in np.flatnonzero(distance[q] == best[q])) if decodable[q] else ()
-        on_cells = [(int(assign[q, c]), (int(c) // g, int(c) % g)) for c in np.flatnonzero(matched[q])]
+        on_cells = [(int(glint_assign[q, c]), (int(c) // g, int(c) % g)) for c in np.flatnonzero(matched[q])]
         filled = {(p.row, p.col) for p in index.layout(ids[0]).patches()} if ids else {cell for _, cell in on_cells}
         glints = tuple(glint for glint, cell in on_cells if cell in filled)
-        outliers = set(np.flatnonzero(inside[q]).tolist()) - set(glints)  # a glint on an empty cell is one too
-        out.append(
-            Reading(
-                family=family,
-                layout_ids=ids,
-                bit_errors=int(best[q]),
-                glints=glints,
-                cells=tuple(cell for _, cell in on_cells if cell in filled),
-                erasures=tuple(int(b) for b in np.flatnonzero(erased[q])),
-                outliers=tuple(sorted(outliers)),
-                border=int(border[q]),
-                homography=H[q],
-                error_px=float(error[q]),
-                spacing_px=float(spacing[q]),
-            )
+        inside_glints = np.flatnonzero(inside[q]) if glint_of is None else glint_of[q, inside[q]]
+        outliers = set(inside_glints.tolist()) - set(glints)  # a glint on an empty cell is one too
+        reading = Reading(
+            family=family,
+            layout_ids=ids,
+            bit_errors=int(best[q]),
+            glints=glints,
+            cells=tuple(cell for _, cell in on_cells if cell in filled),
+            erasures=tuple(int(b) for b in np.flatnonzero(erased[q])),
+            outliers=tuple(sorted(outliers)),
+            border=int(border[q]),
+            homography=H[q],
+            error_px=float(error[q]),
+            spacing_px=float(spacing[q]),
         )
-    return out
+        out.append((int(keep[q]), reading))
+    return covered, out
+
+
+def _rows(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The glints of hypotheses ``rows``: all of them when shared ``(n, 2)``, those rows when per hypothesis ``(q, k, 2)``."""
+    return points if points.ndim == 2 else points[rows]
+
+
+def _gather(points: np.ndarray, assign: np.ndarray) -> np.ndarray:
+    """``(q, m, 2)``: the glint at each of ``assign``'s ``(q, m)`` indices (−1 reads the first), shared or per hypothesis."""
+    safe = np.maximum(assign, 0)
+    return points[safe] if points.ndim == 2 else np.take_along_axis(points, safe[..., None], axis=1)
 
 
 def _without_doubtful(
@@ -752,9 +867,9 @@ def _without_doubtful(
     rows = np.flatnonzero(doubtful)
     without = assign[rows].copy()
     without[np.arange(len(rows)), worst[rows]] = -1
-    refit = _fit_homographies(lattice, points, without)
+    refit = _fit_homographies(lattice, _rows(points, rows), without)
     glint = assign[rows, worst[rows]]
-    away = _Lattice.of(points, refit).offset[np.arange(len(rows)), glint] > tolerance
+    away = _Lattice.of(_rows(points, rows), refit).offset[np.arange(len(rows)), glint] > tolerance
     H = H.copy()
     H[rows[away]] = refit[away]
     return H
@@ -821,7 +936,7 @@ def _fit_homographies(lattice: np.ndarray, points: np.ndarray, assign: np.ndarra
     """
     q = len(assign)
     mask = (assign >= 0).astype(float)  # (q, m)
-    dst = points[np.maximum(assign, 0)]  # (q, m, 2)
+    dst = _gather(points, assign)  # (q, m, 2)
     enough = mask.sum(axis=1) >= 4  # a homography needs four glints (a lost hypothesis has none)
     count = np.maximum(mask.sum(axis=1), 1.0)
     centre = (dst * mask[..., None]).sum(axis=1) / count[:, None]

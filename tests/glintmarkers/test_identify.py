@@ -433,6 +433,28 @@ def test_the_edge_quiet_zone_check_only_skips_hypotheses_that_verification_rejec
         assert found[1] < found[0]  # the edges' check skipped some
 
 
+@pytest.mark.parametrize("per_cell", [1, 2, 4])  # 9, 18, 36 of 67 glints
+def test_verifying_on_local_glints_reads_what_all_glints_read(per_cell):
+    """Hypotheses judged on their nearest glints (falling back to all where their grid reaches further)
+    give exactly the readings and rejections that judging them on every glint of the frame gives."""
+    markers = [PAPER.lookup(code)[0] for code in (0b00001, 0b10110, 0b01101, 0b11111)]
+    glints = []
+    for k, layout in enumerate(markers):
+        glints += pattern(layout, centre=(150.0 + 30.0 * (k % 2), 150.0 + 30.0 * (k // 2)), angle=5.0 * k)[0]
+    rng = np.random.default_rng(7)
+    glints += [Glint(x, y, 1000.0, 4.0, 200.0, 1.0) for x, y in rng.uniform(80.0, 260.0, (40, 2))]
+    cluster = Cluster(tuple(range(len(glints))), (165.0, 165.0))
+
+    def read(params):
+        result = identify_clusters(glints, [cluster], LayoutIndex(PAPER), params=params)
+        found = [(f.layout_id, f.glint_indices, f.outliers, f.erasures, f.error_px, f.homography) for f in result.identifications]
+        return found, [(r.reason, r.glints) for r in result.rejected]
+
+    everything = read(IdentifyParams(local_glints_per_cell=10**6))
+    assert everything[0]  # some markers read among the stray glints
+    assert read(IdentifyParams(local_glints_per_cell=per_cell)) == everything
+
+
 def test_the_homography_maps_marker_millimetres_to_pixels():
     layout = PAPER.lookup(0b10110)[0]
     glints, cluster = pattern(layout, px_per_mm=0.12, angle=25.0, keystone=0.0)
