@@ -678,13 +678,14 @@ def _verify(
     reached[quads.ravel()] = np.maximum(reached[quads.ravel()], REASONS.index("residual"))  # corners with a quiet zone
     H = _four_point_homographies(lattice[family.corner_cells], points[quads])
     local = _local_glints(points, tree, quads, g, params)
+    judge = _Judge(family, index, readable, blur, params, reached)
     found, covered = [], np.zeros(len(quads), bool)
     if local is not None:
         members, cover = local
-        covered, found = _verify_hypotheses(points, members, cover, quads, H, family, index, readable, blur, params, reached)
+        covered, found = _verify_hypotheses(points, members, cover, quads, H, judge)
     if not covered.all():
         rows = np.flatnonzero(~covered)
-        _, more = _verify_hypotheses(points, None, None, quads[rows], H[rows], family, index, readable, blur, params, reached)
+        _, more = _verify_hypotheses(points, None, None, quads[rows], H[rows], judge)
         found += [(rows[q], reading) for q, reading in more]
     return [reading for _, reading in sorted(found, key=lambda item: item[0])]
 
@@ -723,24 +724,34 @@ def _local_glints(
     return members, distance[:, -1]
 
 
+@dataclass(frozen=True, eq=False)
+class _Judge:
+    """What one family's hypotheses are judged by (``reached`` is updated in place, per glint)."""
+
+    family: Family
+    index: LayoutIndex
+    readable: ReadableRegion | None
+    blur: float
+    params: IdentifyParams
+    reached: np.ndarray
+
+
 def _verify_hypotheses(
-    points: np.ndarray,
-    members: np.ndarray | None,
-    cover: np.ndarray | None,
-    quads: np.ndarray,
-    H: np.ndarray,
-    family: Family,
-    index: LayoutIndex,
-    readable: ReadableRegion | None,
-    blur: float,
-    params: IdentifyParams,
-    reached: np.ndarray,
+    points: np.ndarray, members: np.ndarray | None, cover: np.ndarray | None, quads: np.ndarray, H: np.ndarray, judge: _Judge
 ) -> tuple[np.ndarray, list[tuple[int, Reading]]]:
     """Which hypotheses the local glints ``members`` cover, and the readings of those (with their row).
 
     Without ``members`` every glint is every hypothesis' glint (all covered). Glint indices in
     the lattices are then positions in each hypothesis' row of ``members``.
     """
+    family, index, readable, blur, params, reached = (
+        judge.family,
+        judge.index,
+        judge.readable,
+        judge.blur,
+        judge.params,
+        judge.reached,
+    )
     g, lattice = family.grid, family.lattice
     if members is None:
         pts, glint_of = points, None
