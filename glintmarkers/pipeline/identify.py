@@ -89,6 +89,10 @@ REASONS = ("no-corners", "residual", "undecodable", "ambiguous")
 #: widened by this factor so a glint exactly at a tolerance is still found (then judged by ``<=``).
 _BOUND_SLACK = 1.0 + 1e-9
 
+#: Hypotheses are verified on their local glints only in a frame of more than this many times
+#: their count (:func:`_local_glints`): a cost switch, the readings are the same either way.
+_LOCAL_ABOVE = 2
+
 
 @dataclass(frozen=True, eq=False)
 class ReadableRegion:
@@ -213,7 +217,7 @@ class IdentifyParams(Params):
     local_glints_per_cell: int = setting(
         8,
         "glints",
-        "Verify a hypothesis on this many glints per cell of its grid nearest its centre (on all if its grid reaches further): same readings, less cost with many.",
+        "In a frame of over twice as many, a hypothesis is verified on this many glints per cell of its grid nearest it (on all if it reaches further): same readings.",
     )
     budget_per_glint: int = setting(
         120,
@@ -715,10 +719,11 @@ def _local_glints(
 
     ``k`` is ``local_glints_per_cell`` per cell of the grid; every glint nearer the centre than
     the returned radius (the k-th distance) is among them. ``None`` when the frame has no more
-    glints than that: then every glint is every hypothesis' glint.
+    than ``_LOCAL_ABOVE`` × k glints: then every glint is every hypothesis' glint, which costs
+    less than gathering each one's (30 markers' 111 glints: 0.9× the time on 72 local ones).
     """
     k = params.local_glints_per_cell * grid * grid
-    if len(points) <= k:
+    if len(points) <= _LOCAL_ABOVE * k:
         return None
     distance, members = tree.query(points[quads].mean(axis=1), k=k)
     return members, distance[:, -1]

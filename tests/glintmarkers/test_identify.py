@@ -433,7 +433,7 @@ def test_the_edge_quiet_zone_check_only_skips_hypotheses_that_verification_rejec
         assert found[1] < found[0]  # the edges' check skipped some
 
 
-@pytest.mark.parametrize("per_cell", [1, 2, 4])  # 9, 18, 36 of 67 glints
+@pytest.mark.parametrize("per_cell", [1, 2, 3])  # 9, 18, 27 glints of the 67
 def test_verifying_on_local_glints_reads_what_all_glints_read(per_cell):
     """Hypotheses judged on their nearest glints (falling back to all where their grid reaches further)
     give exactly the readings and rejections that judging them on every glint of the frame gives."""
