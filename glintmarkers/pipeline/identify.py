@@ -19,7 +19,8 @@ with the number of glints, never with the number of their subsets:
    and a glint sits where the parallelogram's fourth corner C falls; the four must be nearly a
    parallelogram (:func:`corner_skew`). At most ``max_neighbours``·(``max_neighbours`` − 1)/2
    pairs per anchor, within a budget per cluster (``budget_per_glint`` × its glints) and per
-   frame (``budget_per_frame``): a cluster whose hypotheses run out is rejected (``budget``).
+   frame (:meth:`IdentifyParams.frame_budget`: sized from the glints the library's markers can
+   show at once): a cluster whose hypotheses run out is rejected (``budget``).
 2. **Verification**, for all clusters' hypotheses at once, vectorised, for every family of
    the library (layouts of one grid and anchor corner): the homography from the four corners
    to the family's lattice maps every glint into cell units. Glints within ``cell_tolerance``
@@ -83,6 +84,14 @@ _CLOCKWISE = tuple(Corner)
 #: Why a cluster yields no marker, in the order identification gets further: a rejected group
 #: reports the furthest any of its hypotheses reached.
 REASONS = ("no-corners", "residual", "undecodable", "ambiguous")
+
+#: A k-d tree look-up bounded by a distance returns only neighbours strictly nearer: the bound is
+#: widened by this factor so a glint exactly at a tolerance is still found (then judged by ``<=``).
+_BOUND_SLACK = 1.0 + 1e-9
+
+#: Hypotheses are verified on their local glints only in a frame of more than this many times
+#: their count (:func:`_local_glints`): a cost switch, the readings are the same either way.
+_LOCAL_ABOVE = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,16 +214,40 @@ class IdentifyParams(Params):
         "blur σ",
         "Added to that limit so two near-perfect readings (errors of a few hundredths of a pixel) still count as ambiguous.",
     )
+    local_glints_per_cell: int = setting(
+        8,
+        "glints",
+        "In a frame of over twice as many, a hypothesis is verified on this many glints per cell of its grid nearest it (on all if it reaches further): same readings.",
+    )
     budget_per_glint: int = setting(
         120,
         "hypotheses",
         "Most corner pairs examined per glint of a cluster (the default neighbours need ≤ 120): lower it to bound a cluster harder; past it, `budget`.",
     )
-    budget_per_frame: int = setting(
-        40000,
+    budget_per_frame: int | None = setting(
+        None,
         "hypotheses",
-        "Most corner pairs examined per frame (≈ 330 clustered glints, some 40 markers; 30 markers take 14 000): clusters beyond it are rejected (`budget`).",
+        "Most corner pairs examined per frame, clusters beyond it rejected (`budget`); null sizes it from the library (`frame_budget`): 28 800 for paper-3x3.",
     )
+    budget_stray_glints: int = setting(
+        32,
+        "glints",
+        "The library-sized frame budget covers all glints of the library's markers in view at once (each ID once) and this many stray ones (the glint stage's allowance)",
+    )
+
+    def frame_budget(self, index: LayoutIndex) -> int:
+        """The corner pairs one frame may examine: ``budget_per_frame``, or sized from the library.
+
+        A frame shows each of the library's IDs at most once (a second copy of a marker is never
+        reported), so its markers put at most ``index.glints_in_view`` glints in view; with
+        ``budget_stray_glints`` more, at ``budget_per_glint`` pairs each, every cluster of a
+        frame the library can explain is searched in full, and a frame of junk glints (a
+        reflection streak, hundreds of maxima in chains) runs out after as many pairs as the
+        library's markers would need: a small library rejects it sooner than a large one.
+        """
+        if self.budget_per_frame is not None:
+            return self.budget_per_frame
+        return self.budget_per_glint * (index.glints_in_view + self.budget_stray_glints)
 
 
 @dataclass(frozen=True)
@@ -255,6 +288,8 @@ class LayoutIndex:
             for (grid, corner), layouts in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1].value))
         )
         self._patch_of_cell: dict[int, dict[tuple[int, int], int]] = {}  # filled as layouts are read
+        #: Glints of every layout of the library, each once: the most its markers can show in one frame.
+        self.glints_in_view = sum(len(layout.patches()) for layout in library)
 
     def layout(self, layout_id: int) -> MarkerLayout:
         return self.library.get(layout_id)
@@ -369,12 +404,14 @@ def identify_clusters(
         label[members] = k
         brightness[members] = _anchor_brightness([glints[i] for i in members], params)
     tree = cKDTree(points)
-    quads, complete = _corner_hypotheses(points, tree, brightness, label, scales, params, Budget(params.budget_per_frame))
+    grids = sorted({family.grid for family in index.families})
+    quads, complete = _corner_hypotheses(
+        points, tree, brightness, label, scales, params, Budget(params.frame_budget(index)), grids
+    )
     blur = point_blur_sigma_px() if scales is None else scales.point_sigma_px
     reached = np.zeros(n, int)  # per glint, the furthest REASONS stage a hypothesis on it reached
     readings = []
     if len(quads):
-        reached[quads.ravel()] = REASONS.index("residual")
         for family in index.families:
             readings += _verify(points, tree, quads, family, index, readable, blur, params, reached)
     kept, ambiguous = _decide(_distinct(readings), blur, params)
@@ -444,6 +481,7 @@ def _corner_hypotheses(
     scales: GlintScales | None,
     params: IdentifyParams,
     budget: Budget,
+    grids: Sequence[int] = (),
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(q, 4)`` glint indices (anchor, next, opposite, previous) of the parallelograms worth verifying.
 
@@ -451,6 +489,13 @@ def _corner_hypotheses(
     ``brightness`` is :func:`_anchor_brightness` (0: a blend, never the anchor). Also returns,
     per cluster, whether every one of its anchors was examined (``False``: the cluster's or the
     frame's budget ran out first).
+
+    With the library's ``grids``, an anchor's edge to a candidate corner is first looked at on
+    its own: half of a hypothesis' quiet-zone places (:func:`_quiet_corners`) lie one cell
+    behind the anchor and one beyond the corner, along that edge, so a pair of edges whose
+    places already hold more than ``max_border`` glints (for every grid) is never expanded: in
+    a crowd most edges run into the neighbouring marker. The same places are checked again,
+    with the rest, when the hypothesis is verified: this only skips what would fail there.
     """
     n = len(points)
     clusters = int(label.max()) + 1 if len(label) else 0
@@ -490,7 +535,11 @@ def _corner_hypotheses(
     i, j = np.triu_indices(neighbour.shape[1], 1)
     a = np.repeat(anchors, len(i))
     b, d = neighbour[:, i].ravel(), neighbour[:, j].ravel()
-    ok = (usable[:, i] & usable[:, j]).ravel()
+    ok = usable[:, i] & usable[:, j]
+    if len(grids):
+        crowded = _edge_quiet_counts(points, tree, points[anchors], neighbour, usable, grids, params.cell_tolerance)
+        ok &= ((crowded[:, :, i] + crowded[:, :, j]) <= params.max_border).any(axis=0)
+    ok = ok.ravel()
     a, b, d = a[ok], b[ok], d[ok]
     ab, ad = points[b] - points[a], points[d] - points[a]
     cross = ab[:, 0] * ad[:, 1] - ab[:, 1] * ad[:, 0]
@@ -509,12 +558,43 @@ def _corner_hypotheses(
     a, b, d = a[ok], b[ok], d[ok]
     predicted = points[b] + points[d] - points[a]
     diagonal = 0.5 * (np.linalg.norm(predicted - points[a], axis=1) + np.linalg.norm(points[b] - points[d], axis=1))
-    gap, c = tree.query(predicted, k=1)
+    gap, c = tree.query(
+        predicted, k=1, distance_upper_bound=_BOUND_SLACK * 2.0 * params.max_skew * float(diagonal.max(initial=0.0))
+    )
     c = np.minimum(c, n - 1)
     ok = (gap <= 2.0 * params.max_skew * diagonal) & (c != a) & (c != b) & (c != d) & (label[c] == label[a])
     ok &= brightness[c] <= params.anchor_ratio * brightness[a]
     quads = np.column_stack([a, b, c, d])[ok]
     return quads[_skews(points[quads]) <= params.max_skew], complete
+
+
+def _edge_quiet_counts(
+    points: np.ndarray,
+    tree: cKDTree,
+    anchor_xy: np.ndarray,
+    neighbour: np.ndarray,
+    usable: np.ndarray,
+    grids: Sequence[int],
+    tolerance: float,
+) -> np.ndarray:
+    """``(grids, anchors, k)``: glints one cell behind each anchor and one cell beyond each usable neighbour, along their edge.
+
+    The places and reaches are computed exactly as :func:`_quiet_corners` computes them for a
+    hypothesis with that edge (the anchor's step towards the next corner or back to the
+    previous one), so the counts are a lower bound of that check's.
+    """
+    rows, cols = np.nonzero(usable)
+    counts = np.zeros((len(grids),) + neighbour.shape, int)
+    if not len(rows):
+        return counts
+    a, corner = anchor_xy[rows], points[neighbour[rows, cols]]
+    for k, grid in enumerate(grids):
+        step = (corner - a) / (grid - 1)
+        places = np.stack([a - step, corner + step], axis=1)  # (pairs, 2, 2)
+        reach = tolerance * np.linalg.norm(step, axis=-1)
+        distance = tree.query(places.reshape(-1, 2), k=1, distance_upper_bound=_BOUND_SLACK * float(reach.max()))[0]
+        counts[k, rows, cols] = (distance.reshape(-1, 2) <= reach[:, None]).sum(axis=1)
+    return counts
 
 
 def _skews(corners: np.ndarray) -> np.ndarray:
@@ -587,32 +667,144 @@ def _verify(
     params: IdentifyParams,
     reached: np.ndarray,
 ) -> list[Reading]:
-    """The readings of ``family`` that the corner hypotheses ``quads`` verify (vectorised over hypotheses)."""
+    """The readings of ``family`` that the corner hypotheses ``quads`` verify (vectorised over hypotheses).
+
+    Each hypothesis is judged on its *local* glints (:func:`_local_glints`): the few that can
+    fall on, inside or just around its grid, instead of every glint of the frame, so a frame
+    of hundreds of glints costs what its hypotheses' neighbourhoods cost. A hypothesis whose
+    homographies reach beyond its local glints is judged again on all of them, so the readings
+    are exactly those the whole frame gives.
+    """
     g, lattice = family.grid, family.lattice
-    quads = quads[_quiet_corners(points, tree, quads, g, params.cell_tolerance) <= params.max_border]
+    quads = quads[_quiet_corners(points, tree, quads, g, params.cell_tolerance, params.max_border)]
     if not len(quads):
         return []
+    reached[quads.ravel()] = np.maximum(reached[quads.ravel()], REASONS.index("residual"))  # corners with a quiet zone
     H = _four_point_homographies(lattice[family.corner_cells], points[quads])
-    assign = _Lattice.of(points, H).assign(g, params.cell_tolerance)
+    local = _local_glints(points, tree, quads, g, params)
+    judge = _Judge(family, index, readable, blur, params, reached)
+    found, covered = [], np.zeros(len(quads), bool)
+    if local is not None:
+        members, cover = local
+        covered, found = _verify_hypotheses(points, members, cover, quads, H, judge)
+    if not covered.all():
+        rows = np.flatnonzero(~covered)
+        _, more = _verify_hypotheses(points, None, None, quads[rows], H[rows], judge)
+        found += [(rows[q], reading) for q, reading in more]
+    return [reading for _, reading in sorted(found, key=lambda item: item[0])]
+
+
+def _region_margin(params: IdentifyParams) -> float:
+    """How far beyond the grid's outer cells (cells) a glint can still count: on the ring just outside, within a tolerance."""
+    return 1.0 + max(params.cell_tolerance, params.inlier_tolerance, 0.5)
+
+
+def _region_radius(H: np.ndarray, grid: int, margin: float, centre: np.ndarray) -> np.ndarray:
+    """Per homography, the pixel radius around ``centre`` that holds every pixel whose cells lie within
+    ``margin`` of the grid (the image of that square, convex while it keeps to one side of the
+    homography's vanishing line); infinite where it does not."""
+    low, high = -margin, grid - 1 + margin
+    square = np.array([[low, low], [high, low], [high, high], [low, high]])
+    w = square @ H[:, 2, :2].T + H[:, 2, 2]  # (4, q): the homogeneous scale at the square's corners
+    with np.errstate(invalid="ignore"):
+        one_side = np.all(w > 0, axis=0) | np.all(w < 0, axis=0)
+        radius = np.linalg.norm(_apply(H, square) - centre[:, None], axis=-1).max(axis=1)
+    return np.where(one_side & np.isfinite(radius), radius, np.inf)
+
+
+def _local_glints(
+    points: np.ndarray, tree: cKDTree, quads: np.ndarray, grid: int, params: IdentifyParams
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each hypothesis' local glints: the ``(q, k)`` nearest its centre, and the radius ``(q,)`` they cover.
+
+    ``k`` is ``local_glints_per_cell`` per cell of the grid; every glint nearer the centre than
+    the returned radius (the k-th distance) is among them. ``None`` when the frame has no more
+    than ``_LOCAL_ABOVE`` × k glints: then every glint is every hypothesis' glint, which costs
+    less than gathering each one's (30 markers' 111 glints: 0.9× the time on 72 local ones).
+    """
+    k = params.local_glints_per_cell * grid * grid
+    if len(points) <= _LOCAL_ABOVE * k:
+        return None
+    distance, members = tree.query(points[quads].mean(axis=1), k=k)
+    return members, distance[:, -1]
+
+
+@dataclass(frozen=True, eq=False)
+class _Judge:
+    """What one family's hypotheses are judged by (``reached`` is updated in place, per glint)."""
+
+    family: Family
+    index: LayoutIndex
+    readable: ReadableRegion | None
+    blur: float
+    params: IdentifyParams
+    reached: np.ndarray
+
+
+def _verify_hypotheses(
+    points: np.ndarray, members: np.ndarray | None, cover: np.ndarray | None, quads: np.ndarray, H: np.ndarray, judge: _Judge
+) -> tuple[np.ndarray, list[tuple[int, Reading]]]:
+    """Which hypotheses the local glints ``members`` cover, and the readings of those (with their row).
+
+    Without ``members`` every glint is every hypothesis' glint (all covered). Glint indices in
+    the lattices are then positions in each hypothesis' row of ``members``.
+    """
+    family, index, readable, blur, params, reached = (
+        judge.family,
+        judge.index,
+        judge.readable,
+        judge.blur,
+        judge.params,
+        judge.reached,
+    )
+    g, lattice = family.grid, family.lattice
+    if members is None:
+        pts, glint_of = points, None
+        covered = np.ones(len(quads), bool)
+    else:
+        pts = points[members]  # (q, k, 2)
+        glint_of = members
+        centre = points[quads].mean(axis=1)
+        margin = _region_margin(params)
+
+        def covers(homographies: np.ndarray, rows: np.ndarray) -> np.ndarray:
+            return _region_radius(homographies, g, margin, centre[rows]) < cover[rows]
+
+        covered = covers(H, np.arange(len(quads)))
+    assign = _Lattice.of(pts, H).assign(g, params.cell_tolerance)
     more = (assign >= 0).sum(axis=1) > 4  # four corners alone fit their homography exactly: nothing to refit
     if more.any():
-        refit, coarse = H[more], assign[more]
+        rows = np.flatnonzero(more)
+        refit, coarse, local = H[rows], assign[rows], _rows(pts, rows)
         for _ in range(2):  # least-squares refit, then inliers by the finer tolerance, refit once more
-            refit = _fit_homographies(lattice, points, coarse)
-            coarse = _Lattice.of(points, refit).assign(g, params.inlier_tolerance)
-        H[more] = _without_doubtful(lattice, points, refit, coarse, family.corner_cells, params.inlier_tolerance)
-    where = _Lattice.of(points, H)
+            refit = _fit_homographies(lattice, local, coarse)
+            coarse = _Lattice.of(local, refit).assign(g, params.inlier_tolerance)
+            if members is not None:
+                covered[rows] &= covers(refit, rows)
+        H = H.copy()
+        H[rows] = _without_doubtful(lattice, local, refit, coarse, family.corner_cells, params.inlier_tolerance)
+        if members is not None:
+            covered[rows] &= covers(H[rows], rows)
+    keep = np.flatnonzero(covered)
+    H, quads, pts = H[keep], quads[keep], _rows(pts, keep)
+    glint_of = None if glint_of is None else glint_of[keep]
+    where = _Lattice.of(pts, H)
     assign = where.assign(g, params.inlier_tolerance)
-    keep = np.all(assign[:, family.corner_cells] == quads, axis=1)  # the hypothesis' corners stay its corners
-    if not keep.any():
-        return []
-    H, quads, assign = H[keep], quads[keep], assign[keep]
-    where = _Lattice(where.cells[keep], where.nearest[keep], where.offset[keep])
+    glint_assign = (
+        assign if glint_of is None else np.where(assign >= 0, np.take_along_axis(glint_of, np.maximum(assign, 0), 1), -1)
+    )
+    stays = np.all(glint_assign[:, family.corner_cells] == quads, axis=1)  # the hypothesis' corners stay its corners
+    if not stays.any():
+        return covered, []
+    H, quads, assign, glint_assign, keep = H[stays], quads[stays], assign[stays], glint_assign[stays], keep[stays]
+    pts = _rows(pts, np.flatnonzero(stays))
+    glint_of = None if glint_of is None else glint_of[stays]
+    where = _Lattice(where.cells[stays], where.nearest[stays], where.offset[stays])
     predicted = _apply(H, lattice)  # (q, g², 2)
     corner_px = predicted[:, family.corner_cells]
     spacing = np.mean(np.linalg.norm(np.roll(corner_px, -1, axis=1) - corner_px, axis=-1), axis=1) / (g - 1)
     matched = assign >= 0
-    residual = np.where(matched, np.linalg.norm(predicted - points[np.maximum(assign, 0)], axis=-1), 0.0)
+    residual = np.where(matched, np.linalg.norm(predicted - _gather(pts, assign), axis=-1), 0.0)
     error = np.sqrt((residual**2).sum(axis=1) / matched.sum(axis=1))
     limit = np.maximum(params.max_error_blur * blur, params.max_error_fraction * spacing)
     read = matched[:, family.bit_cells]
@@ -636,26 +828,37 @@ def _verify(
     out = []
     for q in np.flatnonzero(competes):
         ids = tuple(family.layout_ids[i] for i in np.flatnonzero(distance[q] == best[q])) if decodable[q] else ()
-        on_cells = [(int(assign[q, c]), (int(c) // g, int(c) % g)) for c in np.flatnonzero(matched[q])]
+        on_cells = [(int(glint_assign[q, c]), (int(c) // g, int(c) % g)) for c in np.flatnonzero(matched[q])]
         filled = {(p.row, p.col) for p in index.layout(ids[0]).patches()} if ids else {cell for _, cell in on_cells}
         glints = tuple(glint for glint, cell in on_cells if cell in filled)
-        outliers = set(np.flatnonzero(inside[q]).tolist()) - set(glints)  # a glint on an empty cell is one too
-        out.append(
-            Reading(
-                family=family,
-                layout_ids=ids,
-                bit_errors=int(best[q]),
-                glints=glints,
-                cells=tuple(cell for _, cell in on_cells if cell in filled),
-                erasures=tuple(int(b) for b in np.flatnonzero(erased[q])),
-                outliers=tuple(sorted(outliers)),
-                border=int(border[q]),
-                homography=H[q],
-                error_px=float(error[q]),
-                spacing_px=float(spacing[q]),
-            )
+        inside_glints = np.flatnonzero(inside[q]) if glint_of is None else glint_of[q, inside[q]]
+        outliers = set(inside_glints.tolist()) - set(glints)  # a glint on an empty cell is one too
+        reading = Reading(
+            family=family,
+            layout_ids=ids,
+            bit_errors=int(best[q]),
+            glints=glints,
+            cells=tuple(cell for _, cell in on_cells if cell in filled),
+            erasures=tuple(int(b) for b in np.flatnonzero(erased[q])),
+            outliers=tuple(sorted(outliers)),
+            border=int(border[q]),
+            homography=H[q],
+            error_px=float(error[q]),
+            spacing_px=float(spacing[q]),
         )
-    return out
+        out.append((int(keep[q]), reading))
+    return covered, out
+
+
+def _rows(points: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The glints of hypotheses ``rows``: all of them when shared ``(n, 2)``, those rows when per hypothesis ``(q, k, 2)``."""
+    return points if points.ndim == 2 else points[rows]
+
+
+def _gather(points: np.ndarray, assign: np.ndarray) -> np.ndarray:
+    """``(q, m, 2)``: the glint at each of ``assign``'s ``(q, m)`` indices (−1 reads the first), shared or per hypothesis."""
+    safe = np.maximum(assign, 0)
+    return points[safe] if points.ndim == 2 else np.take_along_axis(points, safe[..., None], axis=1)
 
 
 def _without_doubtful(
@@ -680,27 +883,40 @@ def _without_doubtful(
     rows = np.flatnonzero(doubtful)
     without = assign[rows].copy()
     without[np.arange(len(rows)), worst[rows]] = -1
-    refit = _fit_homographies(lattice, points, without)
+    refit = _fit_homographies(lattice, _rows(points, rows), without)
     glint = assign[rows, worst[rows]]
-    away = _Lattice.of(points, refit).offset[np.arange(len(rows)), glint] > tolerance
+    away = _Lattice.of(_rows(points, rows), refit).offset[np.arange(len(rows)), glint] > tolerance
     H = H.copy()
     H[rows[away]] = refit[away]
     return H
 
 
-def _quiet_corners(points: np.ndarray, tree: cKDTree, quads: np.ndarray, grid: int, tolerance: float) -> np.ndarray:
-    """How many glints sit one cell beyond each corner along its two edges (8 places per hypothesis).
+def _quiet_corners(points: np.ndarray, tree: cKDTree, quads: np.ndarray, grid: int, tolerance: float, allowed: int) -> np.ndarray:
+    """Which hypotheses have at most ``allowed`` glints one cell beyond their corners along their two edges (8 places each).
 
     A cheap, affine look at the quiet zone before the lattice is fitted: a sub-grid of a larger
-    pattern (most parallelograms of a dense board) has glints there, a marker none.
+    pattern (most parallelograms of a dense board, or of neighbouring markers) has glints
+    there, a marker none. The places are looked up corner by corner, and only for hypotheses
+    still within ``allowed``: most fail at their first corner, so a crowd's thousands of
+    hypotheses cost about two look-ups each rather than eight.
     """
     corners = points[quads]  # (q, 4, 2) in cyclic order
     step = (np.roll(corners, -1, axis=1) - corners) / (grid - 1)  # towards the next corner, one cell
     back = (np.roll(corners, 1, axis=1) - corners) / (grid - 1)  # towards the previous one
-    outside = np.concatenate([corners - step, corners - back], axis=1)  # (q, 8, 2)
-    reach = tolerance * np.concatenate([np.linalg.norm(step, axis=-1), np.linalg.norm(back, axis=-1)], axis=1)
-    distance = tree.query(outside.reshape(-1, 2), k=1)[0].reshape(outside.shape[:2])
-    return (distance <= reach).sum(axis=1)
+    outside = np.stack([corners - step, corners - back], axis=2)  # (q, 4, 2 places, 2)
+    reach = tolerance * np.stack([np.linalg.norm(step, axis=-1), np.linalg.norm(back, axis=-1)], axis=2)  # (q, 4, 2)
+    count = np.zeros(len(quads), int)
+    alive = np.arange(len(quads))
+    for k in range(4):
+        if not len(alive):
+            break
+        near = reach[alive, k]
+        distance = tree.query(outside[alive, k].reshape(-1, 2), k=1, distance_upper_bound=_BOUND_SLACK * float(near.max()))[0]
+        count[alive] += (distance.reshape(-1, 2) <= near).sum(axis=1)
+        alive = alive[count[alive] <= allowed]
+    quiet = np.zeros(len(quads), bool)
+    quiet[alive] = True
+    return quiet
 
 
 def _four_point_homographies(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -736,7 +952,7 @@ def _fit_homographies(lattice: np.ndarray, points: np.ndarray, assign: np.ndarra
     """
     q = len(assign)
     mask = (assign >= 0).astype(float)  # (q, m)
-    dst = points[np.maximum(assign, 0)]  # (q, m, 2)
+    dst = _gather(points, assign)  # (q, m, 2)
     enough = mask.sum(axis=1) >= 4  # a homography needs four glints (a lost hypothesis has none)
     count = np.maximum(mask.sum(axis=1), 1.0)
     centre = (dst * mask[..., None]).sum(axis=1) / count[:, None]
@@ -886,7 +1102,7 @@ def _identification(reading: Reading, index: LayoutIndex) -> Identification:
 
 
 _DETAILS = {
-    "no-corners": "no four glints form a marker's corners with a distinct anchor",
+    "no-corners": "no four glints form a marker's corners with a distinct anchor and a quiet zone around them",
     "undecodable": "a lattice fits, but its cells are no code of the library within the family's distance",
     "residual": "the glints fit the lattice worse than the residual limit",
     "ambiguous": "another ID reads as well",

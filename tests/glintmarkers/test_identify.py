@@ -392,6 +392,69 @@ def test_hypotheses_are_bounded_per_glint_and_a_cluster_past_the_budget_is_rejec
     assert 10**9 - budget.left <= 300 * 10
 
 
+def test_the_frame_budget_is_sized_from_the_library():
+    """Every glint the library's markers can show at once (each ID once), plus the stray allowance, at the per-glint rate."""
+    board = open_library("paper-board-4x4")
+    params = IdentifyParams()
+    assert LayoutIndex(PAPER).glints_in_view == sum(len(layout.patches()) for layout in PAPER) == 208
+    assert params.frame_budget(LayoutIndex(PAPER)) == params.budget_per_glint * (208 + params.budget_stray_glints)
+    assert params.frame_budget(LayoutIndex(board)) == params.budget_per_glint * (16 + params.budget_stray_glints)
+    assert IdentifyParams(budget_per_frame=500).frame_budget(LayoutIndex(PAPER)) == 500  # an explicit budget stands
+    # a frame of 300 junk glints: one board's budget runs out after a tenth of them, and the cluster is rejected
+    rng = np.random.default_rng(1)
+    points = rng.uniform(0.0, 400.0, (300, 2))
+    glints = [Glint(x, y, 1000.0, 4.0, 200.0, 1.0) for x, y in points]
+    result = identify_clusters(glints, [Cluster(tuple(range(300)), (200.0, 200.0))], LayoutIndex(board))
+    assert result.identifications == () and {r.reason for r in result.rejected} == {"budget"}
+
+
+def test_the_edge_quiet_zone_check_only_skips_hypotheses_that_verification_rejects():
+    """Two 15 cm markers 30 cm apart, a stray spot and a random crowd: the same hypotheses survive the
+    quiet-zone check of verification with and without the check along each anchor's edges first."""
+    from glintmarkers.pipeline.identify import _quiet_corners
+
+    a, b = PAPER.lookup(0b00001)[0], PAPER.lookup(0b10110)[0]
+    ga, _ = pattern(a, centre=(200.0, 200.0), angle=10.0)
+    gb, _ = pattern(b, centre=(230.0, 200.0), angle=10.0, extra=[(236.0, 214.0)])
+    rng = np.random.default_rng(3)
+    crowd = [Glint(x, y, 1000.0, 4.0, 200.0, 1.0) for x, y in rng.uniform(100.0, 300.0, (60, 2))]
+    for glints in (ga + gb, ga + gb + crowd):
+        points = np.array([g.xy for g in glints])
+        tree, n = cKDTree(points), len(points)
+        brightness = np.array([g.brightness for g in glints])
+        params = IdentifyParams()
+        surviving, found = [], []
+        for grids in ((), (3,)):
+            quads, _ = _corner_hypotheses(points, tree, brightness, np.zeros(n, int), None, params, Budget(10**9), grids)
+            quiet = quads[_quiet_corners(points, tree, quads, 3, params.cell_tolerance, params.max_border)]
+            surviving.append({tuple(q) for q in quiet.tolist()})
+            found.append(len(quads))
+        assert surviving[0] and surviving[0] == surviving[1]
+        assert found[1] < found[0]  # the edges' check skipped some
+
+
+@pytest.mark.parametrize("per_cell", [1, 2, 3])  # 9, 18, 27 glints of the 67
+def test_verifying_on_local_glints_reads_what_all_glints_read(per_cell):
+    """Hypotheses judged on their nearest glints (falling back to all where their grid reaches further)
+    give exactly the readings and rejections that judging them on every glint of the frame gives."""
+    markers = [PAPER.lookup(code)[0] for code in (0b00001, 0b10110, 0b01101, 0b11111)]
+    glints = []
+    for k, layout in enumerate(markers):
+        glints += pattern(layout, centre=(150.0 + 30.0 * (k % 2), 150.0 + 30.0 * (k // 2)), angle=5.0 * k)[0]
+    rng = np.random.default_rng(7)
+    glints += [Glint(x, y, 1000.0, 4.0, 200.0, 1.0) for x, y in rng.uniform(80.0, 260.0, (40, 2))]
+    cluster = Cluster(tuple(range(len(glints))), (165.0, 165.0))
+
+    def read(params):
+        result = identify_clusters(glints, [cluster], LayoutIndex(PAPER), params=params)
+        found = [(f.layout_id, f.glint_indices, f.outliers, f.erasures, f.error_px, f.homography) for f in result.identifications]
+        return found, [(r.reason, r.glints) for r in result.rejected]
+
+    everything = read(IdentifyParams(local_glints_per_cell=10**6))
+    assert everything[0]  # some markers read among the stray glints
+    assert read(IdentifyParams(local_glints_per_cell=per_cell)) == everything
+
+
 def test_the_homography_maps_marker_millimetres_to_pixels():
     layout = PAPER.lookup(0b10110)[0]
     glints, cluster = pattern(layout, px_per_mm=0.12, angle=25.0, keystone=0.0)
