@@ -67,7 +67,6 @@ from glintmarkers.optics import (
     circle_image,
     optical_axis_at_calibration,
     reflect_camera_rays,
-    reflection_points,
     virtual_camera,
 )
 from glintmarkers.params import Params, setting
@@ -115,6 +114,13 @@ class CorneaParams(Params):
         0.02,
         "px",
         "Floor of the glint noise used for the pose covariance (the renderer's glints are found to ≈ 0.02 px; real images 0.05–0.1).",
+    )
+    follow_tolerance: float = setting(
+        1.0,
+        "glint-noise variances",
+        "Tracked frames (follow_cornea_pose): a warm step that would lower the cost by less than this many σ² "
+        "(σ = glint_noise_px; the pose would move by less than its noise) is skipped, and a step is kept only when "
+        "its exact cost lands within this much of the linear prediction; otherwise the marker is posed from scratch.",
     )
 
 
@@ -244,6 +250,16 @@ class Cornea:
         """RMS standard deviation of the centre per axis."""
         return float(math.sqrt(max(np.trace(self.covariance_mm2), 0.0) / 3.0))
 
+    @cached_property
+    def lateral_frame(self) -> np.ndarray:
+        """The surface's lateral frame, rows (e_a, e_b, optical axis): ``reflection_points``' frame,
+        derived once per frame and shared by every marker's forward check."""
+        ox, oy, oz = self.pose.optical_axis_head.tolist()  # plain floats: np.cross costs ~50× more on 3-vectors
+        ax, ay, az = (0.0, oz, -oy) if abs(ox) < 0.9 else (-oz, 0.0, ox)  # o × x̂, or o × ŷ near x̂
+        norm = math.sqrt(ax * ax + ay * ay + az * az)
+        ax, ay, az = ax / norm, ay / norm, az / norm
+        return np.array([[ax, ay, az], [oy * az - oz * ay, oz * ax - ox * az, ox * ay - oy * ax], [ox, oy, oz]])
+
 
 def estimate_cornea(model: EyeRig, pupil: Ellipse | None, params: CorneaParams = CorneaParams()) -> Cornea:
     """The cornea of one frame from the pupil ellipse (``None``: the fixed-rig fallback)."""
@@ -308,6 +324,9 @@ class CorneaSolution:
     ``t_cam_mm`` the same pose in the camera frame; ``error_px`` the RMS distance between the
     observed glints and their exact forward projections; ``covariance`` the 6×6 covariance of
     (rotation vector in H [rad], position in H [m]), rotation perturbations on the left.
+    ``jacobian`` (2n × 6: the glints' pixel residuals, x then y per glint, by the camera-frame
+    perturbation δω [rad], δt [mm]) and ``normal_inverse`` ((JᵀJ)⁻¹) are what
+    :func:`follow_cornea_pose` steps the pose with on the next frame.
     """
 
     rotation: np.ndarray
@@ -316,6 +335,8 @@ class CorneaSolution:
     t_cam_mm: np.ndarray
     error_px: float
     covariance: np.ndarray
+    jacobian: np.ndarray = field(repr=False, default=None)
+    normal_inverse: np.ndarray = field(repr=False, default=None)
 
 
 def solve_cornea_pose(
@@ -350,16 +371,151 @@ def solve_cornea_pose(
     X[:, :2] = obj
     Rs = np.array([R for R, _ in starts])
     ts = np.array([t for _, t in starts])
-    Rs, ts, J, residual, points = _refine(Rs, ts, X, S, w, P, params.refine_steps)
-    errors = _forward_errors(points, px, S, model.camera, pose, eye)
-    dof = max(2 * n - 6, 1)
-    variance = np.maximum((residual * residual).sum(axis=1) / dof, params.glint_noise_px**2)
+    start_R, start_t = Rs, ts
+    RX, depth, res = _linearised(Rs, ts, X, S, w, P)
+    start_cost = (res * res).sum(axis=(1, 2))
+    for _ in range(params.refine_steps):
+        J = _jacobian(RX, depth, res, w, P)
+        Jt = J.transpose(0, 2, 1)
+        step = -np.linalg.solve(Jt @ J + _DAMPING, Jt @ res.reshape(len(Rs), 2 * n, 1))[:, :, 0]
+        Rs = np.array([so3_exp(s[:3]) @ R for s, R in zip(step, Rs)])
+        ts = ts + step[:, 3:]
+        RX, depth, res = _linearised(Rs, ts, X, S, w, P)
+    worse = (res * res).sum(axis=(1, 2)) > start_cost
+    if worse.any():  # IPPE's starts lie in the basin of convergence; one whose cost rose keeps its start
+        Rs, ts = np.where(worse[:, None, None], start_R, Rs), np.where(worse[:, None], start_t, ts)
+        RX, depth, res = _linearised(Rs, ts, X, S, w, P)
+    J = _jacobian(RX, depth, res, w, P)  # at the refined poses: the covariance's, and the next frame's warm step
+    # The exact forward check of the refined poses: the error, the residual variance.
+    d = _Glints(px, S, cornea, eye, model.camera).residuals(Rs @ X.T + ts[:, :, None])
+    return _solutions(Rs, ts, d, J, _inverse(J.transpose(0, 2, 1) @ J), model, params)
+
+
+def follow_cornea_pose(
+    pixels: np.ndarray,
+    previous: tuple[CorneaSolution, ...],
+    object_points_mm: np.ndarray,
+    model: EyeRig,
+    cornea: Cornea,
+    params: CorneaParams = CorneaParams(),
+) -> tuple[CorneaSolution, ...] | None:
+    """The model-based pose of a tracked marker, warm-started from its previous frame's solutions.
+
+    ``previous`` are the marker's solutions on the last frame, for the same patches
+    (``object_points_mm``) in the same order as ``pixels``. Each hypothesis is checked against the
+    new glints and the new cornea with the exact forward projection; one Gauss–Newton step with
+    the previous frame's Jacobian then moves it to the new glints, unless the step would lower
+    the cost by less than ``follow_tolerance`` glint-noise variances (the glints moved less than
+    their noise: the previous pose stands, re-verified by that check). A step is kept only when
+    its exact cost lands within the same tolerance of the linear model's prediction; otherwise
+    (or with rays that miss the cornea) this returns ``None`` and the caller poses the marker from
+    scratch (:func:`solve_cornea_pose`). Errors, covariances and the residual variance are those
+    of the fresh forward check, so a followed pose is re-verified, never assumed.
+    """
+    px = np.asarray(pixels, dtype=float).reshape(-1, 2)
+    n = len(px)
+    if not previous or any(s.jacobian is None or s.jacobian.shape[0] != 2 * n for s in previous):
+        return None
+    camera, eye = model.camera, model.eye
+    S, _ = reflect_camera_rays(np.zeros(3), camera_rays(camera, px), cornea.pose, eye)
+    if not math.isfinite(S.sum()):
+        return None
+    X = np.zeros((n, 3))
+    X[:, :2] = np.asarray(object_points_mm, dtype=float)[:, :2]
+    Rs = np.array([s.R_cam for s in previous])
+    ts = np.array([s.t_cam_mm for s in previous])
+    J = np.array([s.jacobian for s in previous])  # (m, 2n, 6)
+    N = np.array([s.normal_inverse for s in previous])
+    glints = _Glints(px, S, cornea, eye, camera)
+    d = glints.residuals(Rs @ X.T + ts[:, :, None]).reshape(len(Rs), 2 * n, 1)
     Jt = J.transpose(0, 2, 1)
-    covariance = _covariance_to_head(variance[:, None, None] * _inverse(Jt @ J), model)
+    step = -(N @ (Jt @ d))[:, :, 0]  # (m, 6)
+    gain = ((J @ step[:, :, None]) ** 2).sum(axis=(1, 2))  # the linear model's cost reduction ‖J δ‖²
+    tolerance = params.follow_tolerance * params.glint_noise_px**2
+    moved = gain > tolerance
+    if moved.any():
+        cost = (d * d).sum(axis=(1, 2))
+        Rs = np.array([so3_exp(s[:3]) @ R if k else R for s, R, k in zip(step, Rs, moved)])
+        ts = ts + np.where(moved[:, None], step[:, 3:], 0.0)
+        d = glints.residuals(Rs @ X.T + ts[:, :, None]).reshape(len(Rs), 2 * n, 1)
+        if np.any((d * d).sum(axis=(1, 2)) > cost - gain + tolerance):
+            return None  # the linear model no longer holds: pose from scratch
+    return _solutions(Rs, ts, d.reshape(len(Rs), n, 2), J, N, model, params)
+
+
+class _Glints:
+    """One marker's observed glints and the frame's cornea: the exact forward residuals of posed patches.
+
+    The reflection point of each predicted patch is found by one Newton step on the (conic)
+    surface from its glint's observed reflection point ``S`` (``optics.reflection_points`` with a
+    start: the refined poses' patches reflect within a few µm of them, where one step is exact
+    to ~1e-4 px), written out on the frame's cached lateral frame, then projected by the camera.
+    """
+
+    def __init__(self, pixels: np.ndarray, S: np.ndarray, cornea: Cornea, eye: EyeModel, camera: Camera):
+        self.pixels, self.camera = pixels, camera
+        self.apex, self.basis = cornea.pose.apex_head_mm, cornea.lateral_frame
+        R, Q = self.R, self.Q = eye.cornea_radius_mm, eye.asphericity
+        # What does not depend on the posed patches, once per marker: the observed reflection points'
+        # lateral coordinates, moved by h along each lateral axis (3, 1, n), their depths and normals'
+        # axial parts, and the unit directions from them to the camera.
+        q = ((S - self.apex) @ self.basis[:2].T).T[:, None, :]
+        self.x, self.y = q[0] + _NEWTON_OFFSETS[0], q[1] + _NEWTON_OFFSETS[1]
+        self.x, self.y = self.x[:, None], self.y[:, None]
+        self.z = _conic_depth(self.x * self.x + self.y * self.y, R, Q)
+        self.w = R - (1.0 + Q) * self.z
+        ox, oy, oz = (-(self.basis @ self.apex)).tolist()  # the camera centre in the lateral frame
+        ax, ay, az = ox - self.x, oy - self.y, oz + self.z
+        na = np.sqrt(ax * ax + ay * ay + az * az)
+        self.ax, self.ay, self.az = ax / na, ay / na, az / na
+
+    def residuals(self, points: np.ndarray) -> np.ndarray:
+        """Forward projection minus observed glint (m, n, 2) of patches ``points`` (m, 3, n), camera frame (mm)."""
+        m, n = points.shape[0], points.shape[2]
+        b = self.basis @ (points - self.apex[:, None])  # (m, 3, n) in the lateral frame
+        x, y, z, R, Q = self.x, self.y, self.z, self.R, self.Q
+        bx, by, bz = b[:, 0] - x, b[:, 1] - y, b[:, 2] + z  # (3, m, n)
+        nb = np.sqrt(bx * bx + by * by + bz * bz)
+        cz = self.az + bz / nb
+        f1, f2 = (self.ax + bx / nb) * self.w - cz * x, (self.ay + by / nb) * self.w - cz * y  # c × normal = 0
+        h = _NEWTON_STEP
+        j11, j21, j12, j22 = f1[1] - f1[0], f2[1] - f2[0], f1[2] - f1[0], f2[2] - f2[0]  # × h
+        det = (j11 * j22 - j12 * j21) / h
+        sx = x[0] - (j22 * f1[0] - j12 * f2[0]) / det
+        sy = y[0] - (j11 * f2[0] - j21 * f1[0]) / det
+        reflection = np.stack([sx, sy, -_conic_depth(sx * sx + sy * sy, R, Q)], axis=-1) @ self.basis + self.apex
+        camera = self.camera
+        if camera.has_distortion:
+            pixels = camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2)
+        else:
+            (fx, skew, cx), (_, fy, cy), _ = camera.K
+            u, v = reflection[..., 0] / reflection[..., 2], reflection[..., 1] / reflection[..., 2]
+            pixels = np.stack([fx * u + skew * v + cx, fy * v + cy], axis=-1)
+        return pixels - self.pixels
+
+
+#: Forward-difference step (mm) of the Newton step on the surface, and the offsets of its three evaluations.
+_NEWTON_STEP = 1e-7
+_NEWTON_OFFSETS = np.array([[[0.0], [_NEWTON_STEP], [0.0]], [[0.0], [0.0], [_NEWTON_STEP]]])
+
+
+def _conic_depth(r2, R, Q):
+    """Depth behind the apex of the conic x² + y² + (1+Q) z² − 2Rz = 0 at squared radius r2."""
+    return r2 / (R + np.sqrt(np.maximum(R * R - (1.0 + Q) * r2, 0.0)))
+
+
+def _solutions(Rs, ts, d, J, N, model: EyeRig, params: CorneaParams) -> tuple[CorneaSolution, ...]:
+    """The solutions of poses (R, t in the camera frame) from their exact residuals ``d`` (m, n, 2),
+    Jacobians ``J`` (m, 2n, 6) and normal inverses ``N`` (m, 6, 6)."""
+    m, n = d.shape[:2]
+    sq = (d * d).sum(axis=(1, 2))
+    errors = np.sqrt(sq / n)
+    variance = np.maximum(sq / max(2 * n - 6, 1), params.glint_noise_px**2)
+    covariance = _covariance_to_head(variance[:, None, None] * N, model)
     solutions = []
-    for k in range(len(Rs)):
+    for k in range(m):
         R_hm, position = model.to_head(Rs[k], ts[k])
-        solutions.append(CorneaSolution(R_hm, position, Rs[k], ts[k], float(errors[k]), covariance[k]))
+        solutions.append(CorneaSolution(R_hm, position, Rs[k], ts[k], float(errors[k]), covariance[k], J[k], N[k]))
     return tuple(solutions)
 
 
@@ -414,64 +570,33 @@ def _ippe_on_bearings(obj_mm: np.ndarray, S: np.ndarray, w: np.ndarray) -> list[
     ]
 
 
-def _refine(Rs, ts, X, S, w, P, steps):
-    """Gauss–Newton on the exact model for every start at once.
+def _linearised(Rs, ts, X, S, w, P):
+    """The Gauss–Newton model's residuals of every start at once.
 
     The residual of glint i is its observed ray's angle to the ray S_i → R·X_i + t, mapped to
     pixels: ``P_i u / (w_i·u)`` with u = R·X_i + t − S_i and P_i (2×3) the ray's two transverse
-    axes followed by the local angle-to-pixel Jacobian. Rotations are perturbed on the left
-    (R ← exp([δω]×)·R), translations additively (mm). IPPE's starts lie in the basin of
-    convergence; a start whose refined cost ends above its initial one keeps its initial pose.
-    Returns the poses, the Jacobians at them, their residuals (pixels) and the marker's patches
-    placed by each pose (m, n, 3).
+    axes followed by the local angle-to-pixel Jacobian; to first order it is the pixel error of
+    the exact forward projection. Returns the patches turned by each pose (m, n, 3), the depths
+    w·u (m, n, 1) and the residuals (m, n, 2).
     """
-    m, n = len(Rs), len(X)
-    Xt = X.T
-    w_rows = w[:, None, :]  # (n, 1, 3)
-
-    def evaluate(Rs, ts):
-        RX = (Rs @ Xt).transpose(0, 2, 1)  # (m, n, 3)
-        u = RX + (ts[:, None, :] - S)
-        depth = (u * w).sum(axis=2)[:, :, None]
-        res = (P @ u[..., None])[..., 0] / depth
-        return RX, u, depth, res
-
-    def jacobian(RX, depth, res):
-        d_u = (P - res[..., None] * w_rows) / depth[..., None]  # (m, n, 2, 3)
-        p = RX[:, :, None, :]  # du/dω = −[R X]×, so each row g of d_u gives (R X) × g
-        J = np.empty((m, n, 2, 6))
-        J[..., 0] = p[..., 1] * d_u[..., 2] - p[..., 2] * d_u[..., 1]
-        J[..., 1] = p[..., 2] * d_u[..., 0] - p[..., 0] * d_u[..., 2]
-        J[..., 2] = p[..., 0] * d_u[..., 1] - p[..., 1] * d_u[..., 0]
-        J[..., 3:] = d_u
-        return J.reshape(m, 2 * n, 6)
-
-    start_R, start_t = Rs, ts
-    RX, u, depth, res = evaluate(Rs, ts)
-    start_cost = (res * res).sum(axis=(1, 2))
-    for _ in range(steps):
-        J = jacobian(RX, depth, res)
-        Jt = J.transpose(0, 2, 1)
-        step = -np.linalg.solve(Jt @ J + _DAMPING, Jt @ res.reshape(m, 2 * n, 1))[:, :, 0]
-        Rs = np.array([so3_exp(s[:3]) @ R for s, R in zip(step, Rs)])
-        ts = ts + step[:, 3:]
-        RX, u, depth, res = evaluate(Rs, ts)
-    worse = (res * res).sum(axis=(1, 2)) > start_cost
-    if worse.any():
-        Rs, ts = np.where(worse[:, None, None], start_R, Rs), np.where(worse[:, None], start_t, ts)
-        RX, u, depth, res = evaluate(Rs, ts)
-    return Rs, ts, jacobian(RX, depth, res), res.reshape(m, 2 * n), u + S
+    RX = X @ Rs.transpose(0, 2, 1)  # (m, n, 3)
+    u = RX + (ts[:, None, :] - S)
+    depth = (u * w).sum(axis=2)[:, :, None]
+    return RX, depth, (P @ u[..., None])[..., 0] / depth
 
 
-def _forward_errors(points, pixels, S, camera: Camera, pose: EyePose, eye: EyeModel) -> np.ndarray:
-    """RMS pixel distance between observed glints and the exact forward projection of each pose's
-    patches (``points``: (m, n, 3), camera frame)."""
-    m, n = points.shape[:2]
-    # One Newton step from the observed reflection points: the refined poses' patches reflect within a
-    # few µm of them, where one step is exact to ~1e-4 px.
-    reflection = reflection_points(np.zeros(3), pose, eye, points.reshape(-1, 3), start=np.tile(S, (m, 1)), steps=1)
-    d = camera.project(reflection).reshape(m, n, 2) - pixels
-    return np.sqrt((d * d).sum(axis=(1, 2)) / n)
+def _jacobian(RX, depth, res, w, P):
+    """The residuals' Jacobian (m, 2n, 6) by (δω, δt): rotations perturbed on the left
+    (R ← exp([δω]×)·R), translations additively (mm)."""
+    m, n = RX.shape[:2]
+    d_u = (P - res[..., None] * w[:, None, :]) / depth[..., None]  # (m, n, 2, 3)
+    p = RX[:, :, None, :]  # du/dω = −[R X]×, so each row g of d_u gives (R X) × g
+    J = np.empty((m, n, 2, 6))
+    J[..., 0] = p[..., 1] * d_u[..., 2] - p[..., 2] * d_u[..., 1]
+    J[..., 1] = p[..., 2] * d_u[..., 0] - p[..., 0] * d_u[..., 2]
+    J[..., 2] = p[..., 0] * d_u[..., 1] - p[..., 1] * d_u[..., 0]
+    J[..., 3:] = d_u
+    return J.reshape(m, 2 * n, 6)
 
 
 def _covariance_to_head(covariance_cam: np.ndarray, model: EyeRig) -> np.ndarray:
@@ -480,4 +605,4 @@ def _covariance_to_head(covariance_cam: np.ndarray, model: EyeRig) -> np.ndarray
     return T @ covariance_cam @ T.T
 
 
-__all__ = ["Cornea", "CorneaParams", "CorneaSolution", "EyeRig", "estimate_cornea", "solve_cornea_pose"]
+__all__ = ["Cornea", "CorneaParams", "CorneaSolution", "EyeRig", "estimate_cornea", "follow_cornea_pose", "solve_cornea_pose"]
