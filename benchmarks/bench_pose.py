@@ -566,21 +566,28 @@ def bench_speed(args) -> int:
         "planar (paper: IPPE on pixels)": PoseParams(method="planar", through_cornea=False),
         "planar, scored through the cornea": PoseParams(method="planar"),
         "cornea": PoseParams(method="cornea"),
+        TRACKED: PoseParams(method="cornea"),
     }
     stages = {name: PoseStage(params, model, rig.camera) for name, params in variants.items()}
     frames = [f for f in frames if f.markers[0].seen.sum() >= 4]
     passes = 5
     per = {name: np.full((passes, len(frames)), np.inf) for name in variants}
+    kept: dict[str, list] = {name: [None] * len(frames) for name in variants}
     for k in range(passes + 1):  # one warm-up pass; in each frame the variants take turns, so load hits them alike
         for stage in stages.values():
             stage.reset()
+            stage.follow_outcomes.clear()
         for i, f in enumerate(frames):
             m = f.markers[0]
+            patches = tuple(np.flatnonzero(m.seen).tolist())
             for name, stage in stages.items():
                 start = time.perf_counter()
                 stage.begin_frame(f.pupil)
-                measurement = stage.measure(m.patches_mm[m.seen], m.pixels[m.seen])
-                stage.choose(m.id, measurement, f.time_s, f.index)
+                if name == TRACKED:  # every frame a tracked one: warm-started from the last frame's poses
+                    measurement = stage.measure(m.patches_mm[m.seen], m.pixels[m.seen], (m.id, patches), tracked=True)
+                else:
+                    measurement = stage.measure(m.patches_mm[m.seen], m.pixels[m.seen])
+                kept[name][i] = stage.choose(m.id, measurement, f.time_s, f.index)
                 if k:
                     per[name][k - 1, i] = 1000.0 * (time.perf_counter() - start)
     times = {}
@@ -593,8 +600,35 @@ def bench_speed(args) -> int:
             f"cornea placed from the pupil included; {len(frames)} frames, quietest of {passes} passes per frame)"
         )
     base = times["planar (paper: IPPE on pixels)"]
-    print(f"ratio cornea / planar: {times['cornea'] / base:.2f}×")
+    print(f"ratio cornea / planar: {times['cornea'] / base:.2f}×; tracked (warm start) / planar: {times[TRACKED] / base:.2f}×")
+    _print_warm_start(kept["cornea"], kept[TRACKED], stages[TRACKED].follow_outcomes)
     return 0
+
+
+#: The speed benchmark's warm-started variant: every frame a tracked one.
+TRACKED = "cornea, tracked frames (warm start)"
+
+
+def _print_warm_start(scratch, warm, outcomes) -> None:
+    """How far the warm-started poses are from the same frames posed from scratch, and whether the same solution is kept."""
+    angles, gaps, errors, same = [], [], [], 0
+    for a, b in zip(scratch, warm):
+        angles.append(rotation_angle_deg(np.asarray(a.rotation), np.asarray(b.rotation)))
+        gaps.append(abs(a.norm_t - b.norm_t))
+        errors.append(b.error_px - a.error_px)
+        other = (
+            np.inf
+            if a.alternative_rotation is None
+            else rotation_angle_deg(np.asarray(a.alternative_rotation), np.asarray(b.rotation))
+        )
+        same += angles[-1] <= other
+    n = len(angles)
+    print(
+        f"warm start against from scratch, same frames: same solution kept in {same}/{n} ({100 * same / n:.2f}%); "
+        f"kept pose apart by median {np.median(angles):.4f}° (max {max(angles):.4f}°), distance {1000 * np.median(gaps):.3f} mm "
+        f"(max {1000 * max(gaps):.3f}); error px warm − scratch median {np.median(errors):+.5f} (max {max(errors):+.5f}); "
+        f"last pass's markers: {dict(outcomes)}"
+    )
 
 
 def bench_default_model(args) -> int:

@@ -57,7 +57,7 @@ import cv2
 import numpy as np
 
 from glintmarkers.ellipse import Ellipse
-from glintmarkers.frames import so3_exp
+from glintmarkers.frames import so3_exp, so3_log
 from glintmarkers.optics import (
     Camera,
     EyeModel,
@@ -65,6 +65,7 @@ from glintmarkers.optics import (
     Rig,
     camera_rays,
     circle_image,
+    intersect_cornea,
     optical_axis_at_calibration,
     reflect_camera_rays,
     virtual_camera,
@@ -117,10 +118,16 @@ class CorneaParams(Params):
     )
     follow_tolerance: float = setting(
         1.0,
-        "glint-noise variances",
-        "Tracked frames (follow_cornea_pose): a warm step that would lower the cost by less than this many σ² "
-        "(σ = glint_noise_px; the pose would move by less than its noise) is skipped, and a step is kept only when "
-        "its exact cost lands within this much of the linear prediction; otherwise the marker is posed from scratch.",
+        "residual variances",
+        "Tracked frames (follow_cornea_pose): a warm-started pose is taken as converged when one more step would lower "
+        "its cost by less than this many residual variances (it would move by less than this many standard deviations "
+        "squared of its covariance); a marker whose glints moved less than that takes no step.",
+    )
+    follow_steps: int = setting(
+        2,
+        "",
+        "Tracked frames: Gauss–Newton steps with the last frame's Jacobian before a warm start that has not converged "
+        "gives way to the pose from scratch (each step costs one exact forward check).",
     )
 
 
@@ -326,7 +333,9 @@ class CorneaSolution:
     (rotation vector in H [rad], position in H [m]), rotation perturbations on the left.
     ``jacobian`` (2n × 6: the glints' pixel residuals, x then y per glint, by the camera-frame
     perturbation δω [rad], δt [mm]) and ``normal_inverse`` ((JᵀJ)⁻¹) are what
-    :func:`follow_cornea_pose` steps the pose with on the next frame.
+    :func:`follow_cornea_pose` steps the pose with on the next frame; ``motion`` (δω, δt in the
+    camera frame) is how a followed pose moved since the last frame, its constant-velocity
+    prediction for the next (``None`` when posed from scratch).
     """
 
     rotation: np.ndarray
@@ -337,6 +346,7 @@ class CorneaSolution:
     covariance: np.ndarray
     jacobian: np.ndarray = field(repr=False, default=None)
     normal_inverse: np.ndarray = field(repr=False, default=None)
+    motion: np.ndarray | None = field(repr=False, default=None)
 
 
 def solve_cornea_pose(
@@ -403,44 +413,51 @@ def follow_cornea_pose(
 
     ``previous`` are the marker's solutions on the last frame, for the same patches
     (``object_points_mm``) in the same order as ``pixels``. Each hypothesis is checked against the
-    new glints and the new cornea with the exact forward projection; one Gauss–Newton step with
-    the previous frame's Jacobian then moves it to the new glints, unless the step would lower
-    the cost by less than ``follow_tolerance`` glint-noise variances (the glints moved less than
-    their noise: the previous pose stands, re-verified by that check). A step is kept only when
-    its exact cost lands within the same tolerance of the linear model's prediction; otherwise
-    (or with rays that miss the cornea) this returns ``None`` and the caller poses the marker from
-    scratch (:func:`solve_cornea_pose`). Errors, covariances and the residual variance are those
-    of the fresh forward check, so a followed pose is re-verified, never assumed.
+    new glints and the new cornea with the exact forward projection, then moved by Gauss–Newton
+    steps with the previous frame's Jacobian (no back-projection, no IPPE) until the next step
+    would lower its cost by less than ``follow_tolerance`` residual variances: the pose would move
+    by less than one standard deviation of its covariance. A hypothesis whose glints moved less
+    than their noise takes no step at all: the previous pose stands, re-verified by that check.
+    When ``follow_steps`` steps do not get there (the marker moved too far for the last frame's
+    linearisation), or a ray misses the cornea, this returns ``None`` and the caller poses the
+    marker from scratch (:func:`solve_cornea_pose`). Errors, covariances and the residual
+    variance come from the fresh forward check: a followed pose is re-verified, never assumed.
     """
     px = np.asarray(pixels, dtype=float).reshape(-1, 2)
     n = len(px)
     if not previous or any(s.jacobian is None or s.jacobian.shape[0] != 2 * n for s in previous):
         return None
     camera, eye = model.camera, model.eye
-    S, _ = reflect_camera_rays(np.zeros(3), camera_rays(camera, px), cornea.pose, eye)
+    S = intersect_cornea(np.zeros(3), camera_rays(camera, px), cornea.pose, eye)  # the glints' reflection points
     if not math.isfinite(S.sum()):
         return None
     X = np.zeros((n, 3))
     X[:, :2] = np.asarray(object_points_mm, dtype=float)[:, :2]
-    Rs = np.array([s.R_cam for s in previous])
-    ts = np.array([s.t_cam_mm for s in previous])
+    last_R = np.array([s.R_cam for s in previous])
+    last_t = np.array([s.t_cam_mm for s in previous])
+    Rs, ts = last_R, last_t
+    if all(s.motion is not None for s in previous):  # constant velocity: the hypothesis moves as it did last frame
+        Rs = np.array([so3_exp(s.motion[:3]) @ R for s, R in zip(previous, last_R)])
+        ts = last_t + np.array([s.motion[3:] for s in previous])
     J = np.array([s.jacobian for s in previous])  # (m, 2n, 6)
     N = np.array([s.normal_inverse for s in previous])
+    G = N @ J.transpose(0, 2, 1)  # (m, 6, 2n): the least-squares step per residual
     glints = _Glints(px, S, cornea, eye, camera)
-    d = glints.residuals(Rs @ X.T + ts[:, :, None]).reshape(len(Rs), 2 * n, 1)
-    Jt = J.transpose(0, 2, 1)
-    step = -(N @ (Jt @ d))[:, :, 0]  # (m, 6)
-    gain = ((J @ step[:, :, None]) ** 2).sum(axis=(1, 2))  # the linear model's cost reduction ‖J δ‖²
-    tolerance = params.follow_tolerance * params.glint_noise_px**2
-    moved = gain > tolerance
-    if moved.any():
-        cost = (d * d).sum(axis=(1, 2))
-        Rs = np.array([so3_exp(s[:3]) @ R if k else R for s, R, k in zip(step, Rs, moved)])
-        ts = ts + np.where(moved[:, None], step[:, 3:], 0.0)
+    dof, floor = max(2 * n - 6, 1), params.glint_noise_px**2
+    for k in range(params.follow_steps + 1):
         d = glints.residuals(Rs @ X.T + ts[:, :, None]).reshape(len(Rs), 2 * n, 1)
-        if np.any((d * d).sum(axis=(1, 2)) > cost - gain + tolerance):
-            return None  # the linear model no longer holds: pose from scratch
-    return _solutions(Rs, ts, d.reshape(len(Rs), n, 2), J, N, model, params)
+        step = -(G @ d)[:, :, 0]  # (m, 6)
+        gain = ((J @ step[:, :, None]) ** 2).sum(axis=(1, 2))  # the linear model's cost reduction ‖J δ‖²
+        cost = (d * d).sum(axis=(1, 2))
+        moving = gain > params.follow_tolerance * np.maximum((cost - gain) / dof, floor)
+        if not moving.any():
+            motion = [np.concatenate([so3_log(R @ R0.T), t - t0]) for R, R0, t, t0 in zip(Rs, last_R, ts, last_t)]
+            return _solutions(Rs, ts, d.reshape(len(Rs), n, 2), J, N, model, params, motion)
+        if k == params.follow_steps:
+            return None  # the last frame's linearisation no longer reaches the optimum: pose from scratch
+        Rs = np.array([so3_exp(s[:3]) @ R if go else R for s, R, go in zip(step, Rs, moving)])
+        ts = ts + np.where(moving[:, None], step[:, 3:], 0.0)
+    return None
 
 
 class _Glints:
@@ -504,9 +521,9 @@ def _conic_depth(r2, R, Q):
     return r2 / (R + np.sqrt(np.maximum(R * R - (1.0 + Q) * r2, 0.0)))
 
 
-def _solutions(Rs, ts, d, J, N, model: EyeRig, params: CorneaParams) -> tuple[CorneaSolution, ...]:
+def _solutions(Rs, ts, d, J, N, model: EyeRig, params: CorneaParams, motion=None) -> tuple[CorneaSolution, ...]:
     """The solutions of poses (R, t in the camera frame) from their exact residuals ``d`` (m, n, 2),
-    Jacobians ``J`` (m, 2n, 6) and normal inverses ``N`` (m, 6, 6)."""
+    Jacobians ``J`` (m, 2n, 6), normal inverses ``N`` (m, 6, 6) and motions since the last frame."""
     m, n = d.shape[:2]
     sq = (d * d).sum(axis=(1, 2))
     errors = np.sqrt(sq / n)
@@ -515,7 +532,8 @@ def _solutions(Rs, ts, d, J, N, model: EyeRig, params: CorneaParams) -> tuple[Co
     solutions = []
     for k in range(m):
         R_hm, position = model.to_head(Rs[k], ts[k])
-        solutions.append(CorneaSolution(R_hm, position, Rs[k], ts[k], float(errors[k]), covariance[k], J[k], N[k]))
+        moved = None if motion is None else motion[k]
+        solutions.append(CorneaSolution(R_hm, position, Rs[k], ts[k], float(errors[k]), covariance[k], J[k], N[k], moved))
     return tuple(solutions)
 
 

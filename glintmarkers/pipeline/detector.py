@@ -240,7 +240,7 @@ class Detector:
             glints, identified, rejected = self._detect(grey, pupil, lap)
         stage = self._pose_stage(camera)
         stage.begin_frame(pupil.ellipse, camera)
-        measured = [self._measure(glints, ident, stage) for ident in identified]
+        measured = [self._measure(glints, ident, stage, tracked is not None) for ident in identified]
         kept = self._best_per_id(identified, measured)
         posed = [
             self._marker(glints, ident, m, stage, t, index) if i in kept else None
@@ -285,13 +285,14 @@ class Detector:
         unread = tuple(Candidate(r.centroid, None) for r in rejected if len(r.glints) >= self.params.clusters.min_glints)
         return tuple(Candidate(m.centroid, m.id, m.error_px) for m in markers) + unread
 
-    def _measure(self, glints: tuple[Glint, ...], ident: Identification, stage: PoseStage) -> Measurement | None:
-        """Both pose solutions of one identified cluster, if its error is within the limit."""
+    def _measure(self, glints: tuple[Glint, ...], ident: Identification, stage: PoseStage, tracked: bool) -> Measurement | None:
+        """Both pose solutions of one identified cluster, if its error is within the limit (on a
+        tracked frame warm-started from the marker's last poses, re-verified all the same)."""
         layout: MarkerLayout = self.index.layout(ident.layout_id)
         patches = layout.patches()
         obj = np.array([[patches[i].x, patches[i].y] for i in ident.patch_indices])
         pixels = np.array([glints[i].xy for i in ident.glint_indices])
-        measurement = stage.measure(obj, pixels)
+        measurement = stage.measure(obj, pixels, (ident.layout_id, ident.patch_indices), tracked)
         limit = max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
         if measurement is None or measurement.error_px > limit:
             return None

@@ -42,6 +42,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import ClassVar
@@ -54,7 +55,15 @@ from glintmarkers.errors import GlintError
 from glintmarkers.frames import rot_z, so3_exp, so3_log
 from glintmarkers.optics import Camera, camera_rays, reflect_camera_rays
 from glintmarkers.params import Params, setting
-from glintmarkers.pipeline.cornea import Cornea, CorneaParams, EyeRig, estimate_cornea, solve_cornea_pose
+from glintmarkers.pipeline.cornea import (
+    Cornea,
+    CorneaParams,
+    CorneaSolution,
+    EyeRig,
+    estimate_cornea,
+    follow_cornea_pose,
+    solve_cornea_pose,
+)
 from glintmarkers.pipeline.results import RawPose
 
 #: The pose methods.
@@ -205,10 +214,13 @@ def cornea_solutions(
     object_points_mm: np.ndarray, pixels: np.ndarray, model: EyeRig, cornea: Cornea, params: CorneaParams
 ) -> tuple[Solution, ...]:
     """The model-based pose's solutions as :class:`Solution` (rotation R_HM, translation in H)."""
-    n = len(object_points_mm)
+    return _as_solutions(solve_cornea_pose(object_points_mm, pixels, model, cornea, params), len(object_points_mm))
+
+
+def _as_solutions(solved: Sequence[CorneaSolution], n: int) -> tuple[Solution, ...]:
     return tuple(
         Solution(s.rotation, s.position_m, s.error_px, n * s.error_px**2, max(2 * n - 6, 1), s.rotation, s.covariance)
-        for s in solve_cornea_pose(object_points_mm, pixels, model, cornea, params)
+        for s in solved
     )
 
 
@@ -357,10 +369,18 @@ class PoseStage:
         self.memory_frames = memory_frames
         self._trackers: dict[int, tuple[int, SolutionTracker]] = {}
         self._cornea: Cornea | None = None
+        #: Per marker, its last model-based solutions: (frame count, patch indices, solutions), the warm start of a tracked frame.
+        self._last: dict[int, tuple[int, tuple[int, ...], tuple[CorneaSolution, ...]]] = {}
+        self._frames = 0
+        #: How tracked markers were posed: ``followed`` (warm step from the last frame), ``still`` (the
+        #: glints moved less than their noise: the last pose, re-verified) or ``from scratch`` (no usable
+        #: warm start, or it failed its check).
+        self.follow_outcomes: Counter[str] = Counter()
 
     def reset(self) -> None:
         self._trackers.clear()
         self._cornea = None
+        self._last.clear()
 
     @property
     def uses_model(self) -> bool:
@@ -375,6 +395,7 @@ class PoseStage:
         """Start a frame: its camera, and the cornea placed from the pupil ellipse when the method needs it."""
         if camera is not None:
             self.camera = camera
+        self._frames += 1
         if not self.uses_model:
             self._cornea = None
             return None
@@ -383,14 +404,27 @@ class PoseStage:
         self._cornea = estimate_cornea(self.model, pupil, self.params.cornea)
         return self._cornea
 
-    def measure(self, object_points_mm: np.ndarray, pixels: np.ndarray) -> Measurement | None:
-        """Both solutions of one marker (matched patches in mm, their glints); ``None`` if none."""
+    def measure(
+        self,
+        object_points_mm: np.ndarray,
+        pixels: np.ndarray,
+        marker: tuple[int, Sequence[int]] | None = None,
+        tracked: bool = False,
+    ) -> Measurement | None:
+        """Both solutions of one marker (matched patches in mm, their glints); ``None`` if none.
+
+        ``marker`` is (ID, patch indices of the glints): given, the model-based solutions are kept
+        for the next frame, and on a ``tracked`` frame (the marker followed from the last frame,
+        the same patches) they warm-start the pose (:func:`~glintmarkers.pipeline.cornea.follow_cornea_pose`:
+        one step from the last poses, re-verified by the exact forward projection) instead of IPPE
+        and the refinement of both solutions from scratch.
+        """
         obj = np.asarray(object_points_mm, dtype=float)[:, :2]
         pixels = np.asarray(pixels, dtype=float)
         method = self.params.method
         model_based: tuple[Solution, ...] = ()
         if self._cornea is not None:
-            model_based = cornea_solutions(obj, pixels, self.model, self._cornea, self.params.cornea)
+            model_based = _as_solutions(self._model_based(obj, pixels, marker, tracked), len(obj))
         if method == "cornea":
             return Measurement(method, model_based) if model_based else None
         planar = planar_solutions(np.column_stack([obj / 1000.0, np.zeros(len(obj))]), pixels, self.camera)
@@ -400,6 +434,31 @@ class PoseStage:
             normal = _corneal_normal(pixels, self.model, self._cornea)
             planar = _through_cornea(planar, model_based, self.model, normal, self.params.association_margin_deg)
         return Measurement(method, planar)
+
+    def _model_based(
+        self, obj: np.ndarray, pixels: np.ndarray, marker: tuple[int, Sequence[int]] | None, tracked: bool
+    ) -> tuple[CorneaSolution, ...]:
+        """The model-based solutions, warm-started on a tracked frame when the marker's last ones allow."""
+        params, solved = self.params.cornea, None
+        key = None if marker is None else (int(marker[0]), tuple(int(i) for i in marker[1]))
+        if tracked and key is not None:
+            last = self._last.get(key[0])
+            if last is not None and last[0] == self._frames - 1 and last[1] == key[1]:
+                solved = follow_cornea_pose(pixels, last[2], obj, self.model, self._cornea, params)
+                if solved is not None:
+                    still = not any(a.motion.any() for a in solved)
+                    self.follow_outcomes["still" if still else "followed"] += 1
+            if solved is None:
+                self.follow_outcomes["from scratch"] += 1
+        if solved is None:
+            solved = solve_cornea_pose(obj, pixels, self.model, self._cornea, params)
+        if key is not None:
+            last = self._last.get(key[0])
+            if last is not None and last[0] == self._frames:  # read twice in one frame: neither warm-starts the next
+                self._last[key[0]] = (self._frames, (), ())
+            elif solved:
+                self._last[key[0]] = (self._frames, key[1], solved)
+        return solved
 
     def choose(self, marker_id: int, measurement: Measurement, t: float, frame: int) -> RawPose:
         """Update the marker's sequential test with this frame's measurement; the pose it keeps."""
