@@ -65,9 +65,7 @@ from glintmarkers.optics import (
     Rig,
     camera_rays,
     circle_image,
-    intersect_cornea,
     optical_axis_at_calibration,
-    reflect_camera_rays,
     virtual_camera,
 )
 from glintmarkers.params import Params, setting
@@ -367,11 +365,11 @@ def solve_cornea_pose(
     n = len(obj)
     if n < 4:
         return ()
-    eye, pose = model.eye, cornea.pose
-    rays = camera_rays(model.camera, (px + _PIXEL_OFFSETS).reshape(-1, 2))
-    S_all, w_all = reflect_camera_rays(np.zeros(3), rays, pose, eye)
-    if not math.isfinite(S_all.sum()):  # a ray missed the cornea
+    eye = model.eye
+    back = _back_project(model.camera, cornea, eye, (px + _PIXEL_OFFSETS).reshape(-1, 2))
+    if back is None:  # a ray missed the cornea
         return ()
+    lateral, S_all, w_all = back
     S, w = S_all[:n], w_all[:n]
     starts = _ippe_on_bearings(obj, S, w)
     if not starts:
@@ -397,7 +395,7 @@ def solve_cornea_pose(
         RX, depth, res = _linearised(Rs, ts, X, S, w, P)
     J = _jacobian(RX, depth, res, w, P)  # at the refined poses: the covariance's, and the next frame's warm step
     # The exact forward check of the refined poses: the error, the residual variance.
-    d = _Glints(px, S, cornea, eye, model.camera).residuals(Rs @ X.T + ts[:, :, None])
+    d = _Glints(px, lateral[:n], cornea, eye, model.camera).residuals(Rs @ X.T + ts[:, :, None])
     return _solutions(Rs, ts, d, J, _inverse(J.transpose(0, 2, 1) @ J), model, params)
 
 
@@ -428,8 +426,8 @@ def follow_cornea_pose(
     if not previous or any(s.jacobian is None or s.jacobian.shape[0] != 2 * n for s in previous):
         return None
     camera, eye = model.camera, model.eye
-    S = intersect_cornea(np.zeros(3), camera_rays(camera, px), cornea.pose, eye)  # the glints' reflection points
-    if not math.isfinite(S.sum()):
+    back = _back_project(camera, cornea, eye, px)
+    if back is None:
         return None
     X = np.zeros((n, 3))
     X[:, :2] = np.asarray(object_points_mm, dtype=float)[:, :2]
@@ -442,7 +440,7 @@ def follow_cornea_pose(
     J = np.array([s.jacobian for s in previous])  # (m, 2n, 6)
     N = np.array([s.normal_inverse for s in previous])
     G = N @ J.transpose(0, 2, 1)  # (m, 6, 2n): the least-squares step per residual
-    glints = _Glints(px, S, cornea, eye, camera)
+    glints = _Glints(px, back[0], cornea, eye, camera)
     dof, floor = max(2 * n - 6, 1), params.glint_noise_px**2
     for k in range(params.follow_steps + 1):
         d = glints.residuals(Rs @ X.T + ts[:, :, None]).reshape(len(Rs), 2 * n, 1)
@@ -460,23 +458,49 @@ def follow_cornea_pose(
     return None
 
 
+def _back_project(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np.ndarray):
+    """The camera rays through ``pixels`` (k, 2) reflected by the anterior cornea, in one pass on the
+    frame's lateral frame (``optics.reflect_camera_rays``, written out for the pose's hot path).
+
+    In the lateral frame (origin the apex, axes e_a, e_b and the optical axis o) the surface is
+    x² + y² + (1+Q) z² + 2Rz = 0 (z along o, negative behind the apex) and its outward normal
+    (x, y, (1+Q) z + R). Returns the reflection points in the lateral frame and in the camera frame
+    and the unit reflected directions (camera frame), each (k, 3); ``None`` when a ray misses.
+    """
+    v = camera_rays(camera, pixels) @ cornea.lateral_frame.T  # (k, 3) in the lateral frame
+    R, Q = eye.cornea_radius_mm, eye.asphericity
+    apex, basis = cornea.pose.apex_head_mm, cornea.lateral_frame
+    ox, oy, oz = (-(basis @ apex)).tolist()  # the camera centre
+    a = (v * v) @ np.array([1.0, 1.0, 1.0 + Q])
+    b = 2.0 * (v @ np.array([ox, oy, (1.0 + Q) * oz + R]))
+    c = ox * ox + oy * oy + (1.0 + Q) * oz * oz + 2.0 * R * oz
+    disc = b * b - 4.0 * c * a
+    if not disc.min() >= 0.0:  # a ray misses the cornea (or a pixel is NaN)
+        return None
+    p = (v * ((-b - np.sqrt(disc)) / (2.0 * a))[:, None]) + np.array([ox, oy, oz])  # the first intersection
+    normal = p * np.array([1.0, 1.0, 1.0 + Q]) + np.array([0.0, 0.0, R])
+    normal /= np.sqrt((normal * normal).sum(axis=1))[:, None]
+    w = v - (2.0 * (v * normal).sum(axis=1))[:, None] * normal
+    return p, p @ basis + apex, w @ basis
+
+
 class _Glints:
     """One marker's observed glints and the frame's cornea: the exact forward residuals of posed patches.
 
     The reflection point of each predicted patch is found by one Newton step on the (conic)
-    surface from its glint's observed reflection point ``S`` (``optics.reflection_points`` with a
+    surface from its glint's observed reflection point (``optics.reflection_points`` with a
     start: the refined poses' patches reflect within a few µm of them, where one step is exact
     to ~1e-4 px), written out on the frame's cached lateral frame, then projected by the camera.
     """
 
-    def __init__(self, pixels: np.ndarray, S: np.ndarray, cornea: Cornea, eye: EyeModel, camera: Camera):
+    def __init__(self, pixels: np.ndarray, lateral: np.ndarray, cornea: Cornea, eye: EyeModel, camera: Camera):
         self.pixels, self.camera = pixels, camera
         self.apex, self.basis = cornea.pose.apex_head_mm, cornea.lateral_frame
         R, Q = self.R, self.Q = eye.cornea_radius_mm, eye.asphericity
         # What does not depend on the posed patches, once per marker: the observed reflection points'
-        # lateral coordinates, moved by h along each lateral axis (3, 1, n), their depths and normals'
-        # axial parts, and the unit directions from them to the camera.
-        q = ((S - self.apex) @ self.basis[:2].T).T[:, None, :]
+        # lateral coordinates (``lateral``: (n, 3) in the lateral frame), moved by h along each lateral
+        # axis (3, 1, n), their depths and normals' axial parts, and the unit directions to the camera.
+        q = lateral[:, :2].T[:, None, :]
         self.x, self.y = q[0] + _NEWTON_OFFSETS[0], q[1] + _NEWTON_OFFSETS[1]
         self.x, self.y = self.x[:, None], self.y[:, None]
         self.z = _conic_depth(self.x * self.x + self.y * self.y, R, Q)

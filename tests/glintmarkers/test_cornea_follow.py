@@ -1,0 +1,106 @@
+"""The model-based pose on tracked frames: warm-started from the last frame's solutions, re-verified."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from glintmarkers.frames import marker_points_in_head, rotation_angle_deg, rotation_from_angles
+from glintmarkers.optics import EyeModel, Rig
+from glintmarkers.pipeline.cornea import CorneaParams, EyeRig, estimate_cornea, follow_cornea_pose, solve_cornea_pose
+from glintmarkers.pipeline.pose import PoseParams, PoseStage
+from glintmarkers.sim.glintlevel import pupil_ellipse
+
+ASPHERIC = Rig.paper_prototype(eye=EyeModel(cornea_radius_mm=7.6, asphericity=-0.3, kappa_deg=(4.0, 1.0)), angle_side_deg=4.0)
+SQUARE = np.array([[x, y] for y in (120.0, 40.0, -40.0, -120.0) for x in (-120.0, -40.0, 40.0, 120.0)])
+MODEL = EyeRig.from_rig(ASPHERIC)
+GAZE = np.array([0.1, 0.0, 1.0])
+
+
+def glints(yaw, pitch, roll, position, gaze=GAZE):
+    points = marker_points_in_head(SQUARE, rotation_from_angles(yaw, pitch, roll), position)
+    return ASPHERIC.project_to_glints(points, gaze).pixels
+
+
+def forward_rms(solution, pixels, gaze=GAZE):
+    """The renderer's own reprojection error of a solution (the independent oracle of ``error_px``)."""
+    projected = ASPHERIC.project_to_glints(marker_points_in_head(SQUARE, solution.rotation, solution.position_m), gaze)
+    return float(np.sqrt(((projected.pixels - pixels) ** 2).sum(axis=1).mean()))
+
+
+def sweep(frames, step_deg, noise, seed=0):
+    """Glints of a marker turning by ``step_deg`` of yaw per frame at 3 m, with glint noise."""
+    rng = np.random.default_rng(seed)
+    return [glints(20.0 + step_deg * k, -8.0, 4.0, (0.2, -0.1, 3.0)) + rng.normal(0, noise, (16, 2)) for k in range(frames)]
+
+
+def test_followed_poses_stay_on_the_poses_from_scratch_and_report_their_true_error():
+    cornea = estimate_cornea(MODEL, pupil_ellipse(ASPHERIC, GAZE))
+    frames = sweep(8, 1.0, 0.02)
+    last = solve_cornea_pose(SQUARE, frames[0], MODEL, cornea)
+    for pixels in frames[1:]:
+        followed = follow_cornea_pose(pixels, last, SQUARE, MODEL, cornea)
+        assert followed is not None and len(followed) == 2  # both hypotheses, for the sequential test
+        scratch = solve_cornea_pose(SQUARE, pixels, MODEL, cornea)
+        for f in followed:
+            nearest = min(scratch, key=lambda s: rotation_angle_deg(s.rotation, f.rotation))
+            sd_deg = np.degrees(np.sqrt(np.trace(nearest.covariance[:3, :3]) / 3.0))
+            assert rotation_angle_deg(f.rotation, nearest.rotation) < sd_deg  # within one standard deviation
+            assert f.error_px == pytest.approx(nearest.error_px, rel=0.02, abs=0.005)
+            assert f.error_px == pytest.approx(forward_rms(f, pixels), abs=1e-3)  # re-verified, not assumed
+        truth = rotation_from_angles(20.0 + len(frames) - 1, -8.0, 4.0)
+        last = followed
+    best = min(followed, key=lambda f: rotation_angle_deg(f.rotation, truth))
+    assert rotation_angle_deg(best.rotation, truth) < 3.0 * np.degrees(np.sqrt(np.trace(best.covariance[:3, :3])))
+
+
+def test_glints_that_did_not_move_keep_the_last_pose_and_a_jump_is_posed_from_scratch():
+    cornea = estimate_cornea(MODEL, pupil_ellipse(ASPHERIC, GAZE))
+    pixels = glints(20.0, -8.0, 4.0, (0.2, -0.1, 3.0))
+    last = solve_cornea_pose(SQUARE, pixels, MODEL, cornea)
+    still = follow_cornea_pose(pixels + 0.001, last, SQUARE, MODEL, cornea)
+    assert still is not None
+    for s, l in zip(still, last):
+        np.testing.assert_array_equal(s.R_cam, l.R_cam)  # no step taken
+        assert not s.motion.any()
+        assert s.error_px == pytest.approx(forward_rms(s, pixels + 0.001), abs=1e-3)
+    jumped = glints(45.0, 10.0, 4.0, (0.2, -0.1, 3.0))  # 25° in one frame: the last linearisation does not reach it
+    assert follow_cornea_pose(jumped, last, SQUARE, MODEL, cornea) is None
+    assert follow_cornea_pose(pixels[:8], last, SQUARE[:8], MODEL, cornea) is None  # other glints: no warm start
+
+
+def test_a_glint_that_jumped_shows_in_the_followed_error():
+    cornea = estimate_cornea(MODEL, None)
+    pixels = glints(20.0, -8.0, 4.0, (0.2, -0.1, 3.0), gaze=(0.0, 0.0, 1.0))
+    last = solve_cornea_pose(SQUARE, pixels, MODEL, cornea)
+    moved = pixels.copy()
+    moved[5] += (3.0, -2.0)
+    followed = follow_cornea_pose(moved, last, SQUARE, MODEL, cornea, CorneaParams(follow_steps=4))
+    scratch = solve_cornea_pose(SQUARE, moved, MODEL, cornea)
+    reported = min(s.error_px for s in (followed or scratch))
+    assert reported > 0.5 and reported == pytest.approx(min(s.error_px for s in scratch), rel=0.02)
+
+
+def test_the_pose_stage_warm_starts_tracked_frames_only_for_the_same_patches():
+    stage = PoseStage(PoseParams(), MODEL)
+    ellipse = pupil_ellipse(ASPHERIC, GAZE)
+    frames = sweep(6, 0.5, 0.02, seed=1)
+    patches = tuple(range(16))
+    poses = []
+    for k, pixels in enumerate(frames):
+        stage.begin_frame(ellipse)
+        measurement = stage.measure(SQUARE, pixels, (7, patches), tracked=k > 0)
+        poses.append(stage.choose(7, measurement, k / 15.0, k))
+    assert stage.follow_outcomes["followed"] + stage.follow_outcomes["still"] == 5
+    truth = rotation_from_angles(22.5, -8.0, 4.0)
+    sd_deg = np.degrees(np.sqrt(np.trace(np.array(poses[-1].covariance)[:3, :3])))
+    assert rotation_angle_deg(np.array(poses[-1].rotation), truth) < 3.0 * sd_deg
+    stage.begin_frame(ellipse)  # other patches: from scratch
+    stage.measure(SQUARE[:12], frames[-1][:12], (7, patches[:12]), tracked=True)
+    assert stage.follow_outcomes["from scratch"] == 1
+    stage.begin_frame(ellipse)  # two readings of one ID in a frame: neither warm-starts the next
+    stage.measure(SQUARE, frames[-1], (7, patches))
+    stage.measure(SQUARE, frames[-1], (7, patches))
+    stage.begin_frame(ellipse)
+    stage.measure(SQUARE, frames[-1], (7, patches), tracked=True)
+    assert stage.follow_outcomes["from scratch"] == 2
