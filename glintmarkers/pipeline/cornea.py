@@ -224,13 +224,11 @@ class EyeRig:
         return EyePose(o, o, centre, apex, apex - self.eye.pupil_depth_mm * o, np.eye(3))
 
     def to_head(self, R_cm: np.ndarray, t_cm_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """R_HM and the marker centre in H (metres) from a camera-frame pose (t in mm)."""
-        R_hc = self.R_hc
-        R_hm = R_hc @ R_cm
-        position = R_hc @ (np.asarray(t_cm_mm, dtype=float) - self.head_origin_cam_mm) / 1000.0
-        if self.residual is not None:
-            R_hm, position = self.residual @ R_hm, self.residual @ position
-        return R_hm, position
+        """R_HM and the marker centre in H (metres) from a camera-frame pose (t in mm); or from
+        several, (m, 3, 3) and (m, 3)."""
+        R = self.R_hc if self.residual is None else self.residual @ self.R_hc
+        position = (np.asarray(t_cm_mm, dtype=float) - self.head_origin_cam_mm) @ (R.T / 1000.0)
+        return R @ R_cm, position
 
 
 @dataclass(frozen=True)
@@ -286,8 +284,13 @@ def _axis_from_pupil(model: EyeRig, pupil: Ellipse, iterations: int) -> tuple[np
     camera = model.camera
     E = model.rotation_centre_cam_mm
     lever = model.pupil_lever_mm
-    ox, oy = (float(v) for v in camera.undistort_points(np.array([pupil.centre]))[0])
-    focal = 0.5 * (camera.K[0][0] + camera.K[1][1])
+    (fx, skew, cx), (_, fy, cy), _ = camera.K
+    if camera.has_distortion:
+        ox, oy = (float(v) for v in camera.undistort_points(np.array([pupil.centre]))[0])
+    else:  # plain floats: this runs every frame
+        oy = (pupil.centre[1] - cy) / fy
+        ox = (pupil.centre[0] - cx - skew * oy) / fx
+    focal = 0.5 * (fx + fy)
     axis = _axis_through(ox, oy, E, lever)
     if axis is None:
         return None, np.zeros((3, 2))
@@ -553,12 +556,12 @@ def _solutions(Rs, ts, d, J, N, model: EyeRig, params: CorneaParams, motion=None
     errors = np.sqrt(sq / n)
     variance = np.maximum(sq / max(2 * n - 6, 1), params.glint_noise_px**2)
     covariance = _covariance_to_head(variance[:, None, None] * N, model)
-    solutions = []
-    for k in range(m):
-        R_hm, position = model.to_head(Rs[k], ts[k])
-        moved = None if motion is None else motion[k]
-        solutions.append(CorneaSolution(R_hm, position, Rs[k], ts[k], float(errors[k]), covariance[k], J[k], N[k], moved))
-    return tuple(solutions)
+    R_hm, positions = model.to_head(Rs, ts)  # every solution at once
+    motion = [None] * m if motion is None else motion
+    return tuple(
+        CorneaSolution(R_hm[k], positions[k], Rs[k], ts[k], float(errors[k]), covariance[k], J[k], N[k], motion[k])
+        for k in range(m)
+    )
 
 
 def _angle_to_pixel_maps(w: np.ndarray, w_dx: np.ndarray, w_dy: np.ndarray) -> np.ndarray:
