@@ -146,6 +146,8 @@ def run_session(scene, rig, person, args, *, name: str, orientation: bool, dista
 #: Rendered sessions: (frame, marker) whose glints identification matched to the wrong patches (a
 #: 4×4 board of 16 dots read a quarter-turn off when the anchor's glint does not stand out).
 MISREAD: dict[str, set[tuple[int, int]]] = {}
+#: ``--tracked K``: re-pose every session as the detector's tracked frames, detecting every K frames (0: every frame from scratch).
+REDETECT = 0
 
 
 def _misread(result, truth) -> set[tuple[int, int]]:
@@ -220,8 +222,8 @@ def as_method(sessions: list[Session], method: str, patches, params: PoseParams)
     out = []
     for s in sessions:
         rec = restrict(s.recording, patches)
-        if patches is not None or method != "cornea":
-            rec = repose(rec, BOARD, pose_stage(method, nominal(s.rig), s.rig.camera, params))
+        if patches is not None or method != "cornea" or REDETECT:
+            rec = repose(rec, BOARD, pose_stage(method, nominal(s.rig), s.rig.camera, params), redetect_frames=REDETECT)
         out.append(rec)
     return out
 
@@ -515,7 +517,8 @@ def bench_turned_start(args) -> int:
         rig = person.rig(0)
         rec = run_session(scene, rig, person, args, name=f"start-{k}", orientation=False, distance=False)
         for method in tallies:
-            posed = repose(rec, BOARD, pose_stage(method, nominal(rig), rig.camera, params)) if method != "cornea" else rec
+            stage = pose_stage(method, nominal(rig), rig.camera, params)
+            posed = repose(rec, BOARD, stage, redetect_frames=REDETECT) if method != "cornea" or REDETECT else rec
             ok, first = _start_right(posed, method)
             tallies[method][0] += ok
             tallies[method][1] += first
@@ -670,6 +673,13 @@ def main(argv: list[str] | None = None) -> int:
     common.add_argument(
         "--pose", choices=("planar", "cornea", "both"), default="both", help="pose methods to fit and score (default both)"
     )
+    common.add_argument(
+        "--tracked",
+        type=int,
+        default=0,
+        metavar="K",
+        help="pose the sessions as the detector's tracked frames (warm starts), detecting every K frames (default 0: off)",
+    )
     sub = parser.add_subparsers(dest="bench", required=True)
     s1 = sub.add_parser("study1", parents=[common], help="Study 1 replica: both methods, the paper's protocol")
     s1.add_argument("--participants", type=int, default=10)
@@ -685,6 +695,8 @@ def main(argv: list[str] | None = None) -> int:
     dm.add_argument("--participants", type=int, default=10)
     dm.add_argument("-o", "--output", default="templates/calibration/shared-model.json")
     args = parser.parse_args(argv)
+    global REDETECT
+    REDETECT = args.tracked
     handlers = {
         "study1": bench_study1,
         "study3": bench_study3,

@@ -149,14 +149,25 @@ def repose(
     library: LayoutLibrary,
     stage: PoseStage,
     calibration: UserCalibration | None = None,
+    redetect_frames: int = 0,
 ) -> Recording:
     """The recording with every marker's pose measured again by ``stage`` from its kept glints
     and patches (frames in order, one stream), and its reported orientation and distance
-    recomputed with ``calibration``."""
+    recomputed with ``calibration``.
+
+    ``redetect_frames`` > 0 poses the frames as the detector's tracked frames would be, warm-started
+    from the last frame's poses (``PoseStage.measure`` with ``tracked``), except every that many
+    frames and after a blink, where the detector detects afresh (``TrackParams.redetect_frames``).
+    """
     layouts = {layout.id: np.array([[p.x, p.y] for p in layout.patches()]) for layout in library.layouts}
     stage.reset()
     out = []
+    since_detection = -1
     for result in recording.results:
+        since_detection = (since_detection + 1) % redetect_frames if redetect_frames else 0
+        tracked = since_detection != 0 and not result.blink
+        if not result.markers or result.blink:  # the tracks are lost: the next frame is detected
+            since_detection = -1
         if not result.markers:
             out.append(result)
             continue
@@ -166,7 +177,7 @@ def repose(
             if marker.id not in layouts or not marker.patch_indices:
                 raise GlintError(f"{recording.name or 'recording'}: marker {marker.id} has no patch correspondences to re-pose")
             obj = layouts[marker.id][list(marker.patch_indices)]
-            measurement = stage.measure(obj, np.array(marker.glints))
+            measurement = stage.measure(obj, np.array(marker.glints), (marker.id, marker.patch_indices), tracked)
             if measurement is None:
                 continue
             pose = stage.choose(marker.id, measurement, result.t, result.index)
