@@ -259,6 +259,7 @@ def bench_speed(args) -> int:
     print(f"frames tracked: {counts['tracked']}/{len(outcomes)}; detected because: {reasons}")
     identified = sum(len(r.markers) for r in results)
     print(f"markers reported per frame (mean): {identified / len(results):.2f}; blinks: {sum(r.blink for r in results)}")
+    print(f"tracked markers posed (pose warm start): {dict(tracking._stage.follow_outcomes)}")
     if args.video > 0:
         time_video(library, camera, args.video, args.start, yardstick)
     return 0
