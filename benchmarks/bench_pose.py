@@ -614,8 +614,9 @@ TRACKED = "cornea, tracked frames (warm start)"
 
 def _print_warm_start(scratch, warm, outcomes) -> None:
     """How far the warm-started poses are from the same frames posed from scratch, and whether the same solution is kept."""
-    angles, gaps, errors, same = [], [], [], 0
+    angles, gaps, errors, same, order = [], [], [], 0, 0
     for a, b in zip(scratch, warm):
+        order += (a.error_px < a.alternative_error_px) == (b.error_px < b.alternative_error_px)
         angles.append(rotation_angle_deg(np.asarray(a.rotation), np.asarray(b.rotation)))
         gaps.append(abs(a.norm_t - b.norm_t))
         errors.append(b.error_px - a.error_px)
@@ -627,7 +628,8 @@ def _print_warm_start(scratch, warm, outcomes) -> None:
         same += angles[-1] <= other
     n = len(angles)
     print(
-        f"warm start against from scratch, same frames: same solution kept in {same}/{n} ({100 * same / n:.2f}%); "
+        f"warm start against from scratch, same frames: same solution kept in {same}/{n} ({100 * same / n:.2f}%), "
+        f"the same one of the two has the lower error in {order}/{n}; "
         f"kept pose apart by median {np.median(angles):.4f}° (max {max(angles):.4f}°), distance {1000 * np.median(gaps):.3f} mm "
         f"(max {1000 * max(gaps):.3f}); error px warm − scratch median {np.median(errors):+.5f} (max {max(errors):+.5f}); "
         f"last pass's markers: {dict(outcomes)}"

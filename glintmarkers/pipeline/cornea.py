@@ -117,9 +117,9 @@ class CorneaParams(Params):
     follow_tolerance: float = setting(
         1.0,
         "residual variances",
-        "Tracked frames (follow_cornea_pose): a warm-started pose is taken as converged when one more step would lower "
-        "its cost by less than this many residual variances (it would move by less than this many standard deviations "
-        "squared of its covariance); a marker whose glints moved less than that takes no step.",
+        "Tracked frames (follow_cornea_pose): a warm-started hypothesis is taken as converged when one more step would "
+        "lower its cost by less than this many residual variances of the better hypothesis (the unit of the sequential "
+        "test's evidence); a marker whose glints moved less than that takes no step.",
     )
     follow_steps: int = setting(
         2,
@@ -416,8 +416,9 @@ def follow_cornea_pose(
     (``object_points_mm``) in the same order as ``pixels``. Each hypothesis is checked against the
     new glints and the new cornea with the exact forward projection, then moved by Gauss–Newton
     steps with the previous frame's Jacobian (no back-projection, no IPPE) until the next step
-    would lower its cost by less than ``follow_tolerance`` residual variances: the pose would move
-    by less than one standard deviation of its covariance. A hypothesis whose glints moved less
+    would lower its cost by less than ``follow_tolerance`` residual variances of the better
+    hypothesis (the unit in which the sequential test weighs their costs; for the better one, a
+    step that would move it by less than that fraction of its standard deviation). A hypothesis whose glints moved less
     than their noise takes no step at all: the previous pose stands, re-verified by that check.
     When ``follow_steps`` steps do not get there (the marker moved too far for the last frame's
     linearisation), or a ray misses the cornea, this returns ``None`` and the caller poses the
@@ -450,7 +451,10 @@ def follow_cornea_pose(
         step = -(G @ d)[:, :, 0]  # (m, 6)
         gain = ((J @ step[:, :, None]) ** 2).sum(axis=(1, 2))  # the linear model's cost reduction ‖J δ‖²
         cost = (d * d).sum(axis=(1, 2))
-        moving = gain > params.follow_tolerance * np.maximum((cost - gain) / dof, floor)
+        # The sequential test weighs the hypotheses' costs in units of the better one's residual
+        # variance, so each must converge to within a fraction of that unit, the worse one too.
+        variance = max(float((cost - gain).min()) / dof, floor)
+        moving = gain > params.follow_tolerance * variance
         if not moving.any():
             motion = [np.concatenate([so3_log(R @ R0.T), t - t0]) for R, R0, t, t0 in zip(Rs, last_R, ts, last_t)]
             return _solutions(Rs, ts, d.reshape(len(Rs), n, 2), J, N, model, params, motion)

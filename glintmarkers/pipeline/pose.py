@@ -416,8 +416,9 @@ class PoseStage:
         ``marker`` is (ID, patch indices of the glints): given, the model-based solutions are kept
         for the next frame, and on a ``tracked`` frame (the marker followed from the last frame,
         the same patches) they warm-start the pose (:func:`~glintmarkers.pipeline.cornea.follow_cornea_pose`:
-        one step from the last poses, re-verified by the exact forward projection) instead of IPPE
-        and the refinement of both solutions from scratch.
+        both hypotheses stepped from the last poses with the last Jacobian, re-verified by the exact
+        forward projection) instead of IPPE and the refinement of both solutions from scratch; a
+        warm start that does not converge falls back to that. :attr:`follow_outcomes` counts how.
         """
         obj = np.asarray(object_points_mm, dtype=float)[:, :2]
         pixels = np.asarray(pixels, dtype=float)
