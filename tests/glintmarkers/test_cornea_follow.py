@@ -5,10 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from glintmarkers.bundled import open_library
+from glintmarkers.calibrate import repose
+from glintmarkers.calibrate.recordings import pose_stage
+from glintmarkers.evaluation.glintlevel import glint_level_recording
 from glintmarkers.frames import marker_points_in_head, rotation_angle_deg, rotation_from_angles
 from glintmarkers.optics import EyeModel, Rig
 from glintmarkers.pipeline.cornea import CorneaParams, EyeRig, estimate_cornea, follow_cornea_pose, solve_cornea_pose
 from glintmarkers.pipeline.pose import PoseParams, PoseStage
+from glintmarkers.sim import study1
 from glintmarkers.sim.glintlevel import pupil_ellipse
 
 ASPHERIC = Rig.paper_prototype(eye=EyeModel(cornea_radius_mm=7.6, asphericity=-0.3, kappa_deg=(4.0, 1.0)), angle_side_deg=4.0)
@@ -104,3 +109,30 @@ def test_the_pose_stage_warm_starts_tracked_frames_only_for_the_same_patches():
     stage.begin_frame(ellipse)
     stage.measure(SQUARE, frames[-1], (7, patches), tracked=True)
     assert stage.follow_outcomes["from scratch"] == 2
+
+
+def test_a_recording_posed_as_tracked_frames_keeps_the_solutions_posed_from_scratch():
+    scene, person = study1(participant=2, distance_m=3.0, seconds=3.0)
+    rig = person.rig(0)
+    recording = glint_level_recording(scene, rig, method="cornea", model=EyeRig.from_rig(rig))
+    board = open_library("paper-board-4x4")
+    scratch = repose(recording, board, pose_stage("cornea", EyeRig.from_rig(rig), rig.camera))
+    stage = pose_stage("cornea", EyeRig.from_rig(rig), rig.camera)
+    tracked = repose(recording, board, stage, redetect_frames=8)
+    outcomes = stage.follow_outcomes
+    warm = outcomes["followed"] + outcomes["still"]
+    assert warm + outcomes["from scratch"] > 0.7 * len(recording.results)  # all frames but every 8th are tracked
+    assert warm > 0.6 * (warm + outcomes["from scratch"])
+    kept = [
+        (a.pose, b.pose)
+        for ra, rb in zip(scratch.results, tracked.results)
+        for a, b in zip(ra.markers, rb.markers)
+        if a.pose.alternative_rotation is not None
+    ]
+    assert len(kept) > 30
+    same = [
+        rotation_angle_deg(np.array(a.rotation), np.array(b.rotation))
+        < rotation_angle_deg(np.array(a.alternative_rotation), np.array(b.rotation))
+        for a, b in kept
+    ]
+    assert np.mean(same) == 1.0
