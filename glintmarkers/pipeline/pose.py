@@ -372,9 +372,10 @@ class PoseStage:
         #: Per marker, its last model-based solutions: (frame count, patch indices, solutions), the warm start of a tracked frame.
         self._last: dict[int, tuple[int, tuple[int, ...], tuple[CorneaSolution, ...]]] = {}
         self._frames = 0
-        #: How tracked markers were posed: ``followed`` (warm step from the last frame), ``still`` (the
-        #: glints moved less than their noise: the last pose, re-verified) or ``from scratch`` (no usable
-        #: warm start, or it failed its check).
+        #: How tracked markers were posed: ``followed`` (warm steps from the last frame), ``still`` (the
+        #: glints moved less than their noise: the last pose, re-verified), ``close call`` (followed, but
+        #: the two hypotheses' residuals still decide the choice: posed from scratch too) or
+        #: ``from scratch`` (no usable warm start, or it did not converge).
         self.follow_outcomes: Counter[str] = Counter()
 
     def reset(self) -> None:
@@ -446,10 +447,15 @@ class PoseStage:
             last = self._last.get(key[0])
             if last is not None and last[0] == self._frames - 1 and last[1] == key[1]:
                 solved = follow_cornea_pose(pixels, last[2], obj, self.model, self._cornea, params)
-                if solved is not None:
+                if solved is not None and not self._decisive(key[0], solved, len(obj)):
+                    solved = None
+                    self.follow_outcomes["close call"] += 1
+                elif solved is not None:
                     still = not any(a.motion.any() for a in solved)
                     self.follow_outcomes["still" if still else "followed"] += 1
-            if solved is None:
+                else:
+                    self.follow_outcomes["from scratch"] += 1
+            else:
                 self.follow_outcomes["from scratch"] += 1
         if solved is None:
             solved = solve_cornea_pose(obj, pixels, self.model, self._cornea, params)
@@ -460,6 +466,17 @@ class PoseStage:
             elif solved:
                 self._last[key[0]] = (self._frames, key[1], solved)
         return solved
+
+    def _decisive(self, marker_id: int, solved: tuple[CorneaSolution, ...], n: int) -> bool:
+        """Whether followed solutions give the marker's sequential test its full evidence of one
+        frame (``max_frame_evidence``). A followed hypothesis is converged, one posed from scratch
+        only refined once from IPPE, so the wrong one's residuals differ; where they still decide
+        the test (a close call), the frame is posed from scratch, exactly as a detected one."""
+        entry = self._trackers.get(marker_id)
+        if entry is None or len(solved) != 2:
+            return False
+        a, b = _as_solutions(solved, n)
+        return abs(entry[1]._data_evidence(a, b)) >= self.params.max_frame_evidence
 
     def choose(self, marker_id: int, measurement: Measurement, t: float, frame: int) -> RawPose:
         """Update the marker's sequential test with this frame's measurement; the pose it keeps."""
