@@ -25,6 +25,12 @@ the reflection instead, with the same optics the renderer uses (:mod:`glintmarke
    refined solution is then scored by the exact forward projection (the reflection point of
    each predicted patch, Newton from the observed one, projected with the camera model), and
    its covariance is s²(JᵀJ)⁻¹ with s² the residual variance (floored at the glint noise).
+3. **Tracked frames** (:func:`follow_cornea_pose`). A marker followed from the last frame, with
+   the same patches, keeps both hypotheses: each starts where its constant velocity takes it and
+   takes Gauss–Newton steps with the last frame's Jacobian on the exact forward residuals (no
+   back-projection of rays for the Jacobian, no IPPE) until it has converged; its error and
+   covariance come from that fresh forward check, and when it does not converge the marker is
+   posed from scratch.
 
 Poses are reported in the head frame H (``docs/frames.md``): ``R_HM`` and the marker centre in
 metres, through the rig's ``R_head_from_cam`` and head origin (the corneal centre at the
