@@ -44,6 +44,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -114,6 +115,16 @@ class GlintParams(Params):
         "largest glints",
         "A bright region entering from the pupil's edge larger than this many of the largest glint blobs (3σ around) is a lid or skin: its maxima are edges.",
     )
+    streak_reach: float = setting(
+        2.0,
+        "largest glints' σ",
+        "A candidate whose DoG response stays above `streak_floor` of its peak this far along its flattest direction, on either side, lies on a streak (a glint smeared by a saccade, a specular ridge): a glint's response has fallen below it there.",
+    )
+    streak_floor: float = setting(
+        0.5,
+        "",
+        "The fraction of its peak a candidate's response must keep along that stretch to be a streak (between two resolved glints it dips below 0.4).",
+    )
     dark_ring_fraction: float = setting(
         0.5,
         "",
@@ -146,11 +157,13 @@ def detect_glints(
     if patch.shape[0] < 5 or patch.shape[1] < 5:
         return ()
     local = Ellipse(pupil.cx - x0, pupil.cy - y0, pupil.width, pupil.height, pupil.angle)
-    stack = dog_stack(patch, sigmas)
-    response = stack.max(axis=0)
+    levels = dog_levels(patch, sigmas)
+    response = functools.reduce(np.maximum, levels)
     mask = _ellipse_mask(local, patch.shape, params.inside)
     cap = candidate_cap(pupil, scales, params)
-    peaks = find_candidates(response, mask, params.min_separation_blur * scales.point_sigma_px, cap, params)
+    peaks = find_candidates(response, mask, params.min_separation_blur * scales.point_sigma_px, params)
+    clipped = near_clipped(patch, peaks, params.saturation)
+    peaks = peaks[clipped | ~on_streak(response, peaks, params.streak_reach * blob, params.streak_floor)][:cap]
     if len(peaks) == 0:
         return ()
     largest_glint = math.pi * (WINDOW_SIGMAS * blob) ** 2
@@ -158,7 +171,7 @@ def detect_glints(
     if len(peaks) == 0:
         return ()
     peaks, plateau = merge_plateaus(patch, peaks, params.saturation, params.plateau_core)
-    sigma = np.asarray(sigmas, np.float32)[np.argmax(stack[:, peaks[:, 1], peaks[:, 0]], axis=0)]
+    sigma = np.asarray(sigmas, np.float32)[np.argmax([level[peaks[:, 1], peaks[:, 0]] for level in levels], axis=0)]
     radius = window_radius(sigma, plateau, scales.point_sigma_px)
     glints, dark = refine_centres(patch, peaks, radius, sigma, params, dark_below)
     inside = local.normalised_radius([(g.x, g.y) for g in glints]) < 1.0
@@ -190,10 +203,10 @@ def on_bright_expanse(patch: np.ndarray, mask: np.ndarray, peaks: np.ndarray, da
     edge = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     if not bright[edge].any():  # nothing enters from the pupil's edge: an open eye
         return np.zeros(len(peaks), bool)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(bright, connectivity=8)
+    count, labels = cv2.connectedComponents(bright, connectivity=8)  # the areas by bincount: the stats cost 7× more
     touching = np.zeros(count, bool)
-    touching[np.unique(labels[edge])] = True
-    large = touching & (stats[:, cv2.CC_STAT_AREA] > largest)
+    touching[labels[edge]] = True
+    large = touching & (np.bincount(labels.ravel(), minlength=count) > largest)
     large[0] = False  # the dark background
     h, w = labels.shape
     on = np.zeros(len(peaks), bool)
@@ -238,33 +251,82 @@ def _ellipse_mask(ellipse: Ellipse, shape: tuple[int, int], inside: float) -> np
     return mask.astype(bool)
 
 
-def dog_stack(patch: np.ndarray, sigmas: tuple[float, ...]) -> np.ndarray:
-    """``G(σ) − G(1.6σ)`` for every σ, shape ``(len(sigmas), h, w)``.
+def dog_levels(patch: np.ndarray, sigmas: tuple[float, ...]) -> list[np.ndarray]:
+    """``G(σ) − G(1.6σ)`` for every σ, one ``(h, w)`` array each.
 
     Blurs are shared between scales when the σ form a 1.6 progression (the default 1, 1.6,
-    2.56 needs four blurs, not six).
+    2.56 needs four blurs, not six). Kept as separate arrays: stacking them and reducing over
+    the stack costs more than the blurs themselves.
     """
     levels = sorted({round(v, 6) for s in sigmas for v in (s, 1.6 * s)})
     blurred = {v: cv2.GaussianBlur(patch, (2 * math.ceil(3 * v) + 1,) * 2, v) for v in levels}
-    return np.stack([blurred[round(s, 6)] - blurred[round(1.6 * s, 6)] for s in sigmas])
+    return [blurred[round(s, 6)] - blurred[round(1.6 * s, 6)] for s in sigmas]
 
 
-def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, cap: int, params: GlintParams) -> np.ndarray:
-    """Local maxima of ``response`` inside ``mask`` above the noise threshold, as ``(n, 2)`` (x, y).
+def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, params: GlintParams) -> np.ndarray:
+    """Local maxima of ``response`` inside ``mask`` above the noise threshold, as ``(n, 2)`` (x, y), strongest first.
 
-    Maxima closer than ``separation`` (px) to a stronger one are dropped; at most ``cap``
-    strongest are kept.
+    Maxima closer than ``separation`` (px) to a stronger one are dropped.
     """
-    values = response[mask][::3]  # every third pixel estimates the noise as well, at a third of the cost
+    values = response[::3, ::3][mask[::3, ::3]]  # every third row and column estimates the noise as well, at a ninth of the cost
     if values.size == 0:
         return np.empty((0, 2), int)
     noise = 1.4826 * float(np.median(np.abs(values - np.median(values))))
     threshold = max(params.min_response, params.k_noise * noise)
-    peaks = (response >= cv2.dilate(response, np.ones((3, 3), np.uint8))) & mask & (response > threshold)
-    ys, xs = np.nonzero(peaks)
-    order = np.argsort(-response[ys, xs], kind="stable")
-    xy = np.column_stack([xs[order], ys[order]])
-    return _suppress_close(xy, separation)[:cap]
+    above = cv2.findNonZero(((response > threshold) & mask).view(np.uint8))  # few pixels: the maxima are tested there only
+    if above is None:
+        return np.empty((0, 2), int)
+    xs, ys = above.reshape(-1, 2).T  # row-major, as np.nonzero
+    value = response[ys, xs]
+    top = value >= cv2.dilate(response, np.ones((3, 3), np.uint8))[ys, xs]
+    xs, ys, value = xs[top], ys[top], value[top]
+    order = np.argsort(-value, kind="stable")
+    xy = np.column_stack([xs[order], ys[order]]).astype(int)
+    return _suppress_close(xy, separation)
+
+
+def near_clipped(patch: np.ndarray, peaks: np.ndarray, saturation: float) -> np.ndarray:
+    """Which candidates (``(n, 2)`` x, y) have a clipped pixel (≥ ``saturation``) in their 3×3 neighbourhood."""
+    h, w = patch.shape
+    near = np.zeros(len(peaks), bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            near |= patch[np.clip(peaks[:, 1] + dy, 0, h - 1), np.clip(peaks[:, 0] + dx, 0, w - 1)] >= saturation
+    return near
+
+
+def on_streak(response: np.ndarray, peaks: np.ndarray, reach: float, floor: float) -> np.ndarray:
+    """Which candidates lie on a streak: a ridge of ``response`` rather than a spot.
+
+    A glint is the camera's blur of a point, at most the largest expected blob: its DoG
+    response falls below ``floor`` of its peak within ``reach`` px in every direction (the
+    response between two resolved glints dips lower still). A glint smeared by a saccade
+    during the exposure, or a specular ridge, is a line: along it — the direction of the
+    peak's flattest curvature (the Hessian's eigenvector of the larger eigenvalue) — the
+    response keeps above ``floor`` of the peak for ``reach`` px on at least one side (on both,
+    inside the streak; on one, at its end). Noise makes chains of such maxima a few pixels apart
+    along every streak, which no marker's lattice explains. Unclipped spots only: a clipped
+    plateau's rim is a ring of maxima (:func:`merge_plateaus`).
+    """
+    if len(peaks) == 0:
+        return np.zeros(0, bool)
+    x, y = peaks[:, 0], peaks[:, 1]
+    h, w = response.shape
+    xm, xp = np.maximum(x - 1, 0), np.minimum(x + 1, w - 1)
+    ym, yp = np.maximum(y - 1, 0), np.minimum(y + 1, h - 1)
+    centre = response[y, x]
+    dxx = response[y, xp] + response[y, xm] - 2.0 * centre
+    dyy = response[yp, x] + response[ym, x] - 2.0 * centre
+    dxy = 0.25 * (response[yp, xp] - response[yp, xm] - response[ym, xp] + response[ym, xm])
+    angle = 0.5 * np.arctan2(2.0 * dxy, dxx - dyy)  # the flattest direction at a maximum
+    steps = np.arange(1, int(math.ceil(reach)) + 1, dtype=np.float32)
+    ridge = np.zeros(len(peaks), bool)
+    for side in (1.0, -1.0):
+        qx = (x[:, None] + side * steps * np.cos(angle)[:, None]).astype(np.float32)
+        qy = (y[:, None] + side * steps * np.sin(angle)[:, None]).astype(np.float32)
+        along = cv2.remap(response, qx, qy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        ridge |= along.min(axis=1) >= floor * centre
+    return ridge
 
 
 def _suppress_close(xy: np.ndarray, radius: float) -> np.ndarray:
