@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -118,7 +119,8 @@ class GlintParams(Params):
     streak_reach: float = setting(
         2.0,
         "largest glints' σ",
-        "A candidate whose DoG response stays above `streak_floor` of its peak this far along its flattest direction, on either side, lies on a streak (a glint smeared by a saccade, a specular ridge): a glint's response has fallen below it there.",
+        "A candidate whose DoG response stays above `streak_floor` of its peak this far along its flattest direction, "
+        "on either side, lies on a streak (a glint smeared by a saccade, a specular ridge): a glint's has fallen below it.",
     )
     streak_floor: float = setting(
         0.5,
@@ -153,12 +155,13 @@ def detect_glints(
     blob = scales.blob_sigma_px[1]
     box = _pupil_box(pupil, grey.shape, pad=int(math.ceil(WINDOW_SIGMAS * (blob + DOG_RATIO * max(sigmas)))) + 2)
     x0, y0, x1, y1 = box
-    patch = grey[y0:y1, x0:x1].astype(np.float32)
+    patch = _WORKSPACE.array("patch", (y1 - y0, x1 - x0), np.float32)
+    np.copyto(patch, grey[y0:y1, x0:x1], casting="unsafe")
     if patch.shape[0] < 5 or patch.shape[1] < 5:
         return ()
     local = Ellipse(pupil.cx - x0, pupil.cy - y0, pupil.width, pupil.height, pupil.angle)
-    levels = dog_levels(patch, sigmas)
-    response = functools.reduce(np.maximum, levels)
+    levels = dog_levels(patch, sigmas, _WORKSPACE)
+    response = functools.reduce(lambda a, b: np.maximum(a, b, out=a), levels[1:], _WORKSPACE.copy("response", levels[0]))
     mask = _ellipse_mask(local, patch.shape, params.inside)
     cap = candidate_cap(pupil, scales, params)
     peaks = find_candidates(response, mask, params.min_separation_blur * scales.point_sigma_px, params)
@@ -251,16 +254,54 @@ def _ellipse_mask(ellipse: Ellipse, shape: tuple[int, int], inside: float) -> np
     return mask.astype(bool)
 
 
-def dog_levels(patch: np.ndarray, sigmas: tuple[float, ...]) -> list[np.ndarray]:
-    """``G(σ) − G(1.6σ)`` for every σ, one ``(h, w)`` array each.
+def dog_levels(patch: np.ndarray, sigmas: tuple[float, ...], workspace: Workspace | None = None) -> list[np.ndarray]:
+    """``G(σ) − G(1.6σ)`` for every σ, one ``(h, w)`` array each (in ``workspace``'s buffers if given).
 
     Blurs are shared between scales when the σ form a 1.6 progression (the default 1, 1.6,
     2.56 needs four blurs, not six). Kept as separate arrays: stacking them and reducing over
     the stack costs more than the blurs themselves.
     """
+    workspace = workspace or Workspace()
     levels = sorted({round(v, 6) for s in sigmas for v in (s, 1.6 * s)})
-    blurred = {v: cv2.GaussianBlur(patch, (2 * math.ceil(3 * v) + 1,) * 2, v) for v in levels}
-    return [blurred[round(s, 6)] - blurred[round(1.6 * s, 6)] for s in sigmas]
+    blurred = {
+        v: cv2.GaussianBlur(patch, (2 * math.ceil(3 * v) + 1,) * 2, v, dst=workspace.array(f"blur{k}", patch.shape, patch.dtype))
+        for k, v in enumerate(levels)
+    }
+    return [
+        np.subtract(blurred[round(s, 6)], blurred[round(1.6 * s, 6)], out=workspace.array(f"dog{k}", patch.shape, patch.dtype))
+        for k, s in enumerate(sigmas)
+    ]
+
+
+class Workspace(threading.local):
+    """Named arrays kept from one frame to the next, one set per thread.
+
+    The glint stage's full-patch arrays (the float patch, its blurs, the DoG levels) are
+    hundreds of kilobytes each. Allocated afresh, every one of their pages faults in again on
+    every frame, which costs more than the blurs that fill them (3 µs per 4 KB page on the
+    benchmark machine's VM; a 4K pupil's patch is ~180 pages of float32); kept, they do not.
+    """
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def array(self, name: str, shape: tuple[int, int], dtype: type) -> np.ndarray:
+        """A C-contiguous ``shape`` array of ``dtype`` named ``name`` (uninitialised; valid until the next request of that name)."""
+        size = shape[0] * shape[1]
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.size < size or buffer.dtype != dtype:
+            buffer = self._buffers[name] = np.empty(size + size // 4, dtype)  # room for the next, slightly larger pupil
+        return buffer[:size].reshape(shape)
+
+    def copy(self, name: str, values: np.ndarray) -> np.ndarray:
+        """``values`` copied into the array named ``name``."""
+        out = self.array(name, values.shape, values.dtype)
+        np.copyto(out, values)
+        return out
+
+
+#: The glint stage's own arrays (:class:`Workspace`); :func:`detect_glints` returns nothing that lives in them.
+_WORKSPACE = Workspace()
 
 
 def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, params: GlintParams) -> np.ndarray:
@@ -285,14 +326,18 @@ def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, p
     return _suppress_close(xy, separation)
 
 
+def max_around(image: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The largest value of ``image`` in the 3×3 neighbourhood of each point (``(n, 2)`` x, y), within the image."""
+    h, w = image.shape
+    step = np.array([-1, 0, 1])
+    ys = np.clip(points[:, 1, None, None] + step[:, None], 0, h - 1)
+    xs = np.clip(points[:, 0, None, None] + step[None, :], 0, w - 1)
+    return image[ys, xs].max(axis=(1, 2))
+
+
 def near_clipped(patch: np.ndarray, peaks: np.ndarray, saturation: float) -> np.ndarray:
     """Which candidates (``(n, 2)`` x, y) have a clipped pixel (≥ ``saturation``) in their 3×3 neighbourhood."""
-    h, w = patch.shape
-    near = np.zeros(len(peaks), bool)
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            near |= patch[np.clip(peaks[:, 1] + dy, 0, h - 1), np.clip(peaks[:, 0] + dx, 0, w - 1)] >= saturation
-    return near
+    return max_around(patch, peaks) >= saturation if len(peaks) else np.zeros(0, bool)
 
 
 def on_streak(response: np.ndarray, peaks: np.ndarray, reach: float, floor: float) -> np.ndarray:
@@ -350,16 +395,17 @@ def merge_plateaus(patch: np.ndarray, peaks: np.ndarray, saturation: float, core
     candidate on or within a pixel of a region joins the nearest core; the strongest of a core's
     candidates is kept, moved to the core's centroid.
     """
-    clipped = (patch >= saturation).astype(np.uint8)
-    ys, xs = np.nonzero(clipped)
-    if not len(ys):
+    clipped = cv2.compare(patch, saturation, cv2.CMP_GE)  # 255 where clipped
+    bx, by, bw, bh = cv2.boundingRect(clipped)
+    if bw == 0:
         return peaks, np.zeros(len(peaks))
-    x0, y0 = max(int(xs.min()) - 2, 0), max(int(ys.min()) - 2, 0)  # the clipped pixels' box: transforms stay small
-    box = clipped[y0 : int(ys.max()) + 3, x0 : int(xs.max()) + 3]
+    x0, y0 = max(bx - 2, 0), max(by - 2, 0)  # the clipped pixels' box: transforms stay small
+    box = clipped[y0 : by + bh + 2, x0 : bx + bw + 2] // 255
     count, labels = cv2.connectedComponents(box, connectivity=8)
     depth = cv2.distanceTransform(box, cv2.DIST_L2, 3)
+    xs, ys = cv2.findNonZero(box).reshape(-1, 2).T
     deepest = np.zeros(count)
-    np.maximum.at(deepest, labels[ys - y0, xs - x0], depth[ys - y0, xs - x0])
+    np.maximum.at(deepest, labels[ys, xs], depth[ys, xs])
     cores = (box > 0) & (depth >= core * deepest[labels])
     _, nearest_core = cv2.distanceTransformWithLabels((~cores).astype(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
     core_size = np.bincount(nearest_core[cores], minlength=nearest_core.max() + 1)
@@ -369,7 +415,7 @@ def merge_plateaus(patch: np.ndarray, peaks: np.ndarray, saturation: float, core
     bx = np.clip(peaks[:, 0] - x0, 0, box.shape[1] - 1)
     by = np.clip(peaks[:, 1] - y0, 0, box.shape[0] - 1)
     within = (peaks[:, 0] - x0 == bx) & (peaks[:, 1] - y0 == by)
-    near = np.where(within, cv2.dilate(labels.astype(np.float32), np.ones((3, 3), np.uint8)).astype(int)[by, bx], 0)
+    near = np.where(within, max_around(labels, np.column_stack([bx, by])), 0)
     which = nearest_core[by, bx]
     keep = np.ones(len(peaks), bool)
     out, plateau = peaks.copy(), np.zeros(len(peaks))
@@ -404,7 +450,7 @@ def refine_centres(
     values = patch[np.clip(py, 0, h - 1), np.clip(px, 0, w - 1)]
     own = (px - peaks[:, 0, None, None]) ** 2 + (py - peaks[:, 1, None, None]) ** 2
     r2 = (radius + 0.5)[:, None, None] ** 2
-    nearest_other, in_other = _nearest_others(px, py, peaks, radius, 2.0 * half)
+    nearest_other, in_other = _nearest_others(peaks, offsets, radius, 2.0 * half)
     window = valid & (own <= nearest_other) & (own <= r2)
     ring = valid & (own > r2) & (own <= 2.0 * r2) & ~in_other
     background, bright = _ring_levels(values, ring)
@@ -462,32 +508,40 @@ def _ring_levels(values: np.ndarray, ring: np.ndarray) -> tuple[np.ndarray, np.n
     rows = np.arange(n)
     median = 0.5 * (ordered[rows, last // 2] + ordered[rows, (last + 1) // 2])
     high = ordered[rows, np.round(0.9 * last).astype(int)]
+    if count.all():
+        return median, high
     fallback = np.percentile(values, 10, axis=(1, 2))
     return np.where(count > 0, median, fallback), np.where(count > 0, high, fallback)
 
 
 def _nearest_others(
-    px: np.ndarray, py: np.ndarray, peaks: np.ndarray, radius: np.ndarray, reach: float, neighbours: int = 8
+    peaks: np.ndarray, offsets: np.ndarray, radius: np.ndarray, reach: float, neighbours: int = 8
 ) -> tuple[np.ndarray, np.ndarray]:
-    """For every window pixel of every candidate: the squared distance to the nearest *other*
-    candidate, and whether it lies within another candidate's window (``radius``).
+    """For every window pixel of every candidate (``peaks`` plus ``offsets`` in x and y): the
+    squared distance to the nearest *other* candidate, and whether it lies within another
+    candidate's window (``radius``), each ``(n, k, k)``.
 
     Only each candidate's ``neighbours`` nearest others within ``reach`` can come near its
-    window, so only those are measured (cost linear in candidates).
+    window, so only those are measured (cost linear in candidates), one neighbour rank at a
+    time; a squared distance is the sum of its x and y parts (two ``(n, k)`` tables).
     """
-    n = len(peaks)
+    n, k = len(peaks), len(offsets)
+    nearest = np.full((n, k, k), np.inf, np.float32)
+    inside = np.zeros((n, k, k), bool)
     if n == 1:
-        return np.full(px.shape, np.inf), np.zeros(px.shape, bool)
-    k = min(n, neighbours + 1)
-    distance, others = cKDTree(peaks).query(peaks, k=k, distance_upper_bound=reach)
-    distance, others = distance[:, 1:], others[:, 1:]
-    present = np.isfinite(distance)
-    others = np.where(present, others, 0)
-    dx = px[:, None] - peaks[others, 0][:, :, None, None]
-    dy = py[:, None] - peaks[others, 1][:, :, None, None]
-    d2 = np.where(present[:, :, None, None], (dx * dx + dy * dy).astype(float), np.inf)
-    reach2 = (radius[others] + 0.5)[:, :, None, None] ** 2
-    return d2.min(axis=1), (d2 <= reach2).any(axis=1)
+        return nearest, inside
+    distance, others = cKDTree(peaks).query(peaks, k=min(n, neighbours + 1), distance_upper_bound=reach)
+    step = offsets.astype(np.float32)
+    for rank in range(1, distance.shape[1]):  # nearest first: once none is within reach, none farther is
+        rows = np.flatnonzero(np.isfinite(distance[:, rank]))
+        if not len(rows):
+            break
+        other = others[rows, rank]
+        gap = (peaks[rows] - peaks[other]).astype(np.float32)
+        d2 = ((gap[:, 1, None] + step) ** 2)[:, :, None] + ((gap[:, 0, None] + step) ** 2)[:, None, :]
+        nearest[rows] = np.minimum(nearest[rows], d2)
+        inside[rows] |= d2 <= ((radius[other] + 0.5) ** 2).astype(np.float32)[:, None, None]
+    return nearest, inside
 
 
 def fit_gaussians_masked(
