@@ -47,6 +47,7 @@ from __future__ import annotations
 import functools
 import math
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -123,9 +124,10 @@ class GlintParams(Params):
         "on either side, lies on a streak (a glint smeared by a saccade, a specular ridge): a glint's has fallen below it.",
     )
     streak_floor: float = setting(
-        0.5,
+        0.6,
         "",
-        "The fraction of its peak a candidate's response must keep along that stretch to be a streak (between two resolved glints it dips below 0.4).",
+        "The fraction of its peak a candidate's response must keep along that stretch to be a streak: a row of glints at the "
+        "resolution limit (3.3 point-blur σ apart) dips below it between its glints.",
     )
     dark_ring_fraction: float = setting(
         0.5,
@@ -166,7 +168,7 @@ def detect_glints(
     cap = candidate_cap(pupil, scales, params)
     peaks = find_candidates(response, mask, params.min_separation_blur * scales.point_sigma_px, params)
     clipped = near_clipped(patch, peaks, params.saturation)
-    peaks = peaks[clipped | ~on_streak(response, peaks, params.streak_reach * blob, params.streak_floor)][:cap]
+    peaks = peaks[clipped | ~on_streak(levels, peaks, params.streak_reach * blob, params.streak_floor)][:cap]
     if len(peaks) == 0:
         return ()
     largest_glint = math.pi * (WINDOW_SIGMAS * blob) ** 2
@@ -340,37 +342,43 @@ def near_clipped(patch: np.ndarray, peaks: np.ndarray, saturation: float) -> np.
     return max_around(patch, peaks) >= saturation if len(peaks) else np.zeros(0, bool)
 
 
-def on_streak(response: np.ndarray, peaks: np.ndarray, reach: float, floor: float) -> np.ndarray:
-    """Which candidates lie on a streak: a ridge of ``response`` rather than a spot.
+def on_streak(levels: Sequence[np.ndarray], peaks: np.ndarray, reach: float, floor: float) -> np.ndarray:
+    """Which candidates lie on a streak: a ridge of the DoG response rather than a spot.
 
     A glint is the camera's blur of a point, at most the largest expected blob: its DoG
-    response falls below ``floor`` of its peak within ``reach`` px in every direction (the
-    response between two resolved glints dips lower still). A glint smeared by a saccade
-    during the exposure, or a specular ridge, is a line: along it — the direction of the
-    peak's flattest curvature (the Hessian's eigenvector of the larger eigenvalue) — the
-    response keeps above ``floor`` of the peak for ``reach`` px on at least one side (on both,
-    inside the streak; on one, at its end). Noise makes chains of such maxima a few pixels apart
-    along every streak, which no marker's lattice explains. Unclipped spots only: a clipped
-    plateau's rim is a ring of maxima (:func:`merge_plateaus`).
+    response falls below ``floor`` of its peak within ``reach`` px in every direction (between
+    two resolved glints it dips lower still). A glint smeared by a saccade during the exposure,
+    or a specular ridge, is a line: along it — the direction of the peak's flattest curvature
+    (the Hessian's eigenvector of the larger eigenvalue) — the response keeps above ``floor``
+    of the peak for ``reach`` px on at least one side (on both inside the streak, on one near
+    its end). Noise makes chains of such maxima a few pixels apart along every streak, which
+    no marker's lattice explains. Each candidate is tested on its own DoG level (where its
+    response peaks): a coarser level blurs a row of resolved glints into a ridge. Unclipped
+    spots only: a clipped plateau's rim is a ring of maxima (:func:`merge_plateaus`).
     """
-    if len(peaks) == 0:
-        return np.zeros(0, bool)
-    x, y = peaks[:, 0], peaks[:, 1]
-    h, w = response.shape
-    xm, xp = np.maximum(x - 1, 0), np.minimum(x + 1, w - 1)
-    ym, yp = np.maximum(y - 1, 0), np.minimum(y + 1, h - 1)
-    centre = response[y, x]
-    dxx = response[y, xp] + response[y, xm] - 2.0 * centre
-    dyy = response[yp, x] + response[ym, x] - 2.0 * centre
-    dxy = 0.25 * (response[yp, xp] - response[yp, xm] - response[ym, xp] + response[ym, xm])
-    angle = 0.5 * np.arctan2(2.0 * dxy, dxx - dyy)  # the flattest direction at a maximum
-    steps = np.arange(1, int(math.ceil(reach)) + 1, dtype=np.float32)
     ridge = np.zeros(len(peaks), bool)
-    for side in (1.0, -1.0):
-        qx = (x[:, None] + side * steps * np.cos(angle)[:, None]).astype(np.float32)
-        qy = (y[:, None] + side * steps * np.sin(angle)[:, None]).astype(np.float32)
-        along = cv2.remap(response, qx, qy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        ridge |= along.min(axis=1) >= floor * centre
+    if len(peaks) == 0:
+        return ridge
+    own = np.argmax([level[peaks[:, 1], peaks[:, 0]] for level in levels], axis=0)
+    steps = np.arange(1, int(math.ceil(reach)) + 1, dtype=np.float32)
+    for k, response in enumerate(levels):
+        which = np.flatnonzero(own == k)
+        if not len(which):
+            continue
+        x, y = peaks[which, 0], peaks[which, 1]
+        h, w = response.shape
+        xm, xp = np.maximum(x - 1, 0), np.minimum(x + 1, w - 1)
+        ym, yp = np.maximum(y - 1, 0), np.minimum(y + 1, h - 1)
+        centre = response[y, x]
+        dxx = response[y, xp] + response[y, xm] - 2.0 * centre
+        dyy = response[yp, x] + response[ym, x] - 2.0 * centre
+        dxy = 0.25 * (response[yp, xp] - response[yp, xm] - response[ym, xp] + response[ym, xm])
+        angle = 0.5 * np.arctan2(2.0 * dxy, dxx - dyy)  # the flattest direction at a maximum
+        for side in (1.0, -1.0):
+            qx = (x[:, None] + side * steps * np.cos(angle)[:, None]).astype(np.float32)
+            qy = (y[:, None] + side * steps * np.sin(angle)[:, None]).astype(np.float32)
+            along = cv2.remap(response, qx, qy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            ridge[which] |= along.min(axis=1) >= floor * centre
     return ridge
 
 
