@@ -208,17 +208,16 @@ def on_bright_expanse(patch: np.ndarray, mask: np.ndarray, peaks: np.ndarray, da
     edge = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     if not bright[edge].any():  # nothing enters from the pupil's edge: an open eye
         return np.zeros(len(peaks), bool)
-    count, labels = cv2.connectedComponents(bright, connectivity=8)  # the areas by bincount: the stats cost 7× more
+    labels = _WORKSPACE.array("labels", bright.shape, np.int32)
+    count, labels = cv2.connectedComponents(bright, labels, connectivity=8)
     touching = np.zeros(count, bool)
     touching[labels[edge]] = True
-    large = touching & (np.bincount(labels.ravel(), minlength=count) > largest)
-    large[0] = False  # the dark background
-    h, w = labels.shape
-    on = np.zeros(len(peaks), bool)
-    for dy in (-1, 0, 1):  # on the expanse, or on its rim
-        for dx in (-1, 0, 1):
-            on |= large[labels[np.clip(peaks[:, 1] + dy, 0, h - 1), np.clip(peaks[:, 0] + dx, 0, w - 1)]]
-    return on
+    touching[0] = False  # the dark background
+    around = _around(labels, peaks)  # on the expanse, or on its rim
+    large = np.zeros(count, bool)
+    for label in np.unique(around[touching[around]]):  # only regions a candidate touches are measured
+        large[label] = np.count_nonzero(labels == label) > largest
+    return large[around].any(axis=(1, 2))
 
 
 def dog_sigmas(scales: GlintScales, most: int) -> tuple[float, ...]:
@@ -264,15 +263,22 @@ def dog_levels(patch: np.ndarray, sigmas: tuple[float, ...], workspace: Workspac
     the stack costs more than the blurs themselves.
     """
     workspace = workspace or Workspace()
-    levels = sorted({round(v, 6) for s in sigmas for v in (s, 1.6 * s)})
+    levels = sorted({_blur_key(v) for s in sigmas for v in (s, DOG_RATIO * s)})
     blurred = {
         v: cv2.GaussianBlur(patch, (2 * math.ceil(3 * v) + 1,) * 2, v, dst=workspace.array(f"blur{k}", patch.shape, patch.dtype))
         for k, v in enumerate(levels)
     }
     return [
-        np.subtract(blurred[round(s, 6)], blurred[round(1.6 * s, 6)], out=workspace.array(f"dog{k}", patch.shape, patch.dtype))
+        np.subtract(
+            blurred[_blur_key(s)], blurred[_blur_key(DOG_RATIO * s)], out=workspace.array(f"dog{k}", patch.shape, patch.dtype)
+        )
         for k, s in enumerate(sigmas)
     ]
+
+
+def _blur_key(sigma: float) -> float:
+    """A blur's σ to 0.1 % (3 decimals of a pixel): 1.6 × one rounded level and the next rounded level are the same blur."""
+    return round(sigma, 3)
 
 
 class Workspace(threading.local):
@@ -316,25 +322,36 @@ def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, p
         return np.empty((0, 2), int)
     noise = 1.4826 * float(np.median(np.abs(values - np.median(values))))
     threshold = max(params.min_response, params.k_noise * noise)
-    above = cv2.findNonZero(((response > threshold) & mask).view(np.uint8))  # few pixels: the maxima are tested there only
+    above = np.greater(response, threshold, out=_WORKSPACE.array("above", response.shape, bool))
+    above = cv2.findNonZero(np.logical_and(above, mask, out=above).view(np.uint8))  # few pixels: maxima are tested there only
     if above is None:
         return np.empty((0, 2), int)
     xs, ys = above.reshape(-1, 2).T  # row-major, as np.nonzero
     value = response[ys, xs]
-    top = value >= cv2.dilate(response, np.ones((3, 3), np.uint8))[ys, xs]
+    top = (
+        value
+        >= cv2.dilate(response, np.ones((3, 3), np.uint8), dst=_WORKSPACE.array("dilated", response.shape, response.dtype))[
+            ys, xs
+        ]
+    )
     xs, ys, value = xs[top], ys[top], value[top]
     order = np.argsort(-value, kind="stable")
     xy = np.column_stack([xs[order], ys[order]]).astype(int)
     return _suppress_close(xy, separation)
 
 
-def max_around(image: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """The largest value of ``image`` in the 3×3 neighbourhood of each point (``(n, 2)`` x, y), within the image."""
+def _around(image: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The 3×3 neighbourhood of each point (``(n, 2)`` x, y) in ``image``, ``(n, 3, 3)`` (edge pixels repeated at the border)."""
     h, w = image.shape
     step = np.array([-1, 0, 1])
     ys = np.clip(points[:, 1, None, None] + step[:, None], 0, h - 1)
     xs = np.clip(points[:, 0, None, None] + step[None, :], 0, w - 1)
-    return image[ys, xs].max(axis=(1, 2))
+    return image[ys, xs]
+
+
+def max_around(image: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The largest value of ``image`` in the 3×3 neighbourhood of each point (``(n, 2)`` x, y), within the image."""
+    return _around(image, points).max(axis=(1, 2))
 
 
 def near_clipped(patch: np.ndarray, peaks: np.ndarray, saturation: float) -> np.ndarray:
@@ -403,7 +420,9 @@ def merge_plateaus(patch: np.ndarray, peaks: np.ndarray, saturation: float, core
     candidate on or within a pixel of a region joins the nearest core; the strongest of a core's
     candidates is kept, moved to the core's centroid.
     """
-    clipped = cv2.compare(patch, saturation, cv2.CMP_GE)  # 255 where clipped
+    clipped = cv2.compare(
+        patch, saturation, cv2.CMP_GE, dst=_WORKSPACE.array("clipped", patch.shape, np.uint8)
+    )  # 255 where clipped
     bx, by, bw, bh = cv2.boundingRect(clipped)
     if bw == 0:
         return peaks, np.zeros(len(peaks))
@@ -451,12 +470,12 @@ def refine_centres(
     half = int(math.ceil(math.sqrt(2.0) * float(radius.max())))
     offsets = np.arange(-half, half + 1)
     ox, oy = np.meshgrid(offsets, offsets)
-    px = peaks[:, 0, None, None] + ox[None]
-    py = peaks[:, 1, None, None] + oy[None]
     h, w = patch.shape
-    valid = (px >= 0) & (px < w) & (py >= 0) & (py < h)
-    values = patch[np.clip(py, 0, h - 1), np.clip(px, 0, w - 1)]
-    own = (px - peaks[:, 0, None, None]) ** 2 + (py - peaks[:, 1, None, None]) ** 2
+    px = peaks[:, 0, None] + offsets  # (n, k): the windows' columns and rows
+    py = peaks[:, 1, None] + offsets
+    valid = ((py >= 0) & (py < h))[:, :, None] & ((px >= 0) & (px < w))[:, None, :]
+    values = patch[np.clip(py, 0, h - 1)[:, :, None], np.clip(px, 0, w - 1)[:, None, :]]
+    own = (ox * ox + oy * oy)[None]  # squared distance to the window's own candidate
     r2 = (radius + 0.5)[:, None, None] ** 2
     nearest_other, in_other = _nearest_others(peaks, offsets, radius, 2.0 * half)
     window = valid & (own <= nearest_other) & (own <= r2)
@@ -576,9 +595,10 @@ def fit_gaussians_masked(
     use = window & (level < ceiling * top) & (level > 0.05 * top)
     weight = np.where(use, level, 0.0) ** 2
     log_level = np.log(np.where(use, level, 1.0))
-    basis = np.stack([np.ones_like(ox), ox, oy, ox * ox + oy * oy]).astype(float)  # (4, k, k)
-    normal = np.einsum("nij,aij,bij->nab", weight, basis, basis)
-    rhs = np.einsum("nij,aij,nij->na", weight, basis, log_level)
+    basis = np.stack([np.ones_like(ox), ox, oy, ox * ox + oy * oy]).astype(float).reshape(4, -1)  # (4, k²)
+    n = len(values)
+    normal = (weight.reshape(n, -1) @ (basis[:, None] * basis[None]).reshape(16, -1).T).reshape(n, 4, 4)
+    rhs = (weight * log_level).reshape(n, -1) @ basis.T
     ok = use.sum(axis=(1, 2)) >= 6
     safe = np.where(ok[:, None, None], normal, np.eye(4))
     ok &= np.abs(np.linalg.det(safe)) > 1e-9
