@@ -79,3 +79,31 @@ def test_the_streak_test_on_a_response_alone():
     response[20, 47] += 0.05  # a noise maximum 3 px from the streak's end
     peaks = np.array([[30, 20], [47, 20], [30, 45]])
     assert on_streak([response], peaks, reach=4.0, floor=0.6).tolist() == [True, True, False]
+
+
+@pytest.mark.slow
+def test_the_rendered_saccade_frame_leaves_no_chains_and_no_false_id():
+    """Frame 114 of the speed benchmark's stream (Study 2, participant 0, 8 s + 114/15 s): a
+    saccade smears every glint into a streak. Its ≈ 580 streak maxima were clustered and read
+    (one as ID 0, a marker not in the scene); now they never leave the glint stage, and the
+    frame before, still, keeps its glints and markers."""
+    from glintmarkers.bundled import open_library
+    from glintmarkers.pipeline.detector import Detector, DetectorParams
+    from glintmarkers.pipeline.track import TrackParams
+    from glintmarkers.sim import render_frame, study2
+
+    scene, person = study2(participant=0, seed=1, fps=15.0)
+    rig = person.rig(0)
+    detector = Detector(open_library("paper-3x3"), rig.camera, params=DetectorParams(track=TrackParams(enabled=False)))
+    results, truths = {}, {}
+    for i in (113, 114):
+        image, truths[i] = render_frame(
+            scene, rig, 8.0 + i / scene.fps, np.random.default_rng([1, i]), appearance=person.appearance, frame=i
+        )
+        detector.reset()
+        results[i] = detector.process(image, i / scene.fps)
+    in_scene = {m.id for m in truths[114].markers}
+    assert results[114].glint_count < 10  # a few stray maxima at most: no cluster of them
+    assert {m.id for m in results[114].markers} <= in_scene
+    assert results[113].glint_count >= 20 and len(results[113].markers) >= 3
+    assert {m.id for m in results[113].markers} <= in_scene
