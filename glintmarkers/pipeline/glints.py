@@ -167,8 +167,9 @@ def detect_glints(
     mask = _ellipse_mask(local, patch.shape, params.inside)
     cap = candidate_cap(pupil, scales, params)
     peaks = find_candidates(response, mask, params.min_separation_blur * scales.point_sigma_px, params)
-    clipped = near_clipped(patch, peaks, params.saturation)
-    peaks = peaks[clipped | ~on_streak(levels, peaks, params.streak_reach * blob, params.streak_floor)][:cap]
+    keep = near_clipped(patch, peaks, params.saturation)
+    keep[~keep] = ~on_streak(levels, peaks[~keep], params.streak_reach * blob, params.streak_floor)
+    peaks = peaks[keep][:cap]
     if len(peaks) == 0:
         return ()
     largest_glint = math.pi * (WINDOW_SIGMAS * blob) ** 2
@@ -566,8 +567,13 @@ def _nearest_others(
         other = others[rows, rank]
         gap = (peaks[rows] - peaks[other]).astype(np.float32)
         d2 = ((gap[:, 1, None] + step) ** 2)[:, :, None] + ((gap[:, 0, None] + step) ** 2)[:, None, :]
-        nearest[rows] = np.minimum(nearest[rows], d2)
-        inside[rows] |= d2 <= ((radius[other] + 0.5) ** 2).astype(np.float32)[:, None, None]
+        near = d2 <= ((radius[other] + 0.5) ** 2).astype(np.float32)[:, None, None]
+        if len(rows) == n:  # every candidate has a neighbour of this rank: in place
+            np.minimum(nearest, d2, out=nearest)
+            inside |= near
+        else:
+            nearest[rows] = np.minimum(nearest[rows], d2)
+            inside[rows] |= near
     return nearest, inside
 
 
