@@ -10,7 +10,10 @@ the library's glints on this camera over the working range — so the same setti
    over scales has local maxima (3×3) at glints. A candidate must lie inside the pupil ellipse
    and exceed ``k_noise`` times the robust noise (1.4826·MAD) of that response over the pupil,
    so the threshold follows the local noise, not a fixed level. Maxima nearer than
-   ``min_separation_blur`` point-blur σ to a stronger one are the same spot. At most a cap of
+   ``min_separation_blur`` point-blur σ to a stronger one are the same spot. A maximum on a
+   *streak* — a ridge of the response, along which it keeps above ``streak_floor`` of its peak
+   for ``streak_reach`` of the largest blob's σ (a glint smeared by a saccade during the
+   exposure; noise makes chains of maxima along it) — is no glint. At most a cap of
    candidates is kept, strongest first: as many as markers of the library fit in the pupil at
    the far end of the range (each with a one-cell quiet zone) times its largest dot count, plus
    ``spurious_allowance``.
