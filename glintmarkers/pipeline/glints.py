@@ -208,8 +208,10 @@ def on_bright_expanse(patch: np.ndarray, mask: np.ndarray, peaks: np.ndarray, da
     """
     if not math.isfinite(dark_below):
         return np.zeros(len(peaks), bool)
-    bright = ((patch > dark_below) & mask).astype(np.uint8)
-    edge = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    bright = np.greater(patch, dark_below, out=_WORKSPACE.array("bright", patch.shape, bool))
+    bright = np.logical_and(bright, mask, out=bright).view(np.uint8)
+    eroded = cv2.erode(mask.view(np.uint8), np.ones((3, 3), np.uint8), dst=_WORKSPACE.array("eroded", mask.shape, np.uint8))
+    edge = np.greater(mask.view(np.uint8), eroded, out=_WORKSPACE.array("edge", mask.shape, bool))
     if not bright[edge].any():  # nothing enters from the pupil's edge: an open eye
         return np.zeros(len(peaks), bool)
     labels = _WORKSPACE.array("labels", bright.shape, np.int32)
@@ -253,10 +255,11 @@ def _pupil_box(pupil: Ellipse, shape: tuple[int, int], pad: int) -> tuple[int, i
 
 
 def _ellipse_mask(ellipse: Ellipse, shape: tuple[int, int], inside: float) -> np.ndarray:
-    mask = np.zeros(shape, np.uint8)
+    mask = _WORKSPACE.array("mask", shape, np.uint8)
+    mask.fill(0)
     axes = (max(1, int(ellipse.width * inside / 2.0)), max(1, int(ellipse.height * inside / 2.0)))
     cv2.ellipse(mask, (int(round(ellipse.cx)), int(round(ellipse.cy))), axes, ellipse.angle, 0, 360, 1, -1)
-    return mask.astype(bool)
+    return mask.view(bool)  # 0 or 1: a valid boolean array
 
 
 def dog_levels(patch: np.ndarray, sigmas: tuple[float, ...], workspace: Workspace | None = None) -> list[np.ndarray]:
