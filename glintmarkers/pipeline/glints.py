@@ -265,9 +265,9 @@ def _ellipse_mask(ellipse: Ellipse, shape: tuple[int, int], inside: float) -> np
 def dog_levels(patch: np.ndarray, sigmas: tuple[float, ...], workspace: Workspace | None = None) -> list[np.ndarray]:
     """``G(σ) − G(1.6σ)`` for every σ, one ``(h, w)`` array each (in ``workspace``'s buffers if given).
 
-    Blurs are shared between scales when the σ form a 1.6 progression (the default 1, 1.6,
-    2.56 needs four blurs, not six). Kept as separate arrays: stacking them and reducing over
-    the stack costs more than the blurs themselves.
+    Blurs are shared between scales when the σ form a 1.6 progression, to 0.1 % (the 4K rig's
+    two scales need three blurs, not four). Kept as separate arrays: stacking them and
+    reducing over the stack costs more than the blurs themselves.
     """
     workspace = workspace or Workspace()
     levels = sorted({_blur_key(v) for s in sigmas for v in (s, DOG_RATIO * s)})
@@ -335,12 +335,8 @@ def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, p
         return np.empty((0, 2), int)
     xs, ys = above.reshape(-1, 2).T  # row-major, as np.nonzero
     value = response[ys, xs]
-    top = (
-        value
-        >= cv2.dilate(response, np.ones((3, 3), np.uint8), dst=_WORKSPACE.array("dilated", response.shape, response.dtype))[
-            ys, xs
-        ]
-    )
+    dilated = cv2.dilate(response, np.ones((3, 3), np.uint8), dst=_WORKSPACE.array("dilated", response.shape, response.dtype))
+    top = value >= dilated[ys, xs]
     xs, ys, value = xs[top], ys[top], value[top]
     order = np.argsort(-value, kind="stable")
     xy = np.column_stack([xs[order], ys[order]]).astype(int)
@@ -427,9 +423,8 @@ def merge_plateaus(patch: np.ndarray, peaks: np.ndarray, saturation: float, core
     candidate on or within a pixel of a region joins the nearest core; the strongest of a core's
     candidates is kept, moved to the core's centroid.
     """
-    clipped = cv2.compare(
-        patch, saturation, cv2.CMP_GE, dst=_WORKSPACE.array("clipped", patch.shape, np.uint8)
-    )  # 255 where clipped
+    clipped = _WORKSPACE.array("clipped", patch.shape, np.uint8)
+    cv2.compare(patch, saturation, cv2.CMP_GE, dst=clipped)  # 255 where clipped
     bx, by, bw, bh = cv2.boundingRect(clipped)
     if bw == 0:
         return peaks, np.zeros(len(peaks))
