@@ -10,7 +10,10 @@ the library's glints on this camera over the working range — so the same setti
    over scales has local maxima (3×3) at glints. A candidate must lie inside the pupil ellipse
    and exceed ``k_noise`` times the robust noise (1.4826·MAD) of that response over the pupil,
    so the threshold follows the local noise, not a fixed level. Maxima nearer than
-   ``min_separation_blur`` point-blur σ to a stronger one are the same spot. At most a cap of
+   ``min_separation_blur`` point-blur σ to a stronger one are the same spot. A maximum on a
+   *streak* — a ridge of the response, along which it keeps above ``streak_floor`` of its peak
+   for ``streak_reach`` of the largest blob's σ (a glint smeared by a saccade during the
+   exposure; noise makes chains of maxima along it) — is no glint. At most a cap of
    candidates is kept, strongest first: as many as markers of the library fit in the pupil at
    the far end of the range (each with a one-cell quiet zone) times its largest dot count, plus
    ``spurious_allowance``.
@@ -44,7 +47,10 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -114,6 +120,18 @@ class GlintParams(Params):
         "largest glints",
         "A bright region entering from the pupil's edge larger than this many of the largest glint blobs (3σ around) is a lid or skin: its maxima are edges.",
     )
+    streak_reach: float = setting(
+        2.0,
+        "largest glints' σ",
+        "A candidate whose DoG response stays above `streak_floor` of its peak this far along its flattest direction, "
+        "on either side, lies on a streak (a glint smeared by a saccade, a specular ridge): a glint's has fallen below it.",
+    )
+    streak_floor: float = setting(
+        0.6,
+        "",
+        "The fraction of its peak a candidate's response must keep along that stretch to be a streak: a row of glints at the "
+        "resolution limit (3.3 point-blur σ apart) dips below it between its glints.",
+    )
     dark_ring_fraction: float = setting(
         0.5,
         "",
@@ -142,15 +160,19 @@ def detect_glints(
     blob = scales.blob_sigma_px[1]
     box = _pupil_box(pupil, grey.shape, pad=int(math.ceil(WINDOW_SIGMAS * (blob + DOG_RATIO * max(sigmas)))) + 2)
     x0, y0, x1, y1 = box
-    patch = grey[y0:y1, x0:x1].astype(np.float32)
+    patch = _WORKSPACE.array("patch", (y1 - y0, x1 - x0), np.float32)
+    np.copyto(patch, grey[y0:y1, x0:x1], casting="unsafe")
     if patch.shape[0] < 5 or patch.shape[1] < 5:
         return ()
     local = Ellipse(pupil.cx - x0, pupil.cy - y0, pupil.width, pupil.height, pupil.angle)
-    stack = dog_stack(patch, sigmas)
-    response = stack.max(axis=0)
+    levels = dog_levels(patch, sigmas, _WORKSPACE)
+    response = functools.reduce(lambda a, b: np.maximum(a, b, out=a), levels[1:], _WORKSPACE.copy("response", levels[0]))
     mask = _ellipse_mask(local, patch.shape, params.inside)
     cap = candidate_cap(pupil, scales, params)
-    peaks = find_candidates(response, mask, params.min_separation_blur * scales.point_sigma_px, cap, params)
+    peaks = find_candidates(response, mask, params.min_separation_blur * scales.point_sigma_px, params)
+    keep = near_clipped(patch, peaks, params.saturation)
+    keep[~keep] = ~on_streak(levels, peaks[~keep], params.streak_reach * blob, params.streak_floor)
+    peaks = peaks[keep][:cap]
     if len(peaks) == 0:
         return ()
     largest_glint = math.pi * (WINDOW_SIGMAS * blob) ** 2
@@ -158,7 +180,7 @@ def detect_glints(
     if len(peaks) == 0:
         return ()
     peaks, plateau = merge_plateaus(patch, peaks, params.saturation, params.plateau_core)
-    sigma = np.asarray(sigmas, np.float32)[np.argmax(stack[:, peaks[:, 1], peaks[:, 0]], axis=0)]
+    sigma = np.asarray(sigmas, np.float32)[np.argmax([level[peaks[:, 1], peaks[:, 0]] for level in levels], axis=0)]
     radius = window_radius(sigma, plateau, scales.point_sigma_px)
     glints, dark = refine_centres(patch, peaks, radius, sigma, params, dark_below)
     inside = local.normalised_radius([(g.x, g.y) for g in glints]) < 1.0
@@ -186,21 +208,22 @@ def on_bright_expanse(patch: np.ndarray, mask: np.ndarray, peaks: np.ndarray, da
     """
     if not math.isfinite(dark_below):
         return np.zeros(len(peaks), bool)
-    bright = ((patch > dark_below) & mask).astype(np.uint8)
-    edge = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    bright = np.greater(patch, dark_below, out=_WORKSPACE.array("bright", patch.shape, bool))
+    bright = np.logical_and(bright, mask, out=bright).view(np.uint8)
+    eroded = cv2.erode(mask.view(np.uint8), np.ones((3, 3), np.uint8), dst=_WORKSPACE.array("eroded", mask.shape, np.uint8))
+    edge = np.greater(mask.view(np.uint8), eroded, out=_WORKSPACE.array("edge", mask.shape, bool))
     if not bright[edge].any():  # nothing enters from the pupil's edge: an open eye
         return np.zeros(len(peaks), bool)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(bright, connectivity=8)
+    labels = _WORKSPACE.array("labels", bright.shape, np.int32)
+    count, labels = cv2.connectedComponents(bright, labels, connectivity=8)
     touching = np.zeros(count, bool)
-    touching[np.unique(labels[edge])] = True
-    large = touching & (stats[:, cv2.CC_STAT_AREA] > largest)
-    large[0] = False  # the dark background
-    h, w = labels.shape
-    on = np.zeros(len(peaks), bool)
-    for dy in (-1, 0, 1):  # on the expanse, or on its rim
-        for dx in (-1, 0, 1):
-            on |= large[labels[np.clip(peaks[:, 1] + dy, 0, h - 1), np.clip(peaks[:, 0] + dx, 0, w - 1)]]
-    return on
+    touching[labels[edge]] = True
+    touching[0] = False  # the dark background
+    around = _around(labels, peaks)  # on the expanse, or on its rim
+    large = np.zeros(count, bool)
+    for label in np.unique(around[touching[around]]):  # only regions a candidate touches are measured
+        large[label] = np.count_nonzero(labels == label) > largest
+    return large[around].any(axis=(1, 2))
 
 
 def dog_sigmas(scales: GlintScales, most: int) -> tuple[float, ...]:
@@ -232,39 +255,151 @@ def _pupil_box(pupil: Ellipse, shape: tuple[int, int], pad: int) -> tuple[int, i
 
 
 def _ellipse_mask(ellipse: Ellipse, shape: tuple[int, int], inside: float) -> np.ndarray:
-    mask = np.zeros(shape, np.uint8)
+    mask = _WORKSPACE.array("mask", shape, np.uint8)
+    mask.fill(0)
     axes = (max(1, int(ellipse.width * inside / 2.0)), max(1, int(ellipse.height * inside / 2.0)))
     cv2.ellipse(mask, (int(round(ellipse.cx)), int(round(ellipse.cy))), axes, ellipse.angle, 0, 360, 1, -1)
-    return mask.astype(bool)
+    return mask.view(bool)  # 0 or 1: a valid boolean array
 
 
-def dog_stack(patch: np.ndarray, sigmas: tuple[float, ...]) -> np.ndarray:
-    """``G(σ) − G(1.6σ)`` for every σ, shape ``(len(sigmas), h, w)``.
+def dog_levels(patch: np.ndarray, sigmas: tuple[float, ...], workspace: Workspace | None = None) -> list[np.ndarray]:
+    """``G(σ) − G(1.6σ)`` for every σ, one ``(h, w)`` array each (in ``workspace``'s buffers if given).
 
-    Blurs are shared between scales when the σ form a 1.6 progression (the default 1, 1.6,
-    2.56 needs four blurs, not six).
+    Blurs are shared between scales when the σ form a 1.6 progression, to 0.1 % (the 4K rig's
+    two scales need three blurs, not four). Kept as separate arrays: stacking them and
+    reducing over the stack costs more than the blurs themselves.
     """
-    levels = sorted({round(v, 6) for s in sigmas for v in (s, 1.6 * s)})
-    blurred = {v: cv2.GaussianBlur(patch, (2 * math.ceil(3 * v) + 1,) * 2, v) for v in levels}
-    return np.stack([blurred[round(s, 6)] - blurred[round(1.6 * s, 6)] for s in sigmas])
+    workspace = workspace or Workspace()
+    levels = sorted({_blur_key(v) for s in sigmas for v in (s, DOG_RATIO * s)})
+    blurred = {
+        v: cv2.GaussianBlur(patch, (2 * math.ceil(3 * v) + 1,) * 2, v, dst=workspace.array(f"blur{k}", patch.shape, patch.dtype))
+        for k, v in enumerate(levels)
+    }
+    return [
+        np.subtract(
+            blurred[_blur_key(s)], blurred[_blur_key(DOG_RATIO * s)], out=workspace.array(f"dog{k}", patch.shape, patch.dtype)
+        )
+        for k, s in enumerate(sigmas)
+    ]
 
 
-def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, cap: int, params: GlintParams) -> np.ndarray:
-    """Local maxima of ``response`` inside ``mask`` above the noise threshold, as ``(n, 2)`` (x, y).
+def _blur_key(sigma: float) -> float:
+    """A blur's σ to 0.1 % (3 decimals of a pixel): 1.6 × one rounded level and the next rounded level are the same blur."""
+    return round(sigma, 3)
 
-    Maxima closer than ``separation`` (px) to a stronger one are dropped; at most ``cap``
-    strongest are kept.
+
+class Workspace(threading.local):
+    """Named arrays kept from one frame to the next, one set per thread.
+
+    The glint stage's full-patch arrays (the float patch, its blurs, the DoG levels) are
+    hundreds of kilobytes each. Allocated afresh, every one of their pages faults in again on
+    every frame, which costs more than the blurs that fill them (3 µs per 4 KB page on the
+    benchmark machine's VM; a 4K pupil's patch is ~180 pages of float32); kept, they do not.
     """
-    values = response[mask][::3]  # every third pixel estimates the noise as well, at a third of the cost
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def array(self, name: str, shape: tuple[int, int], dtype: type) -> np.ndarray:
+        """A C-contiguous ``shape`` array of ``dtype`` named ``name`` (uninitialised; valid until the next request of that name)."""
+        size = shape[0] * shape[1]
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.size < size or buffer.dtype != dtype:
+            buffer = self._buffers[name] = np.empty(size + size // 4, dtype)  # room for the next, slightly larger pupil
+        return buffer[:size].reshape(shape)
+
+    def copy(self, name: str, values: np.ndarray) -> np.ndarray:
+        """``values`` copied into the array named ``name``."""
+        out = self.array(name, values.shape, values.dtype)
+        np.copyto(out, values)
+        return out
+
+
+#: The glint stage's own arrays (:class:`Workspace`); :func:`detect_glints` returns nothing that lives in them.
+_WORKSPACE = Workspace()
+
+
+def find_candidates(response: np.ndarray, mask: np.ndarray, separation: float, params: GlintParams) -> np.ndarray:
+    """Local maxima of ``response`` inside ``mask`` above the noise threshold, as ``(n, 2)`` (x, y), strongest first.
+
+    Maxima closer than ``separation`` (px) to a stronger one are dropped.
+    """
+    values = response[::3, ::3][mask[::3, ::3]]  # every third row and column estimates the noise as well, at a ninth of the cost
     if values.size == 0:
         return np.empty((0, 2), int)
     noise = 1.4826 * float(np.median(np.abs(values - np.median(values))))
     threshold = max(params.min_response, params.k_noise * noise)
-    peaks = (response >= cv2.dilate(response, np.ones((3, 3), np.uint8))) & mask & (response > threshold)
-    ys, xs = np.nonzero(peaks)
-    order = np.argsort(-response[ys, xs], kind="stable")
-    xy = np.column_stack([xs[order], ys[order]])
-    return _suppress_close(xy, separation)[:cap]
+    above = np.greater(response, threshold, out=_WORKSPACE.array("above", response.shape, bool))
+    above = cv2.findNonZero(np.logical_and(above, mask, out=above).view(np.uint8))  # few pixels: maxima are tested there only
+    if above is None:
+        return np.empty((0, 2), int)
+    xs, ys = above.reshape(-1, 2).T  # row-major, as np.nonzero
+    value = response[ys, xs]
+    dilated = cv2.dilate(response, np.ones((3, 3), np.uint8), dst=_WORKSPACE.array("dilated", response.shape, response.dtype))
+    top = value >= dilated[ys, xs]
+    xs, ys, value = xs[top], ys[top], value[top]
+    order = np.argsort(-value, kind="stable")
+    xy = np.column_stack([xs[order], ys[order]]).astype(int)
+    return _suppress_close(xy, separation)
+
+
+def _around(image: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The 3×3 neighbourhood of each point (``(n, 2)`` x, y) in ``image``, ``(n, 3, 3)`` (edge pixels repeated at the border)."""
+    h, w = image.shape
+    step = np.array([-1, 0, 1])
+    ys = np.clip(points[:, 1, None, None] + step[:, None], 0, h - 1)
+    xs = np.clip(points[:, 0, None, None] + step[None, :], 0, w - 1)
+    return image[ys, xs]
+
+
+def max_around(image: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The largest value of ``image`` in the 3×3 neighbourhood of each point (``(n, 2)`` x, y), within the image."""
+    return _around(image, points).max(axis=(1, 2))
+
+
+def near_clipped(patch: np.ndarray, peaks: np.ndarray, saturation: float) -> np.ndarray:
+    """Which candidates (``(n, 2)`` x, y) have a clipped pixel (≥ ``saturation``) in their 3×3 neighbourhood."""
+    return max_around(patch, peaks) >= saturation if len(peaks) else np.zeros(0, bool)
+
+
+def on_streak(levels: Sequence[np.ndarray], peaks: np.ndarray, reach: float, floor: float) -> np.ndarray:
+    """Which candidates lie on a streak: a ridge of the DoG response rather than a spot.
+
+    A glint is the camera's blur of a point, at most the largest expected blob: its DoG
+    response falls below ``floor`` of its peak within ``reach`` px in every direction (between
+    two resolved glints it dips lower still). A glint smeared by a saccade during the exposure,
+    or a specular ridge, is a line: along it — the direction of the peak's flattest curvature
+    (the Hessian's eigenvector of the larger eigenvalue) — the response keeps above ``floor``
+    of the peak for ``reach`` px on at least one side (on both inside the streak, on one near
+    its end). Noise makes chains of such maxima a few pixels apart along every streak, which
+    no marker's lattice explains. Each candidate is tested on its own DoG level (where its
+    response peaks): a coarser level blurs a row of resolved glints into a ridge. Unclipped
+    spots only: a clipped plateau's rim is a ring of maxima (:func:`merge_plateaus`).
+    """
+    ridge = np.zeros(len(peaks), bool)
+    if len(peaks) == 0:
+        return ridge
+    own = np.argmax([level[peaks[:, 1], peaks[:, 0]] for level in levels], axis=0)
+    steps = np.arange(1, int(math.ceil(reach)) + 1, dtype=np.float32)
+    for k, response in enumerate(levels):
+        which = np.flatnonzero(own == k)
+        if not len(which):
+            continue
+        x, y = peaks[which, 0], peaks[which, 1]
+        h, w = response.shape
+        xm, xp = np.maximum(x - 1, 0), np.minimum(x + 1, w - 1)
+        ym, yp = np.maximum(y - 1, 0), np.minimum(y + 1, h - 1)
+        centre = response[y, x]
+        dxx = response[y, xp] + response[y, xm] - 2.0 * centre
+        dyy = response[yp, x] + response[ym, x] - 2.0 * centre
+        dxy = 0.25 * (response[yp, xp] - response[yp, xm] - response[ym, xp] + response[ym, xm])
+        angle = 0.5 * np.arctan2(2.0 * dxy, dxx - dyy)  # the flattest direction at a maximum
+        for side in (1.0, -1.0):
+            qx = (x[:, None] + side * steps * np.cos(angle)[:, None]).astype(np.float32)
+            qy = (y[:, None] + side * steps * np.sin(angle)[:, None]).astype(np.float32)
+            along = cv2.remap(response, qx, qy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            ridge[which] |= along.min(axis=1) >= floor * centre
+    return ridge
 
 
 def _suppress_close(xy: np.ndarray, radius: float) -> np.ndarray:
@@ -288,16 +423,18 @@ def merge_plateaus(patch: np.ndarray, peaks: np.ndarray, saturation: float, core
     candidate on or within a pixel of a region joins the nearest core; the strongest of a core's
     candidates is kept, moved to the core's centroid.
     """
-    clipped = (patch >= saturation).astype(np.uint8)
-    ys, xs = np.nonzero(clipped)
-    if not len(ys):
+    clipped = _WORKSPACE.array("clipped", patch.shape, np.uint8)
+    cv2.compare(patch, saturation, cv2.CMP_GE, dst=clipped)  # 255 where clipped
+    bx, by, bw, bh = cv2.boundingRect(clipped)
+    if bw == 0:
         return peaks, np.zeros(len(peaks))
-    x0, y0 = max(int(xs.min()) - 2, 0), max(int(ys.min()) - 2, 0)  # the clipped pixels' box: transforms stay small
-    box = clipped[y0 : int(ys.max()) + 3, x0 : int(xs.max()) + 3]
+    x0, y0 = max(bx - 2, 0), max(by - 2, 0)  # the clipped pixels' box: transforms stay small
+    box = clipped[y0 : by + bh + 2, x0 : bx + bw + 2] // 255
     count, labels = cv2.connectedComponents(box, connectivity=8)
     depth = cv2.distanceTransform(box, cv2.DIST_L2, 3)
+    xs, ys = cv2.findNonZero(box).reshape(-1, 2).T
     deepest = np.zeros(count)
-    np.maximum.at(deepest, labels[ys - y0, xs - x0], depth[ys - y0, xs - x0])
+    np.maximum.at(deepest, labels[ys, xs], depth[ys, xs])
     cores = (box > 0) & (depth >= core * deepest[labels])
     _, nearest_core = cv2.distanceTransformWithLabels((~cores).astype(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
     core_size = np.bincount(nearest_core[cores], minlength=nearest_core.max() + 1)
@@ -307,7 +444,7 @@ def merge_plateaus(patch: np.ndarray, peaks: np.ndarray, saturation: float, core
     bx = np.clip(peaks[:, 0] - x0, 0, box.shape[1] - 1)
     by = np.clip(peaks[:, 1] - y0, 0, box.shape[0] - 1)
     within = (peaks[:, 0] - x0 == bx) & (peaks[:, 1] - y0 == by)
-    near = np.where(within, cv2.dilate(labels.astype(np.float32), np.ones((3, 3), np.uint8)).astype(int)[by, bx], 0)
+    near = np.where(within, max_around(labels, np.column_stack([bx, by])), 0)
     which = nearest_core[by, bx]
     keep = np.ones(len(peaks), bool)
     out, plateau = peaks.copy(), np.zeros(len(peaks))
@@ -335,14 +472,14 @@ def refine_centres(
     half = int(math.ceil(math.sqrt(2.0) * float(radius.max())))
     offsets = np.arange(-half, half + 1)
     ox, oy = np.meshgrid(offsets, offsets)
-    px = peaks[:, 0, None, None] + ox[None]
-    py = peaks[:, 1, None, None] + oy[None]
     h, w = patch.shape
-    valid = (px >= 0) & (px < w) & (py >= 0) & (py < h)
-    values = patch[np.clip(py, 0, h - 1), np.clip(px, 0, w - 1)]
-    own = (px - peaks[:, 0, None, None]) ** 2 + (py - peaks[:, 1, None, None]) ** 2
+    px = peaks[:, 0, None] + offsets  # (n, k): the windows' columns and rows
+    py = peaks[:, 1, None] + offsets
+    valid = ((py >= 0) & (py < h))[:, :, None] & ((px >= 0) & (px < w))[:, None, :]
+    values = patch[np.clip(py, 0, h - 1)[:, :, None], np.clip(px, 0, w - 1)[:, None, :]]
+    own = (ox * ox + oy * oy)[None]  # squared distance to the window's own candidate
     r2 = (radius + 0.5)[:, None, None] ** 2
-    nearest_other, in_other = _nearest_others(px, py, peaks, radius, 2.0 * half)
+    nearest_other, in_other = _nearest_others(peaks, offsets, radius, 2.0 * half)
     window = valid & (own <= nearest_other) & (own <= r2)
     ring = valid & (own > r2) & (own <= 2.0 * r2) & ~in_other
     background, bright = _ring_levels(values, ring)
@@ -400,32 +537,45 @@ def _ring_levels(values: np.ndarray, ring: np.ndarray) -> tuple[np.ndarray, np.n
     rows = np.arange(n)
     median = 0.5 * (ordered[rows, last // 2] + ordered[rows, (last + 1) // 2])
     high = ordered[rows, np.round(0.9 * last).astype(int)]
+    if count.all():
+        return median, high
     fallback = np.percentile(values, 10, axis=(1, 2))
     return np.where(count > 0, median, fallback), np.where(count > 0, high, fallback)
 
 
 def _nearest_others(
-    px: np.ndarray, py: np.ndarray, peaks: np.ndarray, radius: np.ndarray, reach: float, neighbours: int = 8
+    peaks: np.ndarray, offsets: np.ndarray, radius: np.ndarray, reach: float, neighbours: int = 8
 ) -> tuple[np.ndarray, np.ndarray]:
-    """For every window pixel of every candidate: the squared distance to the nearest *other*
-    candidate, and whether it lies within another candidate's window (``radius``).
+    """For every window pixel of every candidate (``peaks`` plus ``offsets`` in x and y): the
+    squared distance to the nearest *other* candidate, and whether it lies within another
+    candidate's window (``radius``), each ``(n, k, k)``.
 
     Only each candidate's ``neighbours`` nearest others within ``reach`` can come near its
-    window, so only those are measured (cost linear in candidates).
+    window, so only those are measured (cost linear in candidates), one neighbour rank at a
+    time; a squared distance is the sum of its x and y parts (two ``(n, k)`` tables).
     """
-    n = len(peaks)
+    n, k = len(peaks), len(offsets)
+    nearest = np.full((n, k, k), np.inf, np.float32)
+    inside = np.zeros((n, k, k), bool)
     if n == 1:
-        return np.full(px.shape, np.inf), np.zeros(px.shape, bool)
-    k = min(n, neighbours + 1)
-    distance, others = cKDTree(peaks).query(peaks, k=k, distance_upper_bound=reach)
-    distance, others = distance[:, 1:], others[:, 1:]
-    present = np.isfinite(distance)
-    others = np.where(present, others, 0)
-    dx = px[:, None] - peaks[others, 0][:, :, None, None]
-    dy = py[:, None] - peaks[others, 1][:, :, None, None]
-    d2 = np.where(present[:, :, None, None], (dx * dx + dy * dy).astype(float), np.inf)
-    reach2 = (radius[others] + 0.5)[:, :, None, None] ** 2
-    return d2.min(axis=1), (d2 <= reach2).any(axis=1)
+        return nearest, inside
+    distance, others = cKDTree(peaks).query(peaks, k=min(n, neighbours + 1), distance_upper_bound=reach)
+    step = offsets.astype(np.float32)
+    for rank in range(1, distance.shape[1]):  # nearest first: once none is within reach, none farther is
+        rows = np.flatnonzero(np.isfinite(distance[:, rank]))
+        if not len(rows):
+            break
+        other = others[rows, rank]
+        gap = (peaks[rows] - peaks[other]).astype(np.float32)
+        d2 = ((gap[:, 1, None] + step) ** 2)[:, :, None] + ((gap[:, 0, None] + step) ** 2)[:, None, :]
+        near = d2 <= ((radius[other] + 0.5) ** 2).astype(np.float32)[:, None, None]
+        if len(rows) == n:  # every candidate has a neighbour of this rank: in place
+            np.minimum(nearest, d2, out=nearest)
+            inside |= near
+        else:
+            nearest[rows] = np.minimum(nearest[rows], d2)
+            inside[rows] |= near
+    return nearest, inside
 
 
 def fit_gaussians_masked(
@@ -452,9 +602,10 @@ def fit_gaussians_masked(
     use = window & (level < ceiling * top) & (level > 0.05 * top)
     weight = np.where(use, level, 0.0) ** 2
     log_level = np.log(np.where(use, level, 1.0))
-    basis = np.stack([np.ones_like(ox), ox, oy, ox * ox + oy * oy]).astype(float)  # (4, k, k)
-    normal = np.einsum("nij,aij,bij->nab", weight, basis, basis)
-    rhs = np.einsum("nij,aij,nij->na", weight, basis, log_level)
+    basis = np.stack([np.ones_like(ox), ox, oy, ox * ox + oy * oy]).astype(float).reshape(4, -1)  # (4, k²)
+    n = len(values)
+    normal = (weight.reshape(n, -1) @ (basis[:, None] * basis[None]).reshape(16, -1).T).reshape(n, 4, 4)
+    rhs = (weight * log_level).reshape(n, -1) @ basis.T
     ok = use.sum(axis=(1, 2)) >= 6
     safe = np.where(ok[:, None, None], normal, np.eye(4))
     ok &= np.abs(np.linalg.det(safe)) > 1e-9
