@@ -41,6 +41,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import os
 import sys
@@ -233,7 +234,7 @@ def as_method(sessions: list[Session], method: str, patches, params: PoseParams)
 # --------------------------------------------------------------------------------------------
 
 
-def choice_shares(recordings: list[Recording], method: str) -> dict[str, tuple[np.ndarray, int]]:
+def choice_shares(recordings: list[Recording], method: str) -> dict:
     """Hits of (sequential test, former continuity rule, lower error per frame) against the nearer
     solution, and the frame count, over frames with |yaw| or |pitch| ≥ 10°, the angles taken in
     the head frame (``"head"``, the issue's criterion) or relative to the line of sight
@@ -242,8 +243,10 @@ def choice_shares(recordings: list[Recording], method: str) -> dict[str, tuple[n
     "Nearer" is judged after the session's oracle alignment (the rotation best mapping the nearer
     solutions onto the truth, fitted on all frames, iterated), so that it means "the one an
     ideal calibration would make right"; planar rotations carry the mirror's half-turn.
+    ``"frames"`` lists, for every head-frame frame counted, (sequential test right, the larger
+    of |yaw| and |pitch| from the line of sight, the choice's confidence): where the misses are.
     """
-    out = {"head": (np.zeros(3), 0), "sight": (np.zeros(3), 0)}
+    out = {"head": (np.zeros(3), 0), "sight": (np.zeros(3), 0), "frames": []}
     for rec in recordings:
         rows = []
         for result in rec.results:
@@ -267,11 +270,36 @@ def choice_shares(recordings: list[Recording], method: str) -> dict[str, tuple[n
         for (pose, truth), k, lg in zip(rows, near, legacy):
             lower = int(pose.alternative_error_px < pose.error_px)
             hit = np.array([k == 0, lg == k, lower == k], dtype=float)
-            for key, angles in (("head", truth.yaw_pitch_roll_deg), ("sight", sight_angles(truth))):
+            sight = sight_angles(truth)
+            for key, angles in (("head", truth.yaw_pitch_roll_deg), ("sight", sight)):
                 if max(abs(angles[0]), abs(angles[1])) >= 10.0:
                     hits, total = out[key]
                     out[key] = (hits + hit, total + 1)
+            if max(abs(truth.yaw_pitch_roll_deg[0]), abs(truth.yaw_pitch_roll_deg[1])) >= 10.0:
+                out["frames"].append((k == 0, max(abs(sight[0]), abs(sight[1])), pose.confidence))
     return out
+
+
+def print_misses(frames: list[tuple[bool, float, float]], label: str) -> None:
+    """Where the sequential test's misses are: by angle from the line of sight (where IPPE's two
+    solutions meet) and by the confidence the choice reported."""
+    rows = np.array(frames, dtype=float).reshape(-1, 3)
+    missed = rows[rows[:, 0] == 0]
+    if not len(missed):
+        return
+
+    def bins(column: int, edges: tuple[float, ...], fmt: str) -> str:
+        parts = []
+        for lo, hi in itertools.pairwise(edges):
+            inside = (rows[:, column] >= lo) & (rows[:, column] < hi)
+            n, m = int(inside.sum()), int((inside & (rows[:, 0] == 0)).sum())
+            if n:
+                parts.append(f"{fmt.format(lo, hi)} {m}/{n} ({100 * m / n:.1f}%)")
+        return ", ".join(parts)
+
+    print(f"  misses of the sequential test ({label}, {len(missed)} of {len(rows)} frames):")
+    print(f"    by max(|yaw|, |pitch|) from the line of sight: {bins(1, (0, 5, 10, 15, 20, 30, 90), '{:g}–{:g}°')}")
+    print(f"    by reported confidence: {bins(2, (0.5, 0.8, 0.95, 0.99, 1.01), '{:.2f}–{:.2f}')}")
 
 
 def sight_angles(truth) -> tuple[float, float, float]:
@@ -413,6 +441,7 @@ def print_study1(result: dict, subset: str) -> None:
                     f"sequential test {100 * hits[0] / total:.2f}%, former continuity rule {100 * hits[1] / total:.2f}%, "
                     f"lower error per frame {100 * hits[2] / total:.2f}%"
                 )
+        print_misses(shares["frames"], f"{method}, head frame")
     if result["clean"] is not None:
         print(f"without the {result['misread']} readings whose glints identification matched to the wrong patches:")
         for name, scores_by in result["clean"].items():

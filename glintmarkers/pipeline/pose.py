@@ -25,7 +25,11 @@ the true pose) whose evidence per frame is
 The chosen solution is the more probable one; ``RawPose.confidence`` is that probability. For
 ``planar`` with an eye/rig model known, the data evidence comes from the model instead of the
 pinhole fit: each planar solution is mapped through the mirror (a half-turn about the corneal
-normal) onto the nearer model-based solution, whose exact reprojection error scores it.
+normal) onto the nearer model-based solution, whose exact reprojection error scores it (capped
+at ``max_model_evidence``), when that pairing is ``association_margin_deg`` clearer than the
+other. On the 24 cm subset of the Study 1 replica the misses gather where the marker faces
+the line of sight within ≈ 10°: there the planar view's false tilt leaves both planar solutions
+≈ 15° off and the pairing ambiguous, and neither cue decides for sure.
 
 Examples
 --------
@@ -115,10 +119,17 @@ class PoseParams(Params):
         "exact reprojection errors (the pinhole fit's residuals carry a systematic bias).",
     )
     association_margin_deg: float = setting(
-        20.0,
+        5.0,
         "degrees",
         "Through the cornea, a planar solution takes the model's residuals only when pairing it with a model-based "
-        "solution is this much clearer than the other pairing (the planar view's false tilt blurs the pairing).",
+        "solution is this much clearer than the other pairing (the planar view's false tilt blurs the pairing; "
+        "a pairing 5–20° clear is right ≈ 70–90 % of the time, still better evidence than the planar residuals).",
+    )
+    max_model_evidence: float = setting(
+        4.0,
+        "nats",
+        "Through the cornea, the largest log-likelihood ratio one frame's model-based residuals may add to the "
+        "planar test (exact where the pinhole fit's are biased, so they may weigh more than max_frame_evidence).",
     )
     cornea: CorneaParams = setting(CorneaParams(), "", "The model-based pose.")
 
@@ -133,8 +144,9 @@ class Solution:
 
     ``rotation`` and ``translation_m`` are the method's (``RawPose``); ``cost`` the sum of squared
     glint residuals (px²) and ``dof`` its degrees of freedom, the sequential test's data;
-    ``track_rotation`` the rotation the test follows over time (R_HM of the model-based pose when
-    one scores it, else ``rotation``).
+    ``track_rotation`` the rotation the test follows over time; ``model_scored`` whether ``cost``
+    is a model-based solution's, taken through the cornea by a planar one (its evidence is capped
+    at ``max_model_evidence`` instead of ``max_frame_evidence``).
     """
 
     rotation: np.ndarray
@@ -144,6 +156,7 @@ class Solution:
     dof: int
     track_rotation: np.ndarray
     covariance: np.ndarray | None = None
+    model_scored: bool = False
 
 
 @dataclass(frozen=True)
@@ -246,7 +259,7 @@ def _through_cornea(
     if abs(direct - swapped) < margin_deg:
         return planar
     order = (0, 1) if direct <= swapped else (1, 0)
-    return tuple(replace(p, cost=model_based[j].cost, dof=model_based[j].dof) for p, j in zip(planar, order))
+    return tuple(replace(p, cost=model_based[j].cost, dof=model_based[j].dof, model_scored=True) for p, j in zip(planar, order))
 
 
 def _corneal_normal(pixels: np.ndarray, model: EyeRig, cornea: Cornea) -> np.ndarray:
@@ -311,12 +324,14 @@ class SolutionTracker:
         return (0, probability) if probability >= 0.5 else (1, 1.0 - probability)
 
     def _data_evidence(self, a: Solution, b: Solution) -> float:
-        """Capped log-likelihood ratio of a over b from their residuals."""
+        """Capped log-likelihood ratio of a over b from their residuals (the model's cap when both
+        carry a model-based solution's residuals)."""
         p = self.params
         dof = min(a.dof, b.dof)
         variance = max(p.glint_noise_px**2, min(a.cost, b.cost) / dof)
         evidence = 0.5 * (b.cost - a.cost) / variance
-        return float(min(max(evidence, -p.max_frame_evidence), p.max_frame_evidence))
+        cap = p.max_model_evidence if a.model_scored and b.model_scored else p.max_frame_evidence
+        return float(min(max(evidence, -cap), cap))
 
 
 def _angles_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:

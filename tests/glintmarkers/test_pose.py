@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,8 +26,9 @@ from glintmarkers.frames import (
     so3_exp,
     so3_log,
 )
+from glintmarkers.optics import Rig
 from glintmarkers.pipeline.cornea import EyeRig
-from glintmarkers.pipeline.pose import PoseParams, PoseStage, Solution, SolutionTracker
+from glintmarkers.pipeline.pose import MIRROR_TURN, PoseParams, PoseStage, Solution, SolutionTracker, _through_cornea
 from glintmarkers.sim import study1
 from glintmarkers.sim.scenarios import turned_start
 
@@ -152,3 +154,44 @@ def test_the_turned_start_session_settles_on_the_right_solution_within_a_second(
                 assert right
             if result.index == 0:
                 assert 0.5 <= m.pose.confidence < 0.96  # the first frame decides nothing for sure
+
+
+def _planar_mapped_onto(targets, model, normal):
+    """Planar solutions whose mirror images (``_through_cornea``'s map) are ``targets``."""
+    turn = 2.0 * np.outer(normal, normal) - np.eye(3)
+    rotations = [turn @ model.R_hc.T @ M @ MIRROR_TURN.T for M in targets]
+    return tuple(Solution(R, np.zeros(3), 0.05, 4 * 0.05**2, 2, R) for R in rotations)
+
+
+def test_a_planar_solution_takes_the_model_residuals_when_the_pairing_is_five_degrees_clear():
+    model = EyeRig.from_rig(Rig.paper_prototype())
+    normal = np.array([0.0, 0.6, -0.8])
+    model_based = (
+        Solution(rot_y(10.0), np.zeros(3), 0.3, 0.36, 2, rot_y(10.0)),
+        Solution(rot_y(-10.0), np.zeros(3), 0.1, 0.04, 2, rot_y(-10.0)),
+    )
+    # mirror images 8° nearer the direct pairing than the swapped one (direct 16°, swapped 24°)
+    planar = _planar_mapped_onto([rot_y(2.0), rot_y(-2.0)], model, normal)
+    scored = _through_cornea(planar, model_based, model, normal, PoseParams().association_margin_deg)
+    assert [s.cost for s in scored] == [0.36, 0.04] and all(s.model_scored for s in scored)
+    assert all(s.rotation is p.rotation for s, p in zip(scored, planar))  # tracked by their planar rotations
+    swapped = _through_cornea(planar[::-1], model_based, model, normal, PoseParams().association_margin_deg)
+    assert [s.cost for s in swapped] == [0.04, 0.36]
+    # a pairing less clear than the margin leaves the planar residuals
+    unclear = _through_cornea(planar, model_based, model, normal, 10.0)
+    assert [s.cost for s in unclear] == [p.cost for p in planar] and not any(s.model_scored for s in unclear)
+
+
+def test_the_model_residuals_weigh_up_to_their_own_cap():
+    params = PoseParams()
+    assert params.max_model_evidence > params.max_frame_evidence
+    A, B = rot_y(20.0), rot_y(-20.0)
+    planar = [solution(A, 1.0), solution(B, 100.0)]
+    _, confidence = SolutionTracker(params).update(planar, 0.0)
+    assert confidence == pytest.approx(1.0 / (1.0 + math.exp(-params.max_frame_evidence)))
+    scored = [replace(s, model_scored=True) for s in planar]
+    _, confidence = SolutionTracker(params).update(scored, 0.0)
+    assert confidence == pytest.approx(1.0 / (1.0 + math.exp(-params.max_model_evidence)))
+    mixed = [scored[0], planar[1]]  # only a pair scored alike is weighed by the model's cap
+    _, confidence = SolutionTracker(params).update(mixed, 0.0)
+    assert confidence == pytest.approx(1.0 / (1.0 + math.exp(-params.max_frame_evidence)))
