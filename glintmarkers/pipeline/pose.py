@@ -123,13 +123,14 @@ class PoseParams(Params):
         "degrees",
         "Through the cornea, a planar solution takes the model's residuals only when pairing it with a model-based "
         "solution is this much clearer than the other pairing (the planar view's false tilt blurs the pairing; "
-        "a pairing 5–20° clear is right ≈ 70–90 % of the time, still better evidence than the planar residuals).",
+        "a pairing only 5–20° clear is still better evidence than the planar residuals: bench_pose.py study1).",
     )
     max_model_evidence: float = setting(
-        4.0,
+        3.5,
         "nats",
         "Through the cornea, the largest log-likelihood ratio one frame's model-based residuals may add to the "
-        "planar test (exact where the pinhole fit's are biased, so they may weigh more than max_frame_evidence).",
+        "planar test (exact where the pinhole fit's are biased, so they may weigh a little more than "
+        "max_frame_evidence; at 4 nats a wrong pairing near face-on flips turned-start sessions).",
     )
     cornea: CorneaParams = setting(CorneaParams(), "", "The model-based pose.")
 
