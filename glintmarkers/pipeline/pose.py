@@ -27,9 +27,9 @@ The chosen solution is the more probable one; ``RawPose.confidence`` is that pro
 pinhole fit: each planar solution is mapped through the mirror (a half-turn about the corneal
 normal) onto the nearer model-based solution, whose exact reprojection error scores it (capped
 at ``max_model_evidence``), when that pairing is ``association_margin_deg`` clearer than the
-other. On the 24 cm subset of the Study 1 replica the misses gather where the marker faces
-the line of sight within ≈ 10°: there the planar view's false tilt leaves both planar solutions
-≈ 15° off and the pairing ambiguous, and neither cue decides for sure.
+other. On the 24 cm subset of the Study 1 replica (``benchmarks/bench_pose.py study1``) two
+thirds of the remaining misses come where the marker faces the line of sight within 10°: there
+the planar view's false tilt moves both planar solutions off the truth and blurs the pairing.
 
 Examples
 --------
