@@ -21,6 +21,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -56,20 +57,31 @@ def angles_from_rotation(rotation: np.ndarray) -> tuple[float, float, float]:
 
     Pitch is in [−90°, 90°]; at exactly ±90° yaw and roll are not separable and roll takes it all.
     """
-    m = R_FACE.T @ np.asarray(rotation, dtype=float)
-    pitch = np.degrees(np.arcsin(np.clip(-m[1, 2], -1.0, 1.0)))
-    if abs(m[1, 2]) > 1.0 - 1e-12:
-        return 0.0, float(pitch), float(wrap_degrees(np.degrees(np.arctan2(-m[0, 1], m[0, 0]))))
-    yaw = np.degrees(np.arctan2(m[0, 2], m[2, 2]))
-    roll = np.degrees(np.arctan2(m[1, 0], m[1, 1]))
-    return float(wrap_degrees(yaw)), float(pitch), float(wrap_degrees(roll))
+    # m = R_FACEᵀ · R_HM with R_FACE = diag(1, −1, −1): R's last two rows negated. Plain floats:
+    # this runs for every reported marker of every frame.
+    (r00, r01, r02), (r10, r11, r12), (_, _, r22) = np.asarray(rotation, dtype=float).tolist()
+    m12 = -r12
+    pitch = math.degrees(math.asin(min(max(-m12, -1.0), 1.0)))
+    if abs(m12) > 1.0 - 1e-12:
+        return 0.0, pitch, _wrap_degree(math.degrees(math.atan2(-r01, r00)))
+    yaw = math.degrees(math.atan2(r02, -r22))
+    roll = math.degrees(math.atan2(-r10, -r11))
+    return _wrap_degree(yaw), pitch, _wrap_degree(roll)
 
 
 def wrap_degrees(angle: float | np.ndarray) -> float | np.ndarray:
     """Wrap angles to (−180°, 180°], the range in which angle errors are compared."""
+    if isinstance(angle, float):
+        return _wrap_degree(angle)
     wrapped = np.mod(np.asarray(angle, dtype=float) + 180.0, 360.0) - 180.0
     wrapped = np.where(wrapped == -180.0, 180.0, wrapped)
     return float(wrapped) if np.ndim(wrapped) == 0 else wrapped
+
+
+def _wrap_degree(angle: float) -> float:
+    """:func:`wrap_degrees` of one float, without numpy (the same floor modulo as ``np.mod``)."""
+    wrapped = (float(angle) + 180.0) % 360.0 - 180.0
+    return 180.0 if wrapped == -180.0 else wrapped
 
 
 def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -98,7 +110,12 @@ def so3_exp(omega: np.ndarray) -> np.ndarray:
     >>> bool(np.allclose(so3_exp([0.0, 0.0, np.pi / 2]), rot_z(90.0)))
     True
     """
-    x, y, z = np.asarray(omega, dtype=float).reshape(3).tolist()
+    return np.array(so3_exp_rows(*np.asarray(omega, dtype=float).reshape(3).tolist()))
+
+
+def so3_exp_rows(x: float, y: float, z: float) -> list[list[float]]:
+    """:func:`so3_exp` of ω = (x, y, z) as three rows of plain floats, the same arithmetic without
+    numpy (per-frame bookkeeping on 3×3 matrices, where numpy's per-call overhead dominates)."""
     theta2 = x * x + y * y + z * z
     if theta2 < 1e-16:
         a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
@@ -106,13 +123,11 @@ def so3_exp(omega: np.ndarray) -> np.ndarray:
         theta = math.sqrt(theta2)
         a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
     # R = I + a [ω]× + b [ω]×², written out (this runs in every pose step: no small-array overhead)
-    return np.array(
-        [
-            [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
-            [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
-            [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
-        ]
-    )
+    return [
+        [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+        [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+        [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
+    ]
 
 
 def so3_log(rotation: np.ndarray) -> np.ndarray:
@@ -123,22 +138,29 @@ def so3_log(rotation: np.ndarray) -> np.ndarray:
     >>> np.round(so3_log(rot_x(30.0)), 6).tolist()
     [0.523599, 0.0, 0.0]
     """
-    R = np.asarray(rotation, dtype=float)
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()  # plain floats: this runs in every tracker step
+    return np.array(so3_log_rows(np.asarray(rotation, dtype=float).tolist()))
+
+
+def so3_log_rows(rows: Sequence[Sequence[float]]) -> tuple[float, float, float]:
+    """:func:`so3_log` of a rotation given as three rows of floats, as plain floats (the same
+    arithmetic; numpy only near a half-turn)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rows
     cos = min(max((r00 + r11 + r22 - 1.0) / 2.0, -1.0), 1.0)
     theta = math.acos(cos)
-    vee = np.array([r21 - r12, r02 - r20, r10 - r01])
+    vx, vy, vz = r21 - r12, r02 - r20, r10 - r01
     if theta < 1e-6:
-        return 0.5 * vee
+        return 0.5 * vx, 0.5 * vy, 0.5 * vz
     if math.pi - theta > 1e-4:
-        return theta / (2.0 * math.sin(theta)) * vee
+        scale = theta / (2.0 * math.sin(theta))
+        return scale * vx, scale * vy, scale * vz
     # Near π: the axis is the dominant column of (R + I) / 2 = k kᵀ (for θ = π), signed by vee.
-    B = 0.5 * (R + np.eye(3))
+    B = 0.5 * (np.array(rows, dtype=float) + np.eye(3))
     k = B[:, int(np.argmax(np.diag(B)))]
     k = k / np.linalg.norm(k)
-    if k @ vee < 0:
+    if k @ np.array([vx, vy, vz]) < 0:
         k = -k
-    return theta * k
+    x, y, z = (theta * k).tolist()
+    return x, y, z
 
 
 def nearest_rotation(matrix: np.ndarray) -> np.ndarray:

@@ -325,7 +325,7 @@ def reported(pose: RawPose, calibration: UserCalibration | None) -> tuple[tuple[
     when nothing measured it. A ``cornea`` pose is in the head frame at true scale already; a
     ``planar`` pose needs the calibration's orientation and distance parts."""
     if pose.method == "cornea":
-        return angles_from_rotation(np.asarray(pose.rotation)), pose.norm_t
+        return angles_from_rotation(pose.rotation), pose.norm_t
     if calibration is None:
         return None, None
     return calibration.orientation(pose), calibration.distance(pose)

@@ -302,13 +302,13 @@ class Detector:
         self, glints: tuple[Glint, ...], ident: Identification, measurement: Measurement, stage: PoseStage, t: float, frame: int
     ) -> MarkerResult:
         pose = stage.choose(ident.layout_id, measurement, t, frame)
-        pixels = np.array([glints[i].xy for i in ident.glint_indices])
+        pixels = tuple(glints[i].xy for i in ident.glint_indices)
         ypr, distance = reported(pose, self.calibration)
         return MarkerResult(
             id=ident.layout_id,
             name=ident.layout_name,
-            glints=tuple(glints[i].xy for i in ident.glint_indices),
-            centroid=tuple(pixels.mean(axis=0)),
+            glints=pixels,
+            centroid=(float(sum(x for x, _ in pixels) / len(pixels)), float(sum(y for _, y in pixels) / len(pixels))),
             pose=pose,
             error_px=pose.error_px,
             gazed=False,

@@ -56,7 +56,7 @@ import numpy as np
 
 from glintmarkers.ellipse import Ellipse
 from glintmarkers.errors import GlintError
-from glintmarkers.frames import rot_z, so3_exp, so3_log
+from glintmarkers.frames import rot_z, so3_exp_rows, so3_log_rows
 from glintmarkers.optics import Camera, camera_rays, reflect_camera_rays
 from glintmarkers.params import Params, setting
 from glintmarkers.pipeline.cornea import (
@@ -279,8 +279,11 @@ class SolutionTracker:
         self.reset()
 
     def reset(self) -> None:
-        self._rotations: list[np.ndarray] | None = None
-        self._velocities = [np.zeros(3), np.zeros(3)]
+        #: The last frame's two tracked rotations and the hypotheses' angular velocities (rad/s),
+        #: kept as plain floats: this bookkeeping runs for every marker of every frame, where
+        #: numpy's per-call overhead on 3×3 matrices would cost more than the arithmetic.
+        self._rotations: list[list[list[float]]] | None = None
+        self._velocities = [(0.0, 0.0, 0.0), (0.0, 0.0, 0.0)]
         self._time = 0.0
         self._log_odds = 0.0
 
@@ -295,15 +298,15 @@ class SolutionTracker:
         if len(solutions) == 1:
             self.reset()
             return 0, 1.0
-        tracks = np.array([s.track_rotation for s in solutions])
+        tracks = [np.asarray(s.track_rotation, dtype=float).tolist() for s in solutions]
         prior = 0.0  # log-odds that solution 0 is the true pose, before this frame's residuals
         if self._rotations is not None:
             dt = max(t - self._time, 1e-3)
             sigma = math.radians(p.motion_sd_deg) * max(1.0, dt * 15.0)
-            predicted = np.array([so3_exp(v * dt) @ R for v, R in zip(self._velocities, self._rotations)])
-            d = _angles_between(predicted, tracks)
-            log_direct = -0.5 * (d[0, 0] ** 2 + d[1, 1] ** 2) / sigma**2
-            log_swap = -0.5 * (d[0, 1] ** 2 + d[1, 0] ** 2) / sigma**2
+            predicted = [_product(so3_exp_rows(*(w * dt for w in v)), R) for v, R in zip(self._velocities, self._rotations)]
+            d = [[_angle_between(P, T) for T in tracks] for P in predicted]
+            log_direct = -0.5 * (d[0][0] ** 2 + d[1][1] ** 2) / sigma**2
+            log_swap = -0.5 * (d[0][1] ** 2 + d[1][0] ** 2) / sigma**2
             q = 1.0 / (1.0 + math.exp(min(log_swap - log_direct, 700.0)))  # P(direct pairing)
             eps = p.switch_probability
             q = (1.0 - 2.0 * eps) * q + eps
@@ -313,11 +316,16 @@ class SolutionTracker:
             prior = math.log(new0 / (1.0 - new0))
             pairing = (0, 1) if q >= 0.5 else (1, 0)  # old hypothesis feeding each new solution
             self._velocities = [
-                0.5 * self._velocities[pairing[k]] + 0.5 * so3_log(tracks[k] @ self._rotations[pairing[k]].T) / dt
+                tuple(
+                    0.5 * old + 0.5 * turn / dt
+                    for old, turn in zip(
+                        self._velocities[pairing[k]], so3_log_rows(_product_transposed(tracks[k], self._rotations[pairing[k]]))
+                    )
+                )
                 for k in range(2)
             ]
         else:
-            self._velocities = [np.zeros(3), np.zeros(3)]
+            self._velocities = [(0.0, 0.0, 0.0), (0.0, 0.0, 0.0)]
         self._log_odds = prior + self._data_evidence(solutions[0], solutions[1])
         self._rotations = tracks
         self._time = t
@@ -342,6 +350,23 @@ def _angles_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """
     cos = (np.einsum("aij,bij->ab", A, B) - 1.0) / 2.0
     return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def _product(A: list[list[float]], B: list[list[float]]) -> list[list[float]]:
+    """A·B of two 3×3 matrices given as rows of floats."""
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = B
+    return [[a0 * b00 + a1 * b10 + a2 * b20, a0 * b01 + a1 * b11 + a2 * b21, a0 * b02 + a1 * b12 + a2 * b22] for a0, a1, a2 in A]
+
+
+def _product_transposed(A: list[list[float]], B: list[list[float]]) -> list[list[float]]:
+    """A·Bᵀ of two 3×3 matrices given as rows of floats."""
+    return [[a0 * b0 + a1 * b1 + a2 * b2 for b0, b1, b2 in B] for a0, a1, a2 in A]
+
+
+def _angle_between(A: list[list[float]], B: list[list[float]]) -> float:
+    """The angle (radians) of the rotation taking ``A`` to ``B`` (rows of floats): :func:`_angles_between` of one pair."""
+    cos = (sum(a * b for row_a, row_b in zip(A, B) for a, b in zip(row_a, row_b)) - 1.0) / 2.0
+    return math.acos(min(max(cos, -1.0), 1.0))
 
 
 def _raw_pose(method: str, solutions: Sequence[Solution], choice: int, confidence: float) -> RawPose:
