@@ -303,7 +303,9 @@ class SolutionTracker:
         if self._rotations is not None:
             dt = max(t - self._time, 1e-3)
             sigma = math.radians(p.motion_sd_deg) * max(1.0, dt * 15.0)
-            predicted = [_product(so3_exp_rows(*(w * dt for w in v)), R) for v, R in zip(self._velocities, self._rotations)]
+            predicted = [
+                _product(so3_exp_rows(x * dt, y * dt, z * dt), R) for (x, y, z), R in zip(self._velocities, self._rotations)
+            ]
             d = [[_angle_between(P, T) for T in tracks] for P in predicted]
             log_direct = -0.5 * (d[0][0] ** 2 + d[1][1] ** 2) / sigma**2
             log_swap = -0.5 * (d[0][1] ** 2 + d[1][0] ** 2) / sigma**2
@@ -315,15 +317,7 @@ class SolutionTracker:
             new0 = min(max(new0, 1e-12), 1.0 - 1e-12)
             prior = math.log(new0 / (1.0 - new0))
             pairing = (0, 1) if q >= 0.5 else (1, 0)  # old hypothesis feeding each new solution
-            self._velocities = [
-                tuple(
-                    0.5 * old + 0.5 * turn / dt
-                    for old, turn in zip(
-                        self._velocities[pairing[k]], so3_log_rows(_product_transposed(tracks[k], self._rotations[pairing[k]]))
-                    )
-                )
-                for k in range(2)
-            ]
+            self._velocities = [self._velocity(pairing[k], tracks[k], dt) for k in range(2)]
         else:
             self._velocities = [(0.0, 0.0, 0.0), (0.0, 0.0, 0.0)]
         self._log_odds = prior + self._data_evidence(solutions[0], solutions[1])
@@ -331,6 +325,12 @@ class SolutionTracker:
         self._time = t
         probability = 1.0 / (1.0 + math.exp(-self._log_odds))
         return (0, probability) if probability >= 0.5 else (1, 1.0 - probability)
+
+    def _velocity(self, old: int, track: list[list[float]], dt: float) -> tuple[float, float, float]:
+        """The angular velocity of the hypothesis fed by old hypothesis ``old``: half its old
+        velocity, half the turn from its last rotation to ``track`` over ``dt``."""
+        (vx, vy, vz), (tx, ty, tz) = self._velocities[old], so3_log_rows(_product_transposed(track, self._rotations[old]))
+        return 0.5 * vx + 0.5 * tx / dt, 0.5 * vy + 0.5 * ty / dt, 0.5 * vz + 0.5 * tz / dt
 
     def _data_evidence(self, a: Solution, b: Solution) -> float:
         """Capped log-likelihood ratio of a over b from their residuals (the model's cap when both
@@ -360,13 +360,16 @@ def _product(A: list[list[float]], B: list[list[float]]) -> list[list[float]]:
 
 def _product_transposed(A: list[list[float]], B: list[list[float]]) -> list[list[float]]:
     """A·Bᵀ of two 3×3 matrices given as rows of floats."""
-    return [[a0 * b0 + a1 * b1 + a2 * b2 for b0, b1, b2 in B] for a0, a1, a2 in A]
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = B
+    return [[a0 * b00 + a1 * b01 + a2 * b02, a0 * b10 + a1 * b11 + a2 * b12, a0 * b20 + a1 * b21 + a2 * b22] for a0, a1, a2 in A]
 
 
 def _angle_between(A: list[list[float]], B: list[list[float]]) -> float:
     """The angle (radians) of the rotation taking ``A`` to ``B`` (rows of floats): :func:`_angles_between` of one pair."""
-    cos = (sum(a * b for row_a, row_b in zip(A, B) for a, b in zip(row_a, row_b)) - 1.0) / 2.0
-    return math.acos(min(max(cos, -1.0), 1.0))
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = B
+    trace = a00 * b00 + a01 * b01 + a02 * b02 + a10 * b10 + a11 * b11 + a12 * b12 + a20 * b20 + a21 * b21 + a22 * b22
+    return math.acos(min(max((trace - 1.0) / 2.0, -1.0), 1.0))
 
 
 def _raw_pose(method: str, solutions: Sequence[Solution], choice: int, confidence: float) -> RawPose:
