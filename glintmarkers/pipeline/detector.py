@@ -126,6 +126,7 @@ class Detector:
         self.params = params or DetectorParams()
         self.library = library
         self.index = LayoutIndex(library)
+        self._patches: dict[int, np.ndarray] = {}  # per layout ID, its patch centres (:meth:`_patch_centres`)
         self.calibration = calibration
         self._camera_given = camera or (None if rig is None else rig.camera)
         self._camera: Camera | None = None
@@ -288,15 +289,21 @@ class Detector:
     def _measure(self, glints: tuple[Glint, ...], ident: Identification, stage: PoseStage, tracked: bool) -> Measurement | None:
         """Both pose solutions of one identified cluster, if its error is within the limit (on a
         tracked frame warm-started from the marker's last poses, re-verified all the same)."""
-        layout: MarkerLayout = self.index.layout(ident.layout_id)
-        patches = layout.patches()
-        obj = np.array([[patches[i].x, patches[i].y] for i in ident.patch_indices])
+        obj = self._patch_centres(ident.layout_id)[list(ident.patch_indices)]
         pixels = np.array([glints[i].xy for i in ident.glint_indices])
         measurement = stage.measure(obj, pixels, (ident.layout_id, ident.patch_indices), tracked)
         limit = max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
         if measurement is None or measurement.error_px > limit:
             return None
         return measurement
+
+    def _patch_centres(self, layout_id: int) -> np.ndarray:
+        """The layout's patch centres (mm, ``layout.patches()`` order) as one ``(n, 2)`` array, built once per layout."""
+        centres = self._patches.get(layout_id)
+        if centres is None:
+            layout: MarkerLayout = self.index.layout(layout_id)
+            centres = self._patches[layout_id] = np.array([[patch.x, patch.y] for patch in layout.patches()], dtype=float)
+        return centres
 
     def _marker(
         self, glints: tuple[Glint, ...], ident: Identification, measurement: Measurement, stage: PoseStage, t: float, frame: int
