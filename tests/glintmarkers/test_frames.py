@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from glintmarkers.frames import (
     R_FACE,
@@ -9,6 +10,8 @@ from glintmarkers.frames import (
     distance_m,
     marker_points_in_head,
     rotation_from_angles,
+    so3_exp_rows,
+    so3_log_rows,
     wrap_degrees,
 )
 
@@ -49,6 +52,25 @@ def test_wrap_degrees():
     assert wrap_degrees(190.0) == pytest.approx(-170.0)
     assert wrap_degrees(-180.0) == 180.0
     assert np.allclose(wrap_degrees(np.array([360.0, -190.0, 180.0])), [0.0, 170.0, 180.0])
+
+
+@given(st.floats(-1e4, 1e4))
+def test_wrap_degrees_of_one_float_is_the_array_form(angle):
+    assert wrap_degrees(angle) == wrap_degrees(np.array([angle]))[0]
+
+
+@given(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3), st.sampled_from([1e-9, 1e-3, 1.0, 3.0, np.pi - 1e-5]))
+def test_plain_float_rotation_vectors_agree_with_scipy(direction, angle):
+    axis = np.asarray(direction)
+    if np.linalg.norm(axis) < 1e-3:
+        return
+    omega = axis / np.linalg.norm(axis) * angle
+    rows = so3_exp_rows(*omega.tolist())
+    assert np.allclose(rows, Rotation.from_rotvec(omega).as_matrix(), atol=1e-12)
+    near_half_turn = np.pi - angle <= 1e-4  # there the axis is read from (R + I) / 2, exact only at π itself
+    assert np.allclose(
+        so3_log_rows(Rotation.from_rotvec(omega).as_matrix().tolist()), omega, atol=1e-4 if near_half_turn else 1e-8
+    )
 
 
 def test_marker_points_in_head():
