@@ -414,7 +414,7 @@ def identify_clusters(
     if len(quads):
         for family in index.families:
             readings += _verify(points, tree, quads, family, index, readable, blur, params, reached)
-    kept, ambiguous = _decide(_distinct(readings), blur, params)
+    kept, ambiguous = _decide(_distinct(readings, brightness, blur, params), blur, params)
     for reading in ambiguous:
         reached[list(reading.glints)] = np.maximum(reached[list(reading.glints)], REASONS.index("ambiguous"))
     undecodable = np.zeros(n, bool)  # glints best explained by a lattice that reads as no code
@@ -462,14 +462,36 @@ def _anchor_brightness(glints: Sequence[Glint], params: IdentifyParams) -> np.nd
     return np.where(blend, 0.0, np.array([g.brightness for g in glints], dtype=float))
 
 
-def _distinct(readings: list[Reading]) -> list[Reading]:
-    """One reading per (glints, IDs): hypotheses on the same marker converge to the same reading."""
-    best: dict[tuple, Reading] = {}
+def _distinct(readings: list[Reading], brightness: np.ndarray, blur: float, params: IdentifyParams) -> list[Reading]:
+    """One reading per (glints, IDs): hypotheses on the same marker converge to the same reading.
+
+    Readings of the same glints as the same ID may still differ in which corner is the anchor: a
+    code that reads the same turned (a full board, a symmetric code) fits its lattice equally
+    well in every turn, so the error cannot choose between them. Of those as good as the best
+    (same inliers and unexplained glints, error within the ambiguity limit) the one whose anchor
+    glint is the brightest is kept: the orientation anchor is the larger reflector. Otherwise the
+    lower error decides.
+    """
+    groups: dict[tuple, list[Reading]] = {}
     for reading in readings:
-        key = (frozenset(reading.glints), reading.layout_ids)
-        if key not in best or reading.rank < best[key].rank:
-            best[key] = reading
-    return list(best.values())
+        groups.setdefault((frozenset(reading.glints), reading.layout_ids), []).append(reading)
+    out = []
+    for group in groups.values():
+        best = min(group, key=lambda r: r.rank)
+        limit = params.ambiguity_ratio * best.error_px + params.ambiguity_slack_blur * blur
+        tied = [r for r in group if r.rank[:3] == best.rank[:3] and r.error_px <= limit]
+        out.append(max(tied, key=lambda r: (_anchor_glint_brightness(r, brightness), -r.error_px)))
+    return out
+
+
+def _anchor_glint_brightness(reading: Reading, brightness: np.ndarray) -> float:
+    """The anchor rule's brightness of the glint on ``reading``'s anchor cell (0 when that cell has none)."""
+    family = reading.family
+    anchor = divmod(int(family.corner_cells[0]), family.grid)
+    for glint, cell in zip(reading.glints, reading.cells):
+        if cell == anchor:
+            return float(brightness[glint])
+    return 0.0
 
 
 # ---- 1. corner hypotheses ------------------------------------------------------------------------

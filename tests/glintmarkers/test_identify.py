@@ -192,6 +192,22 @@ def test_board_in_a_mixed_library_and_not_mistaken_for_a_3x3():
     assert len(found.glint_indices) == 16
 
 
+@pytest.mark.parametrize("angle", [-160.0, -95.0, -20.0, 0.0, 35.0, 90.0, 145.0])
+def test_a_board_is_read_from_its_brightest_corner_when_every_turn_fits(angle):
+    """A full board decodes to the same ID in every turn and fits its lattice equally well in
+    each: an anchor only 5 % brighter than the other corners (within ``anchor_ratio``, so all
+    four are tried) still decides the turn, never the fit's noise."""
+    board = BOARD.layouts[0]
+    glints, cluster = pattern(board, px_per_mm=0.15, angle=angle)
+    patches = board.patches()
+    anchor = max(range(len(patches)), key=lambda i: patches[i].diameter)
+    base = min(g.brightness for g in glints)
+    glints = [Glint(g.x, g.y, base * (1.05 if i == anchor else 1.0), g.area, g.peak, g.scale) for i, g in enumerate(glints)]
+    found = identify(glints, cluster, LayoutIndex(BOARD))
+    assert found is not None
+    assert list(found.glint_indices) == list(found.patch_indices)  # pattern() makes glint i from patch i
+
+
 def test_glints_from_an_image_are_clustered_and_identified():
     """Gaussian spots on a dark disc → glints → clusters → two IDs, a spurious glint ignored."""
     a, b = PAPER.lookup(0b10110)[0], PAPER.lookup(0b01101)[0]
