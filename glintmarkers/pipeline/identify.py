@@ -52,7 +52,9 @@ with the number of glints, never with the number of their subsets:
    reading is dropped as *ambiguous* — no ID, never a guess — when a reading of another ID on
    its glints, displacing nothing else, explains as many with an error within
    ``ambiguity_ratio`` (plus a slack), or when one reading fits two IDs (one code at two
-   pitches). What no reading explains is regrouped and reported as rejected, with the
+   pitches). A rival whose own glints read as another ID as well (a lattice without
+   orientation: its corners alike, each tried as the anchor) names no ID and is no credible
+   rival; kept, such a reading is ambiguous itself. What no reading explains is regrouped and reported as rejected, with the
    furthest stage any hypothesis on it reached.
 
 ``mirrored=False`` reads patterns as printed (a camera looking at markers directly).
@@ -1045,7 +1047,8 @@ def _decide(readings: list[Reading], blur: float, params: IdentifyParams) -> tup
 
     Greedy by rank (score, then error), improved by exchanging one kept reading for several
     compatible ones of a larger total score; then each kept reading is checked against its
-    credible rivals: another ID on its glints, overlapping no other kept reading.
+    credible rivals: another ID on its glints, overlapping no other kept reading, and oriented
+    (:func:`_unoriented`).
     """
     if not readings:
         return [], []
@@ -1057,14 +1060,15 @@ def _decide(readings: list[Reading], blur: float, params: IdentifyParams) -> tup
     overlap = (incidence.astype(np.int32) @ incidence.T.astype(np.int32)) > 0
     score = np.array([r.score for r in readings])
     kept = _improve(score, overlap, _greedy(overlap, np.arange(len(readings)), np.zeros(len(readings), bool)))
+    unoriented = _unoriented(readings, blur, params)
     accepted, ambiguous = [], []
     for i in np.flatnonzero(kept):
         reading = readings[i]
         others = kept.copy()
         others[i] = False
-        credible = overlap[i] & ~overlap[:, others].any(axis=1)
+        credible = overlap[i] & ~overlap[:, others].any(axis=1) & ~unoriented
         credible[i] = False
-        limit = params.ambiguity_ratio * reading.error_px + params.ambiguity_slack_blur * blur
+        limit = _ambiguity_limit(reading, blur, params)
         rival = any(
             readings[j].decoded
             and set(readings[j].layout_ids) - set(reading.layout_ids)
@@ -1072,8 +1076,36 @@ def _decide(readings: list[Reading], blur: float, params: IdentifyParams) -> tup
             and readings[j].error_px <= limit
             for j in np.flatnonzero(credible)
         )
-        (ambiguous if rival or len(reading.layout_ids) > 1 else accepted).append(reading)
+        (ambiguous if rival or unoriented[i] or len(reading.layout_ids) > 1 else accepted).append(reading)
     return accepted, ambiguous
+
+
+def _ambiguity_limit(reading: Reading, blur: float, params: IdentifyParams) -> float:
+    """The error (px) up to which a reading of another ID on the same glints reads as well as ``reading``."""
+    return params.ambiguity_ratio * reading.error_px + params.ambiguity_slack_blur * blur
+
+
+def _unoriented(readings: list[Reading], blur: float, params: IdentifyParams) -> np.ndarray:
+    """Per reading, whether its very glints also read as another ID about as well: a lattice without orientation.
+
+    Such a lattice's corners are alike (no one stands out as the orientation anchor, so each is
+    tried as it), and its rotations read as different codes on the same glints. It names no ID,
+    so it is no credible rival to a reading that has one: with thirty markers in view, a lattice
+    across the gap between two markers (three glints of one, two of the next) reads as three IDs
+    at twice the error of the marker it overlaps, and made that marker ambiguous.
+    """
+    by_glints: dict[frozenset, list[int]] = {}
+    for i, reading in enumerate(readings):
+        if reading.decoded:
+            by_glints.setdefault(frozenset(reading.glints), []).append(i)
+    unoriented = np.zeros(len(readings), bool)
+    for same in by_glints.values():
+        for i in same:
+            limit = _ambiguity_limit(readings[i], blur, params)
+            unoriented[i] = any(
+                set(readings[j].layout_ids) != set(readings[i].layout_ids) and readings[j].error_px <= limit for j in same
+            )
+    return unoriented
 
 
 def _greedy(overlap: np.ndarray, order: np.ndarray, kept: np.ndarray) -> np.ndarray:
