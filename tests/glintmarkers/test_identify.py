@@ -522,3 +522,29 @@ def test_a_blend_of_two_unresolved_glints_never_decides_the_anchor():
     assert brighter[corner].brightness > brighter[anchor].brightness
     found = identify(brighter, cluster, LayoutIndex(PAPER))
     assert found is not None and found.layout_id == layout.id
+
+
+def _marker_and_the_top_row_of_the_next(dy, *, keystone, alike):
+    """Marker 16, and below it (``dy`` px between centres: 4 cells is 30 cm at 15 cm markers) only the
+    image-top row of marker 22; ``alike`` gives those two glints a corner's brightness, so a lattice
+    across the gap (16's bottom row and them) has no corner that stands out as its anchor."""
+    a, _ = pattern(PAPER.get(16), angle=0.0, keystone=keystone)
+    b, _ = pattern(PAPER.get(22), centre=(200.0, 200.0 + dy), angle=0.0, keystone=keystone)
+    top = min(g.y for g in b)
+    b = [Glint(g.x, g.y, 10.0 * 12.0**2 if alike else g.brightness, g.area, g.peak, g.scale) for g in b if g.y < top + 1.0]
+    glints = a + b
+    return identify_clusters(glints, [Cluster(tuple(range(len(glints))), (200.0, 210.0))], LayoutIndex(PAPER))
+
+
+def test_a_lattice_across_a_gap_that_reads_as_several_ids_is_no_rival():
+    """Its rotations read as IDs 1, 2, 8 and 16 on the same glints: no ID, so marker 16 is read."""
+    found = _marker_and_the_top_row_of_the_next(28.0, keystone=0.0004, alike=True)
+    assert [f.layout_id for f in found.identifications] == [16]
+    assert sorted(found.identifications[0].glint_indices) == [0, 1, 2, 3, 4]  # marker 16's own glints
+
+
+def test_a_kept_reading_that_reads_as_several_ids_stays_ambiguous():
+    """Seven glints across both markers fit one lattice best, and its rotations read as IDs 14 and 21:
+    it names no ID itself, so it is ambiguous (never 14 or 21), whatever its rivals."""
+    found = _marker_and_the_top_row_of_the_next(28.0, keystone=0.0, alike=False)
+    assert found.identifications == () and [r.reason for r in found.rejected] == ["ambiguous"]

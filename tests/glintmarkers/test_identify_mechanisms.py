@@ -125,6 +125,17 @@ def test_six_markers_two_cells_apart_are_each_identified():
         assert len(candidates) >= len(visible)  # one candidate per marker, with a centroid for the gaze rule
 
 
+def test_thirty_markers_a_lattice_across_the_gap_between_two_is_no_rival():
+    """Frame 14 of the thirty-marker crowd: marker 16's bottom row and two glints of the half-hidden
+    marker 22 fit a 3×3 lattice across the gap, which reads as three IDs (its corners alike). It
+    names no ID, so marker 16 is read, not dropped as ambiguous."""
+    scenario = marker_grid(5, 6, 0.30, seconds=2.0)
+    ((result, truth),) = run(scenario, list(scenario.frames([14])))
+    visible = {m.id for m in truth.markers if fully_visible(m, truth)}
+    assert 16 in visible and visible <= {m.id for m in result.markers}
+    assert {m.id for m in result.markers} <= {m.id for m in truth.markers}
+
+
 def test_the_same_scene_at_1080p_4k_and_8k_with_no_parameter_changed():
     scenario = marker_grid(2, 3, 0.40, seconds=2.0)
     read = {}
