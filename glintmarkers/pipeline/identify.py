@@ -480,7 +480,7 @@ def _distinct(readings: list[Reading], brightness: np.ndarray, blur: float, para
     out = []
     for group in groups.values():
         best = min(group, key=lambda r: r.rank)
-        limit = params.ambiguity_ratio * best.error_px + params.ambiguity_slack_blur * blur
+        limit = _ambiguity_limit(best, blur, params)
         tied = [r for r in group if r.rank[:3] == best.rank[:3] and r.error_px <= limit]
         out.append(max(tied, key=lambda r: (_anchor_glint_brightness(r, brightness), -r.error_px)))
     return out
