@@ -54,8 +54,8 @@ with the number of glints, never with the number of their subsets:
    ``ambiguity_ratio`` (plus a slack), or when one reading fits two IDs (one code at two
    pitches). A rival whose own glints read as another ID as well (a lattice without
    orientation: its corners alike, each tried as the anchor) names no ID and is no credible
-   rival; kept, such a reading is ambiguous itself. What no reading explains is regrouped and reported as rejected, with the
-   furthest stage any hypothesis on it reached.
+   rival; kept, such a reading is ambiguous itself. What no reading explains is regrouped and
+   reported as rejected, with the furthest stage any hypothesis on it reached.
 
 ``mirrored=False`` reads patterns as printed (a camera looking at markers directly).
 """
