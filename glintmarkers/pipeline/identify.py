@@ -416,7 +416,7 @@ def identify_clusters(
     if len(quads):
         for family in index.families:
             readings += _verify(points, tree, quads, family, index, readable, blur, params, reached)
-    kept, ambiguous = _decide(_distinct(readings, brightness, blur, params), blur, params)
+    kept, ambiguous = _decide(_distinct(readings, _flux_order(glints, brightness), blur, params), blur, params)
     for reading in ambiguous:
         reached[list(reading.glints)] = np.maximum(reached[list(reading.glints)], REASONS.index("ambiguous"))
     undecodable = np.zeros(n, bool)  # glints best explained by a lattice that reads as no code
@@ -464,15 +464,15 @@ def _anchor_brightness(glints: Sequence[Glint], params: IdentifyParams) -> np.nd
     return np.where(blend, 0.0, np.array([g.brightness for g in glints], dtype=float))
 
 
-def _distinct(readings: list[Reading], brightness: np.ndarray, blur: float, params: IdentifyParams) -> list[Reading]:
+def _distinct(readings: list[Reading], flux: list[tuple[bool, float]], blur: float, params: IdentifyParams) -> list[Reading]:
     """One reading per (glints, IDs): hypotheses on the same marker converge to the same reading.
 
     Readings of the same glints as the same ID may still differ in which corner is the anchor: a
     code that reads the same turned (a full board, a symmetric code) fits its lattice equally
     well in every turn, so the error cannot choose between them. Of those as good as the best
     (same inliers and unexplained glints, error within the ambiguity limit) the one whose anchor
-    glint is the brightest is kept: the orientation anchor is the larger reflector. Otherwise the
-    lower error decides.
+    glint reflects the most light (:func:`_flux_order`) is kept: the orientation anchor is the
+    larger reflector. Otherwise the lower error decides.
     """
     groups: dict[tuple, list[Reading]] = {}
     for reading in readings:
@@ -482,18 +482,32 @@ def _distinct(readings: list[Reading], brightness: np.ndarray, blur: float, para
         best = min(group, key=lambda r: r.rank)
         limit = _ambiguity_limit(best, blur, params)
         tied = [r for r in group if r.rank[:3] == best.rank[:3] and r.error_px <= limit]
-        out.append(max(tied, key=lambda r: (_anchor_glint_brightness(r, brightness), -r.error_px)))
+        out.append(max(tied, key=lambda r: (_anchor_glint_flux(r, flux), -r.error_px)))
     return out
 
 
-def _anchor_glint_brightness(reading: Reading, brightness: np.ndarray) -> float:
-    """The anchor rule's brightness of the glint on ``reading``'s anchor cell (0 when that cell has none)."""
+def _flux_order(glints: Sequence[Glint], brightness: np.ndarray) -> list[tuple[bool, float]]:
+    """Per glint, a key that sorts glints by the light they reflect.
+
+    A clipped glint outshines any unclipped one. Among clipped glints the summed brightness
+    saturates with the clip, and neighbours' windows cut it short, but the area above half the
+    peak keeps growing with the light, so the area orders them. Unclipped glints are ordered by
+    the anchor rule's brightness (``brightness``: 0 for a blend, which is never an anchor).
+    """
+    return [
+        (False, 0.0) if b <= 0 else (True, float(g.area)) if g.saturated else (False, float(b))
+        for g, b in zip(glints, brightness)
+    ]
+
+
+def _anchor_glint_flux(reading: Reading, flux: list[tuple[bool, float]]) -> tuple[bool, float]:
+    """:func:`_flux_order`'s key of the glint on ``reading``'s anchor cell (lowest when that cell has none)."""
     family = reading.family
     anchor = divmod(int(family.corner_cells[0]), family.grid)
     for glint, cell in zip(reading.glints, reading.cells):
         if cell == anchor:
-            return float(brightness[glint])
-    return 0.0
+            return flux[glint]
+    return (False, 0.0)
 
 
 # ---- 1. corner hypotheses ------------------------------------------------------------------------

@@ -208,6 +208,23 @@ def test_a_board_is_read_from_its_brightest_corner_when_every_turn_fits(angle):
     assert list(found.glint_indices) == list(found.patch_indices)  # pattern() makes glint i from patch i
 
 
+@pytest.mark.parametrize("angle", [-160.0, -20.0, 35.0, 145.0])
+def test_a_clipped_board_is_read_from_its_largest_corner(angle):
+    """Clipped glints (2 m in the renderer) sum to about the same brightness, the anchor's no
+    more than a corner's; the anchor's clipped area is still the largest, and decides the turn."""
+    board = BOARD.layouts[0]
+    glints, cluster = pattern(board, px_per_mm=0.15, angle=angle)
+    patches = board.patches()
+    anchor = max(range(len(patches)), key=lambda i: patches[i].diameter)
+    glints = [
+        Glint(g.x, g.y, 24000.0 if i != 1 else 25000.0, 52.0 if i == anchor else 34.0, 255.0, g.scale, saturated=True)
+        for i, g in enumerate(glints)
+    ]
+    found = identify(glints, cluster, LayoutIndex(BOARD))
+    assert found is not None
+    assert list(found.glint_indices) == list(found.patch_indices)
+
+
 def test_glints_from_an_image_are_clustered_and_identified():
     """Gaussian spots on a dark disc → glints → clusters → two IDs, a spurious glint ignored."""
     a, b = PAPER.lookup(0b10110)[0], PAPER.lookup(0b01101)[0]
