@@ -17,7 +17,8 @@ Two benchmarks, one command each:
 
 Run::
 
-    python benchmarks/bench_glints.py speed --frames 30 [--against /work/main/glintmarkers/pipeline/glints.py]
+    git show main:glintmarkers/pipeline/glints.py > /tmp/glints_main.py  # another version to time beside
+    python benchmarks/bench_glints.py speed --frames 30 [--against /tmp/glints_main.py]
     python benchmarks/bench_glints.py frame --frame 114
 """
 
