@@ -337,10 +337,12 @@ class StreamingOutput:
 
     Each :meth:`write` is one whole record handed to the operating system in one ``write`` call
     (flushed: ``tail -f`` sees it at once), so however the process stops, even killed, the file
-    ends with a complete record. The file is created (or, with ``overwrite``, truncated) at the
-    first record, so a run that fails before its first frame leaves an existing file as it was;
-    the checks (folder exists, no overwrite without ``overwrite``, not a folder) run up front.
-    A symbolic link is written through.
+    ends with a complete record. The file appears (or, with ``overwrite``, replaces the old one)
+    with its first record already in it, by an atomic rename (:class:`AtomicOutput`): a kill
+    between creating the file and writing to it cannot leave it empty (a CSV without its header).
+    A run that fails before its first frame leaves an existing file as it was; the checks
+    (folder exists, no overwrite without ``overwrite``, not a folder) run up front. A symbolic
+    link is written through.
     """
 
     def __init__(self, path: PathLike, *, overwrite: bool = False):
@@ -364,7 +366,8 @@ class StreamingOutput:
     def write(self, text: str) -> None:
         """Append one complete record (it should end with a newline)."""
         if self._fd is None:
-            self._open()
+            self._create(text.encode("utf-8"))
+            return
         data = memoryview(text.encode("utf-8"))
         try:
             while data:
@@ -372,13 +375,20 @@ class StreamingOutput:
         except OSError as error:
             raise GlintError(f"{self.target}: cannot write it ({error.strerror or error})") from None
 
-    def _open(self) -> None:
-        flags = os.O_WRONLY | os.O_CREAT | os.O_APPEND | getattr(os, "O_BINARY", 0)
-        flags |= os.O_TRUNC if self.overwrite else os.O_EXCL
+    def _create(self, first: bytes) -> None:
+        """Put the file in place holding ``first`` (atomically), then keep it open for appending."""
+        out = AtomicOutput(self.target, overwrite=self.overwrite)
         try:
-            self._fd = os.open(self.target, flags, 0o666)
-        except FileExistsError:
-            raise GlintError(f"{self.target}: already exists; use --force to overwrite it") from None
+            out.temp.write_bytes(first)
+        except OSError as error:
+            out.discard()
+            raise GlintError(f"{self.target}: cannot write it ({error.strerror or error})") from None
+        except BaseException:
+            out.discard()
+            raise
+        out.commit()
+        try:
+            self._fd = os.open(real_target(self.target), os.O_WRONLY | os.O_APPEND | getattr(os, "O_BINARY", 0))
         except OSError as error:
             raise GlintError(f"{self.target}: cannot write it ({error.strerror or error})") from None
 
@@ -388,9 +398,10 @@ class StreamingOutput:
             return
         self._closed = True
         if self._fd is None:
-            if not create:
+            if create:
+                self._create(b"")
+            if self._fd is None:
                 return
-            self._open()
         fd, self._fd = self._fd, None
         try:
             os.fsync(fd)  # type: ignore[arg-type]

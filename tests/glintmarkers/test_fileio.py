@@ -6,8 +6,9 @@ import os
 
 import pytest
 
+from glintmarkers import fileio
 from glintmarkers.errors import GlintError
-from glintmarkers.fileio import AtomicOutput, atomic_write_text
+from glintmarkers.fileio import AtomicOutput, StreamingOutput, atomic_write_text
 
 
 def test_commit_renames_the_temp_file_into_place_with_a_new_files_mode(tmp_path):
@@ -94,3 +95,24 @@ def test_the_package_imports_where_fcntl_does_not_exist():
     code = "import sys; sys.modules['fcntl'] = None; import glintmarkers, glintmarkers.fileio, glintmarkers.library; print('ok')"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.stdout.strip() == "ok", result.stderr
+
+
+def test_a_streamed_log_appears_with_its_first_record_never_empty(tmp_path, monkeypatch):
+    """A kill between creating a live log and writing its first record (a CSV's header) must not
+    leave an empty file: the file is put in place with the record already in it."""
+    target = tmp_path / "o.csv"
+    seen = []
+    commit = fileio.AtomicOutput.commit
+
+    def watched(self):
+        seen.append((target.exists(), self.temp.read_bytes()))
+        return commit(self)
+
+    monkeypatch.setattr(fileio.AtomicOutput, "commit", watched)
+    log = StreamingOutput(target)
+    log.write("t,frame\n")
+    log.write("0.0,0\n")
+    log.close()
+    assert seen == [(False, b"t,frame\n")]  # before the rename: no file yet, the temp holds the header
+    assert target.read_text() == "t,frame\n0.0,0\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.csv"]
