@@ -338,7 +338,7 @@ class StreamingOutput:
     Each :meth:`write` is one whole record handed to the operating system in one ``write`` call
     (flushed: ``tail -f`` sees it at once), so however the process stops, even killed, the file
     ends with a complete record. The file appears (or, with ``overwrite``, replaces the old one)
-    with its first record already in it, by an atomic rename (:class:`AtomicOutput`): a kill
+    with its first record already in it, by an atomic rename (:func:`atomic_write_bytes`): a kill
     between creating the file and writing to it cannot leave it empty (a CSV without its header).
     A run that fails before its first frame leaves an existing file as it was; the checks
     (folder exists, no overwrite without ``overwrite``, not a folder) run up front. A symbolic
@@ -377,16 +377,7 @@ class StreamingOutput:
 
     def _create(self, first: bytes) -> None:
         """Put the file in place holding ``first`` (atomically), then keep it open for appending."""
-        out = AtomicOutput(self.target, overwrite=self.overwrite)
-        try:
-            out.temp.write_bytes(first)
-        except OSError as error:
-            out.discard()
-            raise GlintError(f"{self.target}: cannot write it ({error.strerror or error})") from None
-        except BaseException:
-            out.discard()
-            raise
-        out.commit()
+        atomic_write_bytes(self.target, first, overwrite=self.overwrite)
         try:
             self._fd = os.open(real_target(self.target), os.O_WRONLY | os.O_APPEND | getattr(os, "O_BINARY", 0))
         except OSError as error:
