@@ -13,6 +13,10 @@ Two benchmarks, one command each:
   blink frames (the pupil mostly hidden) rightly flagged.
   Errors are in the frame's own pixels and, for 4K, also in 640-wide pixels (÷ 6) so the two
   resolutions compare at one scale.
+- ``reference``: real eye images and videos in a folder against a reference CSV (see below), e.g.
+  PuRe's results on them: per image or frame and overall, the median and 90th-percentile
+  distance of our centre to the reference's, raw and with PuRe's pixel convention undone, and
+  the axes' relative error.
 - ``speed``: a rendered 4K Study 2 stream; on each frame in turn, one full-frame Gaussian blur
   (σ = 2 px, the yardstick), the pupil stage in stream mode (the region tracked from the last
   frame) and from scratch (coarse search every frame); each one's median CPU time and ratio to
@@ -21,16 +25,53 @@ Two benchmarks, one command each:
 Run::
 
     python benchmarks/bench_pupil.py accuracy [--participants 3] [--frames 30] [--condition realistic]
+    python benchmarks/bench_pupil.py reference --images DIR [--reference CSV] [--min-confidence 0.6] [--stream]
     python benchmarks/bench_pupil.py speed [--frames 60]
+
+The reference CSV (``--reference``, default ``DIR/reference.csv``) has a header row and one row
+per image or video frame: ``name,cx,cy,width,height,angle[,confidence]``. ``name`` is the image's
+file name in DIR, or ``VIDEO:INDEX`` for frame INDEX (0-based, decode order) of a video in DIR;
+the ellipse is an OpenCV ``RotatedRect`` in the image's pixels (full axis lengths, ``width``
+along ``angle`` degrees), as ``glintmarkers.ellipse.Ellipse`` and PuRe's Python binding report
+it; ``confidence`` is the reference's own (rows below ``--min-confidence`` are left out and
+counted). Only the images and frames the CSV names are compared. Images are detected from
+scratch, as PuRe does (it keeps no state between frames); with ``--stream`` a video's frames
+are all fed to one detector in order, as live, and the named ones compared.
+
+PuRe's pixel convention, from its source (``pupil-labs/PuRe-open``, ``cpp/pure.cpp``,
+``Detector::preprocess`` and ``postprocess``): a frame of more than 192² pixels is shrunk by
+``f = sqrt(192² / (width × height))`` (``cv::resize`` with ``INTER_AREA``, the same ``f`` on both
+axes), the ellipse found there, and its centre multiplied by ``1/f``. With pixel centres aligned
+the shrunk frame's ``x`` is the full frame's ``(x + 0.5) / f − 0.5``, so PuRe's centre sits
+``(1/f − 1) / 2`` px up and left of where it found the pupil (0.94 px per axis at 640×480, 0.54
+at 400×400; nothing for frames of 192² or fewer). The *corrected* distance adds that back to
+the reference centre on both axes; for a reference that is not PuRe's read only the raw one.
+
+Making a CSV with PuRe (outside this repository: it is a measuring instrument, not a
+dependency). PuRe-open's code was removed from its default branch; commit ``6e0c044`` (17 Feb
+2020) is the one whose README publishes the result in ``../shared/fixtures/nir-eyes``. With
+``libopencv-dev``, ``cmake`` and ``g++``::
+
+    git clone https://github.com/pupil-labs/PuRe-open && git -C PuRe-open checkout 6e0c044
+
+then compile ``PuRe-open/cpp/pure.cpp`` with a small driver that, for each image (read in
+colour and turned grey with ``cv::cvtColor(..., COLOR_BGR2GRAY)``, as PuRe's example does) and
+each decoded video frame, runs a fresh ``pure::Detector().detect(grey)`` and prints
+``name, center.x, center.y, 2·axes.width, 2·axes.height, angle, confidence.value`` (PuRe's
+``axes`` are semi-axes; its Python binding doubles them the same way). Its result on the
+fixture must be the published centre (347.73, 259.92), axes 78.58 × 92.72, angle 137.46°,
+confidence 0.949.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import math
 import os
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -38,6 +79,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import cv2
 import numpy as np
 
+from glintmarkers.ellipse import Ellipse
 from glintmarkers.pipeline.pupil import PupilDetector, to_grey
 from glintmarkers.sim import render_frame, study2
 from glintmarkers.sim.realism import CONDITIONS, apply_conditions
@@ -48,11 +90,24 @@ FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "fixtures" / "
 #: PuRe's published centre for the fixture, and an independent PuRe build's (fixtures README).
 PURE_PUBLISHED = (347.73, 259.92)
 PURE_INDEPENDENT = (348.0, 260.5)
-#: PuRe's preprocessing shrinks a 640×480 frame by this factor and scales the centre back by its
-#: inverse without the pixel-centre offset: −(1/f − 1)/2 = −0.94 px per axis
-#: (``tests/glintmarkers/test_pupil.py::test_published_pure_centre_carries_the_shrunk_frames_pixel_convention``).
-PURE_SHRINK = math.sqrt(192 * 192 / (640 * 480))
-PURE_PUBLISHED_ALIGNED = tuple(c - 0.5 + 0.5 / PURE_SHRINK for c in PURE_PUBLISHED)
+#: PuRe works on frames of at most this many pixels, shrinking larger ones (``cpp/pure.cpp``).
+PURE_TARGET_AREA = 192 * 192
+
+
+def pure_offset(width: int, height: int) -> float:
+    """What PuRe's pixel convention takes off each axis of its centre on a ``width × height`` frame.
+
+    PuRe shrinks a frame of more than ``PURE_TARGET_AREA`` pixels by ``f = sqrt(area_target /
+    area)`` and multiplies the centre it finds by ``1 / f``; with pixel centres aligned it would be
+    ``(x + 0.5) / f − 0.5``. So ``(1 / f − 1) / 2`` px is missing (0.94 px at 640×480)
+    (``tests/glintmarkers/test_pupil.py::test_published_pure_centre_carries_the_shrunk_frames_pixel_convention``).
+    """
+    if width * height <= PURE_TARGET_AREA:
+        return 0.0
+    return (math.sqrt(width * height / PURE_TARGET_AREA) - 1.0) / 2.0
+
+
+PURE_PUBLISHED_ALIGNED = tuple(c + pure_offset(640, 480) for c in PURE_PUBLISHED)
 #: Stream start in the Study 2 scene (s): gaze settled on the first target.
 START_S = 8.0
 
@@ -121,6 +176,175 @@ def bench_accuracy(args) -> int:
     return 0
 
 
+IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm"}
+VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".mjpeg"}
+REFERENCE_FIELDS = ("name", "cx", "cy", "width", "height", "angle")
+
+
+class ReferenceError(ValueError):
+    """A reference CSV or the folder it describes cannot be used: the message names the file and the problem."""
+
+
+@dataclass(frozen=True)
+class Reference:
+    """One row of the reference CSV: the reference's ellipse (and its confidence, if given) on one image or frame."""
+
+    name: str
+    ellipse: Ellipse
+    confidence: float | None
+
+
+def read_reference(path: Path) -> list[Reference]:
+    """The rows of a reference CSV (format in the module docstring), in file order."""
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ReferenceError(f"{path}: cannot read the reference CSV ({error.strerror})") from None
+    reader = csv.DictReader(text.splitlines())
+    missing = [field for field in REFERENCE_FIELDS if field not in (reader.fieldnames or ())]
+    if missing:
+        raise ReferenceError(f"{path}: header lacks {', '.join(missing)} (needs {','.join(REFERENCE_FIELDS)}[,confidence])")
+    rows = []
+    for line, row in enumerate(reader, start=2):
+        try:
+            values = [float(row[field]) for field in REFERENCE_FIELDS[1:]]
+            confidence = float(row["confidence"]) if row.get("confidence") not in (None, "") else None
+        except (TypeError, ValueError):
+            raise ReferenceError(f"{path}: line {line}: cx, cy, width, height, angle and confidence must be numbers") from None
+        if not all(math.isfinite(v) for v in values):
+            raise ReferenceError(f"{path}: line {line}: the ellipse is not finite")
+        rows.append(Reference(row["name"], Ellipse(*values), confidence))
+    if not rows:
+        raise ReferenceError(f"{path}: no rows")
+    return rows
+
+
+def detect_named(folder: Path, names: set[str], stream: bool):
+    """``{name: (pupil, (width, height))}`` for each image and video frame of ``folder`` that ``names`` holds.
+
+    Images are detected from scratch; a video's frames by one detector in decode order when
+    ``stream``, else each from scratch (only the named frames are then detected).
+    """
+    found = {}
+    for path in sorted(folder.iterdir()):
+        suffix = path.suffix.lower()
+        if suffix in IMAGE_SUFFIXES and path.name in names:
+            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if image is None:
+                raise ReferenceError(f"{path}: not a readable image")
+            found[path.name] = (PupilDetector().detect(image), (image.shape[1], image.shape[0]))
+        elif suffix in VIDEO_SUFFIXES and any(name.startswith(path.name + ":") for name in names):
+            found.update(detect_video(path, names, stream))
+    return found
+
+
+def detect_video(path: Path, names: set[str], stream: bool):
+    """:func:`detect_named` for one video."""
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise ReferenceError(f"{path}: not a readable video")
+    detector, found, index = PupilDetector(), {}, 0
+    try:
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                return found
+            name = f"{path.name}:{index}"
+            if stream or name in names:
+                if not stream:
+                    detector.reset()
+                pupil = detector.detect(frame)
+                if name in names:
+                    found[name] = (pupil, (frame.shape[1], frame.shape[0]))
+            index += 1
+    finally:
+        capture.release()
+
+
+def major_axis_angle(ellipse: Ellipse) -> float:
+    """The major axis's direction in degrees, in [0, 180)."""
+    return (ellipse.angle + (0.0 if ellipse.width >= ellipse.height else 90.0)) % 180.0
+
+
+def compare(pupil, size: tuple[int, int], reference: Reference) -> dict[str, float]:
+    """Raw and convention-corrected centre distance, axes' relative error and major-axis angle difference."""
+    ours, theirs = pupil.ellipse, reference.ellipse
+    offset = pure_offset(*size)
+    turn = abs(major_axis_angle(ours) - major_axis_angle(theirs)) % 180.0
+    return {
+        "raw": math.dist(ours.centre, theirs.centre),
+        "corrected": math.dist(ours.centre, (theirs.cx + offset, theirs.cy + offset)),
+        "axes": max(abs(a / b - 1.0) for a, b in zip(sorted(ours.axes), sorted(theirs.axes))),
+        "angle": min(turn, 180.0 - turn) if theirs.minor < 0.9 * theirs.major else math.nan,
+    }
+
+
+def summarise(label: str, scores: list[dict[str, float]]) -> None:
+    """One line of medians and 90th percentiles over ``scores``."""
+    if not scores:
+        print(f"{label}: nothing compared")
+        return
+
+    def stat(key: str) -> str:
+        values = [s[key] for s in scores if not math.isnan(s[key])]
+        if not values:
+            return "—"
+        return f"median {statistics.median(values):.3f}, 90th percentile {np.percentile(values, 90):.3f}"
+
+    raw = np.asarray([s["raw"] for s in scores])
+    print(
+        f"{label}, {len(scores)} compared: centre distance raw {stat('raw')} px; with PuRe's pixel convention "
+        f"undone {stat('corrected')} px; raw within 0.3 px {100 * np.mean(raw <= 0.3):.1f}%, beyond 2 px "
+        f"{int(np.sum(raw > 2.0))}; axes' larger relative error {stat('axes')}; major-axis angle (reference "
+        f"minor/major < 0.9) {stat('angle')} deg",
+        flush=True,
+    )
+
+
+def bench_reference(args) -> int:
+    folder = Path(args.images)
+    csv_path = Path(args.reference) if args.reference else folder / "reference.csv"
+    try:
+        if not folder.is_dir():
+            raise ReferenceError(f"{folder}: not a folder (--images)")
+        rows = read_reference(csv_path)
+        found = detect_named(folder, {row.name for row in rows}, args.stream)
+    except ReferenceError as error:
+        print(f"error: {error}")
+        return 2
+    absent = [row.name for row in rows if row.name not in found]
+    if absent:
+        print(f"error: {csv_path}: {len(absent)} rows name no image or frame in {folder}, e.g. {absent[0]}")
+        return 2
+    groups: dict[str, list[dict[str, float]]] = {}
+    unsure, missed = 0, []
+    for row in rows:
+        pupil, size = found[row.name]
+        if row.confidence is not None and row.confidence < args.min_confidence:
+            unsure += 1
+            continue
+        if pupil.ellipse is None or pupil.blink:
+            missed.append(row.name)
+            print(f"{row.name} {size[0]}×{size[1]}: ours none (confidence {pupil.confidence:.3f})")
+            continue
+        score = compare(pupil, size, row)
+        groups.setdefault(row.name.split(":")[0] if ":" in row.name else "images", []).append(score)
+        e, r = pupil.ellipse, row.ellipse
+        print(
+            f"{row.name} {size[0]}×{size[1]}: ours ({e.cx:.2f}, {e.cy:.2f}) {e.minor:.1f}×{e.major:.1f} confidence "
+            f"{pupil.confidence:.3f}; reference ({r.cx:.2f}, {r.cy:.2f}) {r.minor:.1f}×{r.major:.1f}; raw "
+            f"{score['raw']:.3f} px, corrected {score['corrected']:.3f} px (offset {pure_offset(*size):.2f} px per axis)"
+        )
+    print(
+        f"{len(rows)} reference rows ({csv_path}): {unsure} below reference confidence {args.min_confidence}, "
+        f"{len(missed)} where ours found no pupil or flagged a blink"
+    )
+    for label, scores in sorted(groups.items()):
+        summarise(label, scores)
+    summarise("all", [score for scores in groups.values() for score in scores])
+    return 0
+
+
 def cpu_ms(run, *args) -> float:
     start = time.thread_time()
     run(*args)
@@ -157,10 +381,17 @@ def main(argv: list[str] | None = None) -> int:
     accuracy.add_argument("--participants", type=int, default=3)
     accuracy.add_argument("--frames", type=int, default=30, help="consecutive frames per participant and resolution")
     accuracy.add_argument("--condition", default="realistic", choices=sorted(CONDITIONS), help="imaging condition")
+    reference = sub.add_parser("reference", help="real images and video frames in a folder against a reference CSV")
+    reference.add_argument("--images", required=True, help="folder of images and videos")
+    reference.add_argument("--reference", help="reference CSV (default IMAGES/reference.csv; format in the docstring)")
+    reference.add_argument(
+        "--min-confidence", type=float, default=0.6, help="leave out rows whose reference confidence is below this"
+    )
+    reference.add_argument("--stream", action="store_true", help="feed each video's frames to one detector in order")
     speed = sub.add_parser("speed", help="the pupil stage on a 4K stream beside a full-frame blur")
     speed.add_argument("--frames", type=int, default=60)
     args = parser.parse_args(argv)
-    return {"accuracy": bench_accuracy, "speed": bench_speed}[args.bench](args)
+    return {"accuracy": bench_accuracy, "reference": bench_reference, "speed": bench_speed}[args.bench](args)
 
 
 if __name__ == "__main__":
