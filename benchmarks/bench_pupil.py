@@ -15,8 +15,13 @@ Two benchmarks, one command each:
   resolutions compare at one scale.
 - ``reference``: real eye images and videos in a folder against a reference CSV (see below), e.g.
   PuRe's results on them: per image or frame and overall, the median and 90th-percentile
-  distance of our centre to the reference's, raw and with PuRe's pixel convention undone, and
-  the axes' relative error.
+  distance of our centre to the reference's, raw and with the reference's pixel convention
+  undone, the axes' relative error and the major axis's angle. ``--cross`` adds a second
+  reference (another PuRe build, or the truth of rendered frames): ours against it, and the two
+  references against each other; ``--agree`` leaves out rows where they are further apart.
+- ``export``: rendered open-eye Study 2 frames as PNG with their true ellipses as a reference
+  CSV (``truth.csv``), so a reference detector can be scored against truth (``reference
+  --reference PURE.csv --cross truth.csv``).
 - ``speed``: a rendered 4K Study 2 stream; on each frame in turn, one full-frame Gaussian blur
   (σ = 2 px, the yardstick), the pupil stage in stream mode (the region tracked from the last
   frame) and from scratch (coarse search every frame); each one's median CPU time and ratio to
@@ -25,16 +30,19 @@ Two benchmarks, one command each:
 Run::
 
     python benchmarks/bench_pupil.py accuracy [--participants 3] [--frames 30] [--condition realistic]
-    python benchmarks/bench_pupil.py reference --images DIR [--reference CSV] [--min-confidence 0.6] [--stream]
+    python benchmarks/bench_pupil.py reference --images DIR [--reference CSV] [--cross CSV] [--agree PX]
+        [--min-confidence 0.6] [--stream]
+    python benchmarks/bench_pupil.py export --out DIR [--participants 2] [--frames 30] [--condition realistic] [--size 640x480]
     python benchmarks/bench_pupil.py speed [--frames 60]
 
 The reference CSV (``--reference``, default ``DIR/reference.csv``) has a header row and one row
-per image or video frame: ``name,cx,cy,width,height,angle[,confidence]``. ``name`` is the image's
+per image or video frame: ``name,cx,cy,width,height,angle[,confidence][,offset]``. ``name`` is the image's
 file name in DIR, or ``VIDEO:INDEX`` for frame INDEX (0-based, decode order) of a video in DIR;
 the ellipse is an OpenCV ``RotatedRect`` in the image's pixels (full axis lengths, ``width``
 along ``angle`` degrees), as ``glintmarkers.ellipse.Ellipse`` and PuRe's Python binding report
 it; ``confidence`` is the reference's own (rows below ``--min-confidence`` are left out and
-counted). Only the images and frames the CSV names are compared. Images are detected from
+counted); ``offset`` is what the reference's pixel convention takes off each axis of its centre
+(default: PuRe's, below; 0 for a detector that works on the full frame, or the truth). Only the images and frames the CSV names are compared. Images are detected from
 scratch, as PuRe does (it keeps no state between frames); with ``--stream`` a video's frames
 are all fed to one detector in order, as live, and the named ones compared.
 
@@ -44,8 +52,8 @@ PuRe's pixel convention, from its source (``pupil-labs/PuRe-open``, ``cpp/pure.c
 axes), the ellipse found there, and its centre multiplied by ``1/f``. With pixel centres aligned
 the shrunk frame's ``x`` is the full frame's ``(x + 0.5) / f − 0.5``, so PuRe's centre sits
 ``(1/f − 1) / 2`` px up and left of where it found the pupil (0.94 px per axis at 640×480, 0.54
-at 400×400; nothing for frames of 192² or fewer). The *corrected* distance adds that back to
-the reference centre on both axes; for a reference that is not PuRe's read only the raw one.
+at 400×400; nothing for frames of 192² or fewer). The *corrected* distance adds that (or the
+row's ``offset``) back to the reference centre on both axes.
 
 Making a CSV with PuRe (outside this repository: it is a measuring instrument, not a
 dependency). PuRe-open's code was removed from its default branch; commit ``6e0c044`` (17 Feb
@@ -58,7 +66,9 @@ then compile ``PuRe-open/cpp/pure.cpp`` with a small driver that, for each image
 colour and turned grey with ``cv::cvtColor(..., COLOR_BGR2GRAY)``, as PuRe's example does) and
 each decoded video frame, runs a fresh ``pure::Detector().detect(grey)`` and prints
 ``name, center.x, center.y, 2·axes.width, 2·axes.height, angle, confidence.value`` (PuRe's
-``axes`` are semi-axes; its Python binding doubles them the same way). Its result on the
+``axes`` are semi-axes; its Python binding doubles them the same way); a build with the shrink
+switched off (``if (false && input_area > target_area)`` in ``preprocess``, as PuRe-open's own
+later commit ``a01fb78`` did) gives a second reference with ``offset`` 0. Its result on the
 fixture must be the published centre (347.73, 259.92), axes 78.58 × 92.72, angle 137.46°,
 confidence 0.949.
 """
@@ -80,6 +90,7 @@ import cv2
 import numpy as np
 
 from glintmarkers.ellipse import Ellipse
+from glintmarkers.fileio import atomic_write_text
 from glintmarkers.pipeline.pupil import PupilDetector, to_grey
 from glintmarkers.sim import render_frame, study2
 from glintmarkers.sim.realism import CONDITIONS, apply_conditions
@@ -187,15 +198,29 @@ class ReferenceError(ValueError):
 
 @dataclass(frozen=True)
 class Reference:
-    """One row of the reference CSV: the reference's ellipse (and its confidence, if given) on one image or frame."""
+    """One row of a reference CSV: the reference's ellipse on one image or frame.
+
+    ``confidence`` is the reference's own, if given; ``offset`` what its pixel convention takes
+    off each axis of the centre, if given (else PuRe's, :func:`pure_offset`).
+    """
 
     name: str
     ellipse: Ellipse
     confidence: float | None
+    offset: float | None
+
+    def corrected_centre(self, size: tuple[int, int]) -> tuple[float, float]:
+        """The centre with the reference's pixel convention undone, on a frame of ``size``."""
+        offset = pure_offset(*size) if self.offset is None else self.offset
+        return (self.ellipse.cx + offset, self.ellipse.cy + offset)
 
 
-def read_reference(path: Path) -> list[Reference]:
-    """The rows of a reference CSV (format in the module docstring), in file order."""
+def _optional(row: dict, field: str) -> float | None:
+    return None if row.get(field) in (None, "") else float(row[field])
+
+
+def read_reference(path: Path) -> dict[str, Reference]:
+    """The rows of a reference CSV (format in the module docstring) by name, in file order."""
     try:
         text = path.read_text()
     except OSError as error:
@@ -203,17 +228,23 @@ def read_reference(path: Path) -> list[Reference]:
     reader = csv.DictReader(text.splitlines())
     missing = [field for field in REFERENCE_FIELDS if field not in (reader.fieldnames or ())]
     if missing:
-        raise ReferenceError(f"{path}: header lacks {', '.join(missing)} (needs {','.join(REFERENCE_FIELDS)}[,confidence])")
-    rows = []
+        raise ReferenceError(
+            f"{path}: header lacks {', '.join(missing)} (needs {','.join(REFERENCE_FIELDS)}[,confidence][,offset])"
+        )
+    rows = {}
     for line, row in enumerate(reader, start=2):
         try:
             values = [float(row[field]) for field in REFERENCE_FIELDS[1:]]
-            confidence = float(row["confidence"]) if row.get("confidence") not in (None, "") else None
+            confidence, offset = _optional(row, "confidence"), _optional(row, "offset")
         except (TypeError, ValueError):
-            raise ReferenceError(f"{path}: line {line}: cx, cy, width, height, angle and confidence must be numbers") from None
-        if not all(math.isfinite(v) for v in values):
-            raise ReferenceError(f"{path}: line {line}: the ellipse is not finite")
-        rows.append(Reference(row["name"], Ellipse(*values), confidence))
+            raise ReferenceError(
+                f"{path}: line {line}: cx, cy, width, height, angle, confidence and offset must be numbers"
+            ) from None
+        if not all(math.isfinite(v) for v in values) or min(values[2:4]) <= 0:
+            raise ReferenceError(f"{path}: line {line}: the ellipse is not finite with positive axes")
+        if row["name"] in rows:
+            raise ReferenceError(f"{path}: line {line}: {row['name']} is named twice")
+        rows[row["name"]] = Reference(row["name"], Ellipse(*values), confidence, offset)
     if not rows:
         raise ReferenceError(f"{path}: no rows")
     return rows
@@ -266,39 +297,55 @@ def major_axis_angle(ellipse: Ellipse) -> float:
     return (ellipse.angle + (0.0 if ellipse.width >= ellipse.height else 90.0)) % 180.0
 
 
-def compare(pupil, size: tuple[int, int], reference: Reference) -> dict[str, float]:
-    """Raw and convention-corrected centre distance, axes' relative error and major-axis angle difference."""
-    ours, theirs = pupil.ellipse, reference.ellipse
-    offset = pure_offset(*size)
+def compare(ours: Ellipse, size: tuple[int, int], reference: Reference) -> dict[str, float]:
+    """Raw and convention-corrected centre distance, the axes' larger relative error, the major axes' angle."""
+    theirs = reference.ellipse
     turn = abs(major_axis_angle(ours) - major_axis_angle(theirs)) % 180.0
     return {
+        "dx": ours.cx - theirs.cx,
+        "dy": ours.cy - theirs.cy,
         "raw": math.dist(ours.centre, theirs.centre),
-        "corrected": math.dist(ours.centre, (theirs.cx + offset, theirs.cy + offset)),
+        "corrected": math.dist(ours.centre, reference.corrected_centre(size)),
         "axes": max(abs(a / b - 1.0) for a, b in zip(sorted(ours.axes), sorted(theirs.axes))),
         "angle": min(turn, 180.0 - turn) if theirs.minor < 0.9 * theirs.major else math.nan,
     }
 
 
+def _signed(scores: list[dict[str, float]], x: str, y: str) -> str:
+    return f"({statistics.median(s[x] for s in scores):+.3f}, {statistics.median(s[y] for s in scores):+.3f})"
+
+
+def _stat(values: list[float]) -> str:
+    values = [v for v in values if not math.isnan(v)]
+    if not values:
+        return "—"
+    return f"median {statistics.median(values):.3f}, 90th percentile {np.percentile(values, 90):.3f}"
+
+
 def summarise(label: str, scores: list[dict[str, float]]) -> None:
-    """One line of medians and 90th percentiles over ``scores``."""
+    """Medians and 90th percentiles over ``scores``: ours against the reference (and the cross reference)."""
     if not scores:
         print(f"{label}: nothing compared")
         return
-
-    def stat(key: str) -> str:
-        values = [s[key] for s in scores if not math.isnan(s[key])]
-        if not values:
-            return "—"
-        return f"median {statistics.median(values):.3f}, 90th percentile {np.percentile(values, 90):.3f}"
-
     raw = np.asarray([s["raw"] for s in scores])
+    corrected = np.asarray([s["corrected"] for s in scores])
     print(
-        f"{label}, {len(scores)} compared: centre distance raw {stat('raw')} px; with PuRe's pixel convention "
-        f"undone {stat('corrected')} px; raw within 0.3 px {100 * np.mean(raw <= 0.3):.1f}%, beyond 2 px "
-        f"{int(np.sum(raw > 2.0))}; axes' larger relative error {stat('axes')}; major-axis angle (reference "
-        f"minor/major < 0.9) {stat('angle')} deg",
+        f"{label}, {len(scores)} compared: ours–reference centre raw {_stat(list(raw))} px, with the pixel convention "
+        f"undone {_stat(list(corrected))} px (within 0.3 px: raw {100 * np.mean(raw <= 0.3):.1f}%, corrected "
+        f"{100 * np.mean(corrected <= 0.3):.1f}%; beyond 2 px {int(np.sum(corrected > 2.0))}; median ours − reference "
+        f"(dx, dy) raw {_signed(scores, 'dx', 'dy')} px); axes' larger relative "
+        f"error {_stat([s['axes'] for s in scores])}; major-axis angle (reference minor/major < 0.9) "
+        f"{_stat([s['angle'] for s in scores])} deg",
         flush=True,
     )
+    if "cross" in scores[0]:
+        print(
+            f"{label}: ours–cross reference centre (corrected) {_stat([s['cross'] for s in scores])} px; "
+            f"reference–cross reference {_stat([s['between_raw'] for s in scores])} px raw, "
+            f"{_stat([s['between'] for s in scores])} px both corrected (median reference raw − cross corrected "
+            f"(dx, dy) {_signed(scores, 'between_dx', 'between_dy')} px)",
+            flush=True,
+        )
 
 
 def bench_reference(args) -> int:
@@ -308,40 +355,80 @@ def bench_reference(args) -> int:
         if not folder.is_dir():
             raise ReferenceError(f"{folder}: not a folder (--images)")
         rows = read_reference(csv_path)
-        found = detect_named(folder, {row.name for row in rows}, args.stream)
+        cross = read_reference(Path(args.cross)) if args.cross else None
+        found = detect_named(folder, set(rows), args.stream)
     except ReferenceError as error:
         print(f"error: {error}")
         return 2
-    absent = [row.name for row in rows if row.name not in found]
+    absent = [name for name in rows if name not in found]
     if absent:
         print(f"error: {csv_path}: {len(absent)} rows name no image or frame in {folder}, e.g. {absent[0]}")
         return 2
     groups: dict[str, list[dict[str, float]]] = {}
-    unsure, missed = 0, []
-    for row in rows:
-        pupil, size = found[row.name]
-        if row.confidence is not None and row.confidence < args.min_confidence:
+    unsure, disagree, missed = 0, 0, 0
+    for name, row in rows.items():
+        pupil, size = found[name]
+        other = None if cross is None else cross.get(name)
+        if (row.confidence or 1.0) < args.min_confidence or (cross is not None and other is None):
             unsure += 1
             continue
-        if pupil.ellipse is None or pupil.blink:
-            missed.append(row.name)
-            print(f"{row.name} {size[0]}×{size[1]}: ours none (confidence {pupil.confidence:.3f})")
+        between = None if other is None else math.dist(row.corrected_centre(size), other.corrected_centre(size))
+        if between is not None and args.agree is not None and between > args.agree:
+            disagree += 1
             continue
-        score = compare(pupil, size, row)
-        groups.setdefault(row.name.split(":")[0] if ":" in row.name else "images", []).append(score)
+        if pupil.ellipse is None or pupil.blink:
+            missed += 1
+            print(f"{name} {size[0]}×{size[1]}: ours none (confidence {pupil.confidence:.3f})")
+            continue
+        score = compare(pupil.ellipse, size, row)
+        if other is not None:
+            centre = other.corrected_centre(size)
+            score.update(
+                cross=compare(pupil.ellipse, size, other)["corrected"],
+                between=between,
+                between_raw=math.dist(row.ellipse.centre, centre),
+                between_dx=row.ellipse.cx - centre[0],
+                between_dy=row.ellipse.cy - centre[1],
+            )
+        groups.setdefault(name.split(":")[0] if ":" in name else "images", []).append(score)
         e, r = pupil.ellipse, row.ellipse
         print(
-            f"{row.name} {size[0]}×{size[1]}: ours ({e.cx:.2f}, {e.cy:.2f}) {e.minor:.1f}×{e.major:.1f} confidence "
+            f"{name} {size[0]}×{size[1]}: ours ({e.cx:.2f}, {e.cy:.2f}) {e.minor:.1f}×{e.major:.1f} confidence "
             f"{pupil.confidence:.3f}; reference ({r.cx:.2f}, {r.cy:.2f}) {r.minor:.1f}×{r.major:.1f}; raw "
-            f"{score['raw']:.3f} px, corrected {score['corrected']:.3f} px (offset {pure_offset(*size):.2f} px per axis)"
+            f"{score['raw']:.3f} px, corrected {score['corrected']:.3f} px"
+            + ("" if other is None else f"; cross {score['cross']:.3f} px, reference–cross {between:.3f} px")
         )
     print(
-        f"{len(rows)} reference rows ({csv_path}): {unsure} below reference confidence {args.min_confidence}, "
-        f"{len(missed)} where ours found no pupil or flagged a blink"
+        f"{len(rows)} reference rows ({csv_path}): {unsure} left out (reference confidence below {args.min_confidence}"
+        + (", or no cross reference row" if cross else "")
+        + ")"
+        + ("" if args.agree is None else f", {disagree} where reference and cross reference are over {args.agree} px apart")
+        + f", {missed} where ours found no pupil or flagged a blink"
     )
     for label, scores in sorted(groups.items()):
         summarise(label, scores)
     summarise("all", [score for scores in groups.values() for score in scores])
+    return 0
+
+
+def bench_export(args) -> int:
+    """Rendered open-eye frames as PNG and their true ellipses as a reference CSV (``truth.csv``, offset 0)."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    width, height = args.size
+    lines = ["name,cx,cy,width,height,angle,offset"]
+    for participant in range(args.participants):
+        for index, (image, truth) in enumerate(rendered_stream(participant, (width, height), args.frames, args.condition)):
+            if truth.blinking or truth.pupil.visible_fraction < 0.999:
+                continue
+            name = f"p{participant}-f{index:03d}.png"
+            if not cv2.imwrite(str(out / name), image):
+                print(f"error: {out / name}: cannot write")
+                return 2
+            e = truth.pupil.ellipse
+            lines.append(f"{name},{e.cx:.4f},{e.cy:.4f},{e.width:.4f},{e.height:.4f},{e.angle:.4f},0")
+    atomic_write_text(out / "truth.csv", "\n".join(lines) + "\n")
+    print(f"{len(lines) - 1} open-eye frames ({width}×{height}, {args.condition}) and truth.csv written to {out}")
     return 0
 
 
@@ -374,6 +461,14 @@ def bench_speed(args) -> int:
     return 0
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 640x480") from None
+    return width, height
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="bench", required=True)
@@ -388,10 +483,21 @@ def main(argv: list[str] | None = None) -> int:
         "--min-confidence", type=float, default=0.6, help="leave out rows whose reference confidence is below this"
     )
     reference.add_argument("--stream", action="store_true", help="feed each video's frames to one detector in order")
+    reference.add_argument("--cross", help="a second reference CSV (e.g. another PuRe build, or the truth) to compare with")
+    reference.add_argument(
+        "--agree", type=float, help="leave out rows whose reference and cross reference centres are more than this apart (px)"
+    )
+    export = sub.add_parser("export", help="rendered open-eye frames and their true ellipses as a reference CSV")
+    export.add_argument("--out", required=True, help="folder to write the PNGs and truth.csv into")
+    export.add_argument("--participants", type=int, default=2)
+    export.add_argument("--frames", type=int, default=30)
+    export.add_argument("--condition", default="realistic", choices=sorted(CONDITIONS), help="imaging condition")
+    export.add_argument("--size", type=_size, default=(640, 480), help="WIDTHxHEIGHT (default 640x480)")
     speed = sub.add_parser("speed", help="the pupil stage on a 4K stream beside a full-frame blur")
     speed.add_argument("--frames", type=int, default=60)
     args = parser.parse_args(argv)
-    return {"accuracy": bench_accuracy, "reference": bench_reference, "speed": bench_speed}[args.bench](args)
+    benches = {"accuracy": bench_accuracy, "reference": bench_reference, "export": bench_export, "speed": bench_speed}
+    return benches[args.bench](args)
 
 
 if __name__ == "__main__":
