@@ -19,6 +19,8 @@ Two benchmarks, one command each:
   undone, the axes' relative error and the major axis's angle. ``--cross`` adds a second
   reference (another PuRe build, or the truth of rendered frames): ours against it, and the two
   references against each other; ``--agree`` leaves out rows where they are further apart.
+  ``--pupil-from`` scores another ``pupil.py`` (e.g. a branch's, from ``git show``) on the same
+  frames in the same run.
 - ``export``: rendered open-eye Study 2 frames as PNG with their true ellipses as a reference
   CSV (``truth.csv``), so a reference detector can be scored against truth (``reference
   --reference PURE.csv --cross truth.csv``).
@@ -31,7 +33,7 @@ Run::
 
     python benchmarks/bench_pupil.py accuracy [--participants 3] [--frames 30] [--condition realistic]
     python benchmarks/bench_pupil.py reference --images DIR [--reference CSV] [--cross CSV] [--agree PX]
-        [--min-confidence 0.6] [--stream]
+        [--min-confidence 0.6] [--stream] [--pupil-from PUPIL.py] [--quiet]
     python benchmarks/bench_pupil.py export --out DIR [--participants 2] [--frames 30] [--condition realistic] [--size 640x480]
     python benchmarks/bench_pupil.py speed [--frames 60]
 
@@ -77,9 +79,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 import math
 import os
 import statistics
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -250,7 +254,7 @@ def read_reference(path: Path) -> dict[str, Reference]:
     return rows
 
 
-def detect_named(folder: Path, names: set[str], stream: bool):
+def detect_named(folder: Path, names: set[str], stream: bool, detector_class=PupilDetector):
     """``{name: (pupil, (width, height))}`` for each image and video frame of ``folder`` that ``names`` holds.
 
     Images are detected from scratch; a video's frames by one detector in decode order when
@@ -263,18 +267,18 @@ def detect_named(folder: Path, names: set[str], stream: bool):
             image = cv2.imread(str(path), cv2.IMREAD_COLOR)
             if image is None:
                 raise ReferenceError(f"{path}: not a readable image")
-            found[path.name] = (PupilDetector().detect(image), (image.shape[1], image.shape[0]))
+            found[path.name] = (detector_class().detect(image), (image.shape[1], image.shape[0]))
         elif suffix in VIDEO_SUFFIXES and any(name.startswith(path.name + ":") for name in names):
-            found.update(detect_video(path, names, stream))
+            found.update(detect_video(path, names, stream, detector_class))
     return found
 
 
-def detect_video(path: Path, names: set[str], stream: bool):
+def detect_video(path: Path, names: set[str], stream: bool, detector_class=PupilDetector):
     """:func:`detect_named` for one video."""
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise ReferenceError(f"{path}: not a readable video")
-    detector, found, index = PupilDetector(), {}, 0
+    detector, found, index = detector_class(), {}, 0
     try:
         while True:
             ok, frame = capture.read()
@@ -348,37 +352,35 @@ def summarise(label: str, scores: list[dict[str, float]]) -> None:
         )
 
 
-def bench_reference(args) -> int:
-    folder = Path(args.images)
-    csv_path = Path(args.reference) if args.reference else folder / "reference.csv"
-    try:
-        if not folder.is_dir():
-            raise ReferenceError(f"{folder}: not a folder (--images)")
-        rows = read_reference(csv_path)
-        cross = read_reference(Path(args.cross)) if args.cross else None
-        found = detect_named(folder, set(rows), args.stream)
-    except ReferenceError as error:
-        print(f"error: {error}")
-        return 2
-    absent = [name for name in rows if name not in found]
-    if absent:
-        print(f"error: {csv_path}: {len(absent)} rows name no image or frame in {folder}, e.g. {absent[0]}")
-        return 2
+def load_pupil_module(path: Path):
+    """Another ``pupil.py`` (e.g. a branch's, saved with ``git show BRANCH:glintmarkers/pipeline/pupil.py``) as a module."""
+    spec = importlib.util.spec_from_file_location("pupil_under_test", path)
+    if spec is None or spec.loader is None or not path.is_file():
+        raise ReferenceError(f"{path}: not a Python file (--pupil-from)")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def score_rows(rows, cross, found, args, show: bool):
+    """Scores of one detector's ``found`` pupils against the rows, grouped by video (or ``images``), and counts."""
     groups: dict[str, list[dict[str, float]]] = {}
-    unsure, disagree, missed = 0, 0, 0
+    counts = {"unsure": 0, "disagree": 0, "missed": 0}
     for name, row in rows.items():
         pupil, size = found[name]
         other = None if cross is None else cross.get(name)
         if (row.confidence or 1.0) < args.min_confidence or (cross is not None and other is None):
-            unsure += 1
+            counts["unsure"] += 1
             continue
         between = None if other is None else math.dist(row.corrected_centre(size), other.corrected_centre(size))
         if between is not None and args.agree is not None and between > args.agree:
-            disagree += 1
+            counts["disagree"] += 1
             continue
         if pupil.ellipse is None or pupil.blink:
-            missed += 1
-            print(f"{name} {size[0]}×{size[1]}: ours none (confidence {pupil.confidence:.3f})")
+            counts["missed"] += 1
+            if show:
+                print(f"{name} {size[0]}×{size[1]}: ours none (confidence {pupil.confidence:.3f})")
             continue
         score = compare(pupil.ellipse, size, row)
         if other is not None:
@@ -391,23 +393,49 @@ def bench_reference(args) -> int:
                 between_dy=row.ellipse.cy - centre[1],
             )
         groups.setdefault(name.split(":")[0] if ":" in name else "images", []).append(score)
-        e, r = pupil.ellipse, row.ellipse
+        if show:
+            e, r = pupil.ellipse, row.ellipse
+            print(
+                f"{name} {size[0]}×{size[1]}: ours ({e.cx:.2f}, {e.cy:.2f}) {e.minor:.1f}×{e.major:.1f} confidence "
+                f"{pupil.confidence:.3f}; reference ({r.cx:.2f}, {r.cy:.2f}) {r.minor:.1f}×{r.major:.1f}; raw "
+                f"{score['raw']:.3f} px, corrected {score['corrected']:.3f} px"
+                + ("" if other is None else f"; cross {score['cross']:.3f} px, reference–cross {between:.3f} px")
+            )
+    return groups, counts
+
+
+def bench_reference(args) -> int:
+    folder = Path(args.images)
+    csv_path = Path(args.reference) if args.reference else folder / "reference.csv"
+    detectors = {"this tree": PupilDetector}
+    try:
+        if not folder.is_dir():
+            raise ReferenceError(f"{folder}: not a folder (--images)")
+        rows = read_reference(csv_path)
+        cross = read_reference(Path(args.cross)) if args.cross else None
+        if args.pupil_from:
+            detectors[args.pupil_from] = load_pupil_module(Path(args.pupil_from)).PupilDetector
+        found = {label: detect_named(folder, set(rows), args.stream, cls) for label, cls in detectors.items()}
+    except ReferenceError as error:
+        print(f"error: {error}")
+        return 2
+    absent = [name for name in rows if name not in found["this tree"]]
+    if absent:
+        print(f"error: {csv_path}: {len(absent)} rows name no image or frame in {folder}, e.g. {absent[0]}")
+        return 2
+    for label in detectors:
+        groups, counts = score_rows(rows, cross, found[label], args, show=label == "this tree" and not args.quiet)
         print(
-            f"{name} {size[0]}×{size[1]}: ours ({e.cx:.2f}, {e.cy:.2f}) {e.minor:.1f}×{e.major:.1f} confidence "
-            f"{pupil.confidence:.3f}; reference ({r.cx:.2f}, {r.cy:.2f}) {r.minor:.1f}×{r.major:.1f}; raw "
-            f"{score['raw']:.3f} px, corrected {score['corrected']:.3f} px"
-            + ("" if other is None else f"; cross {score['cross']:.3f} px, reference–cross {between:.3f} px")
+            f"[{label}] {len(rows)} reference rows ({csv_path}): {counts['unsure']} left out (reference confidence "
+            f"below {args.min_confidence}"
+            + (", or no cross reference row" if cross else "")
+            + ")"
+            + ("" if args.agree is None else f", {counts['disagree']} where the references are over {args.agree} px apart")
+            + f", {counts['missed']} where ours found no pupil or flagged a blink"
         )
-    print(
-        f"{len(rows)} reference rows ({csv_path}): {unsure} left out (reference confidence below {args.min_confidence}"
-        + (", or no cross reference row" if cross else "")
-        + ")"
-        + ("" if args.agree is None else f", {disagree} where reference and cross reference are over {args.agree} px apart")
-        + f", {missed} where ours found no pupil or flagged a blink"
-    )
-    for label, scores in sorted(groups.items()):
-        summarise(label, scores)
-    summarise("all", [score for scores in groups.values() for score in scores])
+        for group, scores in sorted(groups.items()):
+            summarise(f"[{label}] {group}", scores)
+        summarise(f"[{label}] all", [score for scores in groups.values() for score in scores])
     return 0
 
 
@@ -487,6 +515,8 @@ def main(argv: list[str] | None = None) -> int:
     reference.add_argument(
         "--agree", type=float, help="leave out rows whose reference and cross reference centres are more than this apart (px)"
     )
+    reference.add_argument("--pupil-from", help="also score another pupil.py (e.g. a branch's) on the same frames")
+    reference.add_argument("--quiet", action="store_true", help="summaries only, no line per image or frame")
     export = sub.add_parser("export", help="rendered open-eye frames and their true ellipses as a reference CSV")
     export.add_argument("--out", required=True, help="folder to write the PNGs and truth.csv into")
     export.add_argument("--participants", type=int, default=2)
