@@ -43,7 +43,7 @@ file name in DIR, or ``VIDEO:INDEX`` for frame INDEX (0-based, decode order) of 
 the ellipse is an OpenCV ``RotatedRect`` in the image's pixels (full axis lengths, ``width``
 along ``angle`` degrees), as ``glintmarkers.ellipse.Ellipse`` and PuRe's Python binding report
 it; ``confidence`` is the reference's own (rows below ``--min-confidence`` are left out and
-counted); ``offset`` is what the reference's pixel convention takes off each axis of its centre
+counted, as are rows with axes of 0 or less: the reference found no pupil); ``offset`` is what the reference's pixel convention takes off each axis of its centre
 (default: PuRe's, below; 0 for a detector that works on the full frame, or the truth). Only the images and frames the CSV names are compared. Images are detected from
 scratch, as PuRe does (it keeps no state between frames); with ``--stream`` a video's frames
 are all fed to one detector in order, as live, and the named ones compared.
@@ -204,12 +204,13 @@ class ReferenceError(ValueError):
 class Reference:
     """One row of a reference CSV: the reference's ellipse on one image or frame.
 
-    ``confidence`` is the reference's own, if given; ``offset`` what its pixel convention takes
+    ``ellipse`` is ``None`` where the reference found no pupil (axes of 0 or less, as PuRe reports
+    none). ``confidence`` is the reference's own, if given; ``offset`` what its pixel convention takes
     off each axis of the centre, if given (else PuRe's, :func:`pure_offset`).
     """
 
     name: str
-    ellipse: Ellipse
+    ellipse: Ellipse | None
     confidence: float | None
     offset: float | None
 
@@ -244,11 +245,12 @@ def read_reference(path: Path) -> dict[str, Reference]:
             raise ReferenceError(
                 f"{path}: line {line}: cx, cy, width, height, angle, confidence and offset must be numbers"
             ) from None
-        if not all(math.isfinite(v) for v in values) or min(values[2:4]) <= 0:
-            raise ReferenceError(f"{path}: line {line}: the ellipse is not finite with positive axes")
+        if not all(math.isfinite(v) for v in values):
+            raise ReferenceError(f"{path}: line {line}: the ellipse is not finite")
         if row["name"] in rows:
             raise ReferenceError(f"{path}: line {line}: {row['name']} is named twice")
-        rows[row["name"]] = Reference(row["name"], Ellipse(*values), confidence, offset)
+        ellipse = Ellipse(*values) if min(values[2:4]) > 0 else None
+        rows[row["name"]] = Reference(row["name"], ellipse, confidence, offset)
     if not rows:
         raise ReferenceError(f"{path}: no rows")
     return rows
@@ -370,7 +372,10 @@ def score_rows(rows, cross, found, args, show: bool):
     for name, row in rows.items():
         pupil, size = found[name]
         other = None if cross is None else cross.get(name)
-        if (row.confidence or 1.0) < args.min_confidence or (cross is not None and other is None):
+        unusable = [
+            r for r in (row, other) if r is not None and (r.ellipse is None or (r.confidence or 1.0) < args.min_confidence)
+        ]
+        if unusable or (cross is not None and other is None):
             counts["unsure"] += 1
             continue
         between = None if other is None else math.dist(row.corrected_centre(size), other.corrected_centre(size))
@@ -426,9 +431,9 @@ def bench_reference(args) -> int:
     for label in detectors:
         groups, counts = score_rows(rows, cross, found[label], args, show=label == "this tree" and not args.quiet)
         print(
-            f"[{label}] {len(rows)} reference rows ({csv_path}): {counts['unsure']} left out (reference confidence "
-            f"below {args.min_confidence}"
-            + (", or no cross reference row" if cross else "")
+            f"[{label}] {len(rows)} reference rows ({csv_path}): {counts['unsure']} left out (no reference pupil or "
+            f"its confidence below {args.min_confidence}"
+            + (", in either reference, or no cross reference row" if cross else "")
             + ")"
             + ("" if args.agree is None else f", {counts['disagree']} where the references are over {args.agree} px apart")
             + f", {counts['missed']} where ours found no pupil or flagged a blink"
