@@ -1,6 +1,6 @@
 """Accuracy and speed of the pupil stage (``glintmarkers.pipeline.pupil``), one core, CPU time.
 
-Two benchmarks, one command each:
+Four benchmarks, one command each:
 
 - ``accuracy``: the real NIR fixture (``../shared/fixtures/nir-eyes/pure-open-eye.png``): the
   centre's distance to PuRe's published result (as published and with its pixel convention
@@ -34,28 +34,36 @@ Run::
     python benchmarks/bench_pupil.py accuracy [--participants 3] [--frames 30] [--condition realistic]
     python benchmarks/bench_pupil.py reference --images DIR [--reference CSV] [--cross CSV] [--agree PX]
         [--min-confidence 0.6] [--stream] [--pupil-from PUPIL.py] [--quiet]
-    python benchmarks/bench_pupil.py export --out DIR [--participants 2] [--frames 30] [--condition realistic] [--size 640x480]
+    python benchmarks/bench_pupil.py export --out DIR [--participants 2] [--frames 30] [--condition realistic]
+        [--size 640x480]
     python benchmarks/bench_pupil.py speed [--frames 60]
 
-The reference CSV (``--reference``, default ``DIR/reference.csv``) has a header row and one row
-per image or video frame: ``name,cx,cy,width,height,angle[,confidence][,offset]``. ``name`` is the image's
-file name in DIR, or ``VIDEO:INDEX`` for frame INDEX (0-based, decode order) of a video in DIR;
-the ellipse is an OpenCV ``RotatedRect`` in the image's pixels (full axis lengths, ``width``
-along ``angle`` degrees), as ``glintmarkers.ellipse.Ellipse`` and PuRe's Python binding report
-it; ``confidence`` is the reference's own (rows below ``--min-confidence`` are left out and
-counted, as are rows with axes of 0 or less: the reference found no pupil); ``offset`` is what the reference's pixel convention takes off each axis of its centre
-(default: PuRe's, below; 0 for a detector that works on the full frame, or the truth). Only the images and frames the CSV names are compared. Images are detected from
-scratch, as PuRe does (it keeps no state between frames); with ``--stream`` a video's frames
-are all fed to one detector in order, as live, and the named ones compared.
+The reference CSV (``--reference``, default ``DIR/reference.csv``) has a header row and one
+row per image or video frame: ``name,cx,cy,width,height,angle[,confidence][,offset]``.
+
+- ``name``: the image's file name in DIR, or ``VIDEO:INDEX`` for frame INDEX (0-based, decode
+  order) of a video in DIR. Only the images and frames the CSV names are compared.
+- ``cx … angle``: an OpenCV ``RotatedRect`` in the image's pixels (full axis lengths, ``width``
+  along ``angle`` degrees), as ``glintmarkers.ellipse.Ellipse`` and PuRe's Python binding report
+  it. Axes of 0 or less mean the reference found no pupil: the row is left out and counted.
+- ``confidence``: the reference's own; rows below ``--min-confidence`` are left out and counted.
+- ``offset``: what the reference's pixel convention takes off each axis of its centre (below);
+  default PuRe-open's, 0 for a detector that works on the full frame, or the truth.
+
+Images are detected from scratch, as PuRe does (it keeps no state between frames); with
+``--stream`` a video's frames are all fed to one detector in order, as live.
 
 PuRe's pixel convention, from its source (``pupil-labs/PuRe-open``, ``cpp/pure.cpp``,
 ``Detector::preprocess`` and ``postprocess``): a frame of more than 192² pixels is shrunk by
-``f = sqrt(192² / (width × height))`` (``cv::resize`` with ``INTER_AREA``, the same ``f`` on both
-axes), the ellipse found there, and its centre multiplied by ``1/f``. With pixel centres aligned
-the shrunk frame's ``x`` is the full frame's ``(x + 0.5) / f − 0.5``, so PuRe's centre sits
-``(1/f − 1) / 2`` px up and left of where it found the pupil (0.94 px per axis at 640×480, 0.54
-at 400×400; nothing for frames of 192² or fewer). The *corrected* distance adds that (or the
-row's ``offset``) back to the reference centre on both axes.
+``f = sqrt(192² / (width × height))`` (``cv::resize``, ``INTER_AREA``, the same ``f`` on both
+axes), the ellipse found there, and its centre multiplied by ``1/f``. With pixel centres
+aligned the shrunk frame's ``x`` is the full frame's ``(x + 0.5) / f − 0.5``, so PuRe's centre
+sits ``(1/f − 1) / 2`` px up and left of where it found the pupil (0.94 px per axis at 640×480,
+0.54 at 400×400, nothing at 192² or fewer pixels). PuRe by its author (``tcsantini/eyerec``,
+``PuRe::implDetect``) does the same with ``s = min(320 / width, 240 / height, 1)`` and
+``INTER_LINEAR``: its offset is ``(1/s − 1) / 2`` (0.5 px at 640×480), to be given in the
+``offset`` column. The *corrected* distance adds the offset back to the reference's centre on
+both axes.
 
 Making a CSV with PuRe (outside this repository: it is a measuring instrument, not a
 dependency). PuRe-open's code was removed from its default branch; commit ``6e0c044`` (17 Feb
@@ -68,11 +76,14 @@ then compile ``PuRe-open/cpp/pure.cpp`` with a small driver that, for each image
 colour and turned grey with ``cv::cvtColor(..., COLOR_BGR2GRAY)``, as PuRe's example does) and
 each decoded video frame, runs a fresh ``pure::Detector().detect(grey)`` and prints
 ``name, center.x, center.y, 2·axes.width, 2·axes.height, angle, confidence.value`` (PuRe's
-``axes`` are semi-axes; its Python binding doubles them the same way); a build with the shrink
-switched off (``if (false && input_area > target_area)`` in ``preprocess``, as PuRe-open's own
-later commit ``a01fb78`` did) gives a second reference with ``offset`` 0. Its result on the
+``axes`` are semi-axes; its Python binding doubles them the same way). Its result on the
 fixture must be the published centre (347.73, 259.92), axes 78.58 × 92.72, angle 137.46°,
-confidence 0.949.
+confidence 0.949. A build with the shrink switched off (``if (false && input_area >
+target_area)`` in ``preprocess``, as PuRe-open's own later commit ``a01fb78`` did) gives a
+second reference with ``offset`` 0. ``tcsantini/eyerec``'s ``PuRe().detect(grey, params)``
+(``params.roi`` the whole frame; its ``Pupil`` is a ``RotatedRect`` with full axes) gives a
+third; on the fixture it gives (348.01, 260.44), axes 79.15 × 92.11: the fixture README's
+"independent build".
 """
 
 from __future__ import annotations
@@ -94,7 +105,7 @@ import cv2
 import numpy as np
 
 from glintmarkers.ellipse import Ellipse
-from glintmarkers.fileio import atomic_write_text
+from glintmarkers.fileio import atomic_write_bytes, atomic_write_text
 from glintmarkers.pipeline.pupil import PupilDetector, to_grey
 from glintmarkers.sim import render_frame, study2
 from glintmarkers.sim.realism import CONDITIONS, apply_conditions
@@ -102,7 +113,8 @@ from glintmarkers.sim.realism import CONDITIONS, apply_conditions
 cv2.setNumThreads(1)
 
 FIXTURE = Path(__file__).resolve().parents[1] / ".." / "shared" / "fixtures" / "nir-eyes" / "pure-open-eye.png"
-#: PuRe's published centre for the fixture, and an independent PuRe build's (fixtures README).
+#: PuRe's published centre for the fixture, and an independent PuRe build's (fixtures README; PuRe by
+#: its author, ``tcsantini/eyerec``, gives it: see the module docstring).
 PURE_PUBLISHED = (347.73, 259.92)
 PURE_INDEPENDENT = (348.0, 260.5)
 #: PuRe works on frames of at most this many pixels, shrinking larger ones (``cpp/pure.cpp``).
@@ -213,6 +225,10 @@ class Reference:
     ellipse: Ellipse | None
     confidence: float | None
     offset: float | None
+
+    def usable(self, min_confidence: float) -> bool:
+        """Whether the reference found a pupil, with at least ``min_confidence`` if it gives one."""
+        return self.ellipse is not None and (self.confidence is None or self.confidence >= min_confidence)
 
     def corrected_centre(self, size: tuple[int, int]) -> tuple[float, float]:
         """The centre with the reference's pixel convention undone, on a frame of ``size``."""
@@ -372,10 +388,7 @@ def score_rows(rows, cross, found, args, show: bool):
     for name, row in rows.items():
         pupil, size = found[name]
         other = None if cross is None else cross.get(name)
-        unusable = [
-            r for r in (row, other) if r is not None and (r.ellipse is None or (r.confidence or 1.0) < args.min_confidence)
-        ]
-        if unusable or (cross is not None and other is None):
+        if not row.usable(args.min_confidence) or (cross is not None and not (other and other.usable(args.min_confidence))):
             counts["unsure"] += 1
             continue
         between = None if other is None else math.dist(row.corrected_centre(size), other.corrected_centre(size))
@@ -455,9 +468,7 @@ def bench_export(args) -> int:
             if truth.blinking or truth.pupil.visible_fraction < 0.999:
                 continue
             name = f"p{participant}-f{index:03d}.png"
-            if not cv2.imwrite(str(out / name), image):
-                print(f"error: {out / name}: cannot write")
-                return 2
+            atomic_write_bytes(out / name, cv2.imencode(".png", image)[1].tobytes())
             e = truth.pupil.ellipse
             lines.append(f"{name},{e.cx:.4f},{e.cy:.4f},{e.width:.4f},{e.height:.4f},{e.angle:.4f},0")
     atomic_write_text(out / "truth.csv", "\n".join(lines) + "\n")
