@@ -93,3 +93,27 @@ def test_a_bad_reference_csv_is_one_line_naming_the_file(bench, tmp_path, capsys
     assert bench.main(["reference", "--images", str(tmp_path)]) == 2
     out = capsys.readouterr().out
     assert out.count("\n") == 1 and str(tmp_path / "reference.csv") in out and message in out
+
+
+def test_exported_frames_and_a_video_of_them_are_scored_against_their_truth(bench, tmp_path, capsys):
+    """``export`` writes rendered open-eye frames and their true ellipses; ``reference`` scores them as
+    images, and as frames ``clip.avi:INDEX`` of a video made from them (from scratch and streamed)."""
+    assert bench.main(["export", "--out", str(tmp_path), "--participants", "1", "--frames", "2"]) == 0
+    truth = (tmp_path / "truth.csv").read_text().splitlines()
+    assert truth[0] == "name,cx,cy,width,height,angle,offset" and len(truth) == 3
+    names = [line.split(",")[0] for line in truth[1:]]
+    writer = cv2.VideoWriter(str(tmp_path / "clip.avi"), cv2.VideoWriter_fourcc(*"MJPG"), 15, (640, 480))
+    for name in names:
+        writer.write(cv2.imread(str(tmp_path / name)))
+    writer.release()
+    video_csv = tmp_path / "video.csv"
+    video_csv.write_text("\n".join([truth[0]] + [f"clip.avi:{i}," + line.split(",", 1)[1] for i, line in enumerate(truth[1:])]))
+    capsys.readouterr()
+    assert bench.main(["reference", "--images", str(tmp_path), "--reference", str(tmp_path / "truth.csv")]) == 0
+    assert "[this tree] images, 2 compared" in capsys.readouterr().out
+    for stream in ([], ["--stream"]):
+        assert bench.main(["reference", "--images", str(tmp_path), "--reference", str(video_csv), *stream]) == 0
+        out = capsys.readouterr().out
+        assert "[this tree] clip.avi, 2 compared" in out and "[this tree] images" not in out
+        median = float(out.split("[this tree] all, 2 compared: ours–reference centre raw median ")[1].split(",")[0])
+        assert median < 0.3  # the renderer's truth, through MJPEG
