@@ -208,7 +208,7 @@ VIDEO_SUFFIXES = {".mp4", ".avi", ".mkv", ".mov", ".mjpeg"}
 REFERENCE_FIELDS = ("name", "cx", "cy", "width", "height", "angle")
 
 
-class ReferenceError(ValueError):
+class BadReference(ValueError):
     """A reference CSV or the folder it describes cannot be used: the message names the file and the problem."""
 
 
@@ -245,11 +245,11 @@ def read_reference(path: Path) -> dict[str, Reference]:
     try:
         text = path.read_text()
     except OSError as error:
-        raise ReferenceError(f"{path}: cannot read the reference CSV ({error.strerror})") from None
+        raise BadReference(f"{path}: cannot read the reference CSV ({error.strerror})") from None
     reader = csv.DictReader(text.splitlines())
     missing = [field for field in REFERENCE_FIELDS if field not in (reader.fieldnames or ())]
     if missing:
-        raise ReferenceError(
+        raise BadReference(
             f"{path}: header lacks {', '.join(missing)} (needs {','.join(REFERENCE_FIELDS)}[,confidence][,offset])"
         )
     rows = {}
@@ -258,17 +258,17 @@ def read_reference(path: Path) -> dict[str, Reference]:
             values = [float(row[field]) for field in REFERENCE_FIELDS[1:]]
             confidence, offset = _optional(row, "confidence"), _optional(row, "offset")
         except (TypeError, ValueError):
-            raise ReferenceError(
+            raise BadReference(
                 f"{path}: line {line}: cx, cy, width, height, angle, confidence and offset must be numbers"
             ) from None
         if not all(math.isfinite(v) for v in values):
-            raise ReferenceError(f"{path}: line {line}: the ellipse is not finite")
+            raise BadReference(f"{path}: line {line}: the ellipse is not finite")
         if row["name"] in rows:
-            raise ReferenceError(f"{path}: line {line}: {row['name']} is named twice")
+            raise BadReference(f"{path}: line {line}: {row['name']} is named twice")
         ellipse = Ellipse(*values) if min(values[2:4]) > 0 else None
         rows[row["name"]] = Reference(row["name"], ellipse, confidence, offset)
     if not rows:
-        raise ReferenceError(f"{path}: no rows")
+        raise BadReference(f"{path}: no rows")
     return rows
 
 
@@ -284,7 +284,7 @@ def detect_named(folder: Path, names: set[str], stream: bool, detector_class=Pup
         if suffix in IMAGE_SUFFIXES and path.name in names:
             image = cv2.imread(str(path), cv2.IMREAD_COLOR)
             if image is None:
-                raise ReferenceError(f"{path}: not a readable image")
+                raise BadReference(f"{path}: not a readable image")
             found[path.name] = (detector_class().detect(image), (image.shape[1], image.shape[0]))
         elif suffix in VIDEO_SUFFIXES and any(name.startswith(path.name + ":") for name in names):
             found.update(detect_video(path, names, stream, detector_class))
@@ -295,7 +295,7 @@ def detect_video(path: Path, names: set[str], stream: bool, detector_class=Pupil
     """:func:`detect_named` for one video."""
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
-        raise ReferenceError(f"{path}: not a readable video")
+        raise BadReference(f"{path}: not a readable video")
     detector, found, index = detector_class(), {}, 0
     try:
         while True:
@@ -374,7 +374,7 @@ def load_pupil_module(path: Path):
     """Another ``pupil.py`` (e.g. a branch's, saved with ``git show BRANCH:glintmarkers/pipeline/pupil.py``) as a module."""
     spec = importlib.util.spec_from_file_location("pupil_under_test", path)
     if spec is None or spec.loader is None or not path.is_file():
-        raise ReferenceError(f"{path}: not a Python file (--pupil-from)")
+        raise BadReference(f"{path}: not a Python file (--pupil-from)")
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # its dataclasses look their module up
     spec.loader.exec_module(module)
@@ -428,13 +428,13 @@ def bench_reference(args) -> int:
     detectors = {"this tree": PupilDetector}
     try:
         if not folder.is_dir():
-            raise ReferenceError(f"{folder}: not a folder (--images)")
+            raise BadReference(f"{folder}: not a folder (--images)")
         rows = read_reference(csv_path)
         cross = read_reference(Path(args.cross)) if args.cross else None
         if args.pupil_from:
             detectors[args.pupil_from] = load_pupil_module(Path(args.pupil_from)).PupilDetector
         found = {label: detect_named(folder, set(rows), args.stream, cls) for label, cls in detectors.items()}
-    except ReferenceError as error:
+    except BadReference as error:
         print(f"error: {error}")
         return 2
     absent = [name for name in rows if name not in found["this tree"]]
