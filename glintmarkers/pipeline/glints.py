@@ -460,32 +460,40 @@ def merge_plateaus(patch: np.ndarray, peaks: np.ndarray, saturation: float, core
 
 
 def refine_centres(
-    patch: np.ndarray, peaks: np.ndarray, radius: np.ndarray, sigma: np.ndarray, params: GlintParams, dark_below: float = math.inf
+    patch: np.ndarray,
+    peaks: np.ndarray,
+    radius: np.ndarray,
+    sigma: np.ndarray,
+    params: GlintParams,
+    dark_below: float = math.inf,
+    origin: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[list[Glint], np.ndarray]:
     """Sub-pixel centres, brightness and area for every candidate, vectorised over candidates.
 
     ``radius`` is each candidate's window radius (px); its annulus reaches √2 times farther
     (pixels within another candidate's window left out). Also returns whether each candidate
     is on the pupil's background: its annulus pupil-dark (``dark_ring_fraction`` of it below
-    ``dark_below``) and its peak prominent over it (``min_prominence``).
+    ``dark_below``; every one without it) and its peak prominent over it (``min_prominence``).
+    The glints' centres are in the frame whose ``origin`` (x, y) is the patch's corner.
     """
     half = int(math.ceil(math.sqrt(2.0) * float(radius.max())))
-    offsets = np.arange(-half, half + 1)
-    ox, oy = np.meshgrid(offsets, offsets)
-    h, w = patch.shape
-    px = peaks[:, 0, None] + offsets  # (n, k): the windows' columns and rows
-    py = peaks[:, 1, None] + offsets
-    valid = ((py >= 0) & (py < h))[:, :, None] & ((px >= 0) & (px < w))[:, None, :]
-    values = patch[np.clip(py, 0, h - 1)[:, :, None], np.clip(px, 0, w - 1)[:, None, :]]
-    own = (ox * ox + oy * oy)[None]  # squared distance to the window's own candidate
+    grid = _window_grid(half)
+    ox, oy = grid.ox, grid.oy
+    values, valid = _windows_of(patch, peaks, half)
+    own = grid.own[None]  # squared distance to the window's own candidate
     r2 = (radius + 0.5)[:, None, None] ** 2
-    nearest_other, in_other = _nearest_others(peaks, offsets, radius, 2.0 * half)
+    nearest_other, in_other = _nearest_others(peaks, grid.offsets, radius, 2.0 * half)
     window = valid & (own <= nearest_other) & (own <= r2)
     ring = valid & (own > r2) & (own <= 2.0 * r2) & ~in_other
     background, bright = _ring_levels(values, ring)
     count = ring.sum(axis=(1, 2))
-    dark = ((values < dark_below) & ring).sum(axis=(1, 2)) >= params.dark_ring_fraction * count
-    signal = np.where(window, np.maximum(values - background[:, None, None], 0.0), 0.0)
+    dark = (
+        ((values < dark_below) & ring).sum(axis=(1, 2)) >= params.dark_ring_fraction * count
+        if math.isfinite(dark_below)
+        else True
+    )
+    level = values - background[:, None, None]
+    signal = np.where(window, np.maximum(level, 0.0), 0.0)
     total = signal.sum(axis=(1, 2))
     safe = np.where(total > 0, total, 1.0)
     mx, my = (signal * ox[None]).sum(axis=(1, 2)) / safe, (signal * oy[None]).sum(axis=(1, 2)) / safe
@@ -493,26 +501,74 @@ def refine_centres(
     elongation = _elongation(signal, ox - mx[:, None, None], oy - my[:, None, None], safe)
     peak = np.where(window, values, 0.0).max(axis=(1, 2))
     prominent = (count == 0) | (peak - bright >= params.min_prominence * (peak - background))
-    area = (window & (values - background[:, None, None] > 0.5 * (peak - background)[:, None, None])).sum(axis=(1, 2))
-    dx, dy, volume, fitted = fit_gaussians_masked(values, window, background, params.saturation, ox, oy, params.fit_ceiling)
-    fitted &= peak >= params.saturation
-    cx = np.where(fitted, peaks[:, 0] + dx, cx)
-    cy = np.where(fitted, peaks[:, 1] + dy, cy)
-    brightness = np.where(fitted, np.maximum(total, volume), total)
-    glints = [
-        Glint(
-            float(cx[i]),
-            float(cy[i]),
-            float(brightness[i]),
-            float(area[i]),
-            float(peak[i]),
-            float(sigma[i]),
-            bool(fitted[i]),
-            float(elongation[i]),
+    area = (window & (level > 0.5 * (peak - background)[:, None, None])).sum(axis=(1, 2))
+    fitted = peak >= params.saturation  # only a clipped spot's centre and brightness come from a fit
+    brightness = total.astype(float)  # a fitted volume's precision
+    if fitted.any():
+        clipped = np.flatnonzero(fitted)
+        dx, dy, volume, fitted[clipped] = fit_gaussians_masked(
+            values[clipped], window[clipped], background[clipped], params.saturation, grid, params.fit_ceiling
         )
-        for i in range(len(peaks))
+        cx[clipped] = np.where(fitted[clipped], peaks[clipped, 0] + dx, cx[clipped])
+        cy[clipped] = np.where(fitted[clipped], peaks[clipped, 1] + dy, cy[clipped])
+        brightness[clipped] = np.where(fitted[clipped], np.maximum(total[clipped], volume), total[clipped])
+    columns = (cx + origin[0], cy + origin[1], brightness, area.astype(float), peak.astype(float), sigma.astype(float))
+    glints = [
+        Glint(*numbers, clipped, stretch)
+        for *numbers, clipped, stretch in zip(*(c.tolist() for c in columns), fitted.tolist(), elongation.tolist())
     ]
     return glints, dark & prominent
+
+
+@dataclass(frozen=True, eq=False)
+class _WindowGrid:
+    """The pixel offsets of a refinement window of half-width ``half`` and what every refinement
+    derives from them alone, built once per half-width (read-only: shared by every call).
+
+    ``offsets`` run from ``-half`` to ``half``; ``ox``/``oy`` are their ``(k, k)`` grid and
+    ``own`` its squared distance to the centre; ``basis`` ``(4, k²)`` holds the Gaussian fit's
+    terms ``1, x, y, x² + y²`` at each pixel and ``products`` ``(k², 16)`` their pairwise
+    products, the normal matrix's entries before weighting.
+    """
+
+    offsets: np.ndarray
+    ox: np.ndarray
+    oy: np.ndarray
+    own: np.ndarray
+    basis: np.ndarray
+    products: np.ndarray
+
+
+@functools.lru_cache(maxsize=16)
+def _window_grid(half: int) -> _WindowGrid:
+    offsets = np.arange(-half, half + 1)
+    ox, oy = np.meshgrid(offsets, offsets)
+    basis = np.stack([np.ones_like(ox), ox, oy, ox * ox + oy * oy]).astype(float).reshape(4, -1)
+    products = (basis[:, None] * basis[None]).reshape(16, -1).T.copy()
+    arrays = (offsets, ox, oy, ox * ox + oy * oy, basis, products)
+    for array in arrays:
+        array.flags.writeable = False
+    return _WindowGrid(*arrays)
+
+
+def _windows_of(patch: np.ndarray, peaks: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(n, k, k)`` window of ``patch`` around each peak (``(n, 2)`` x, y; k = 2·half + 1) and
+    which of its pixels lie in the patch (edge pixels repeated outside it: they are masked out).
+
+    Windows wholly inside the patch (the usual case: the patch is padded) are read as views of
+    one strided array, one copy for all; otherwise every pixel is gathered by index.
+    """
+    h, w = patch.shape
+    x, y = peaks[:, 0], peaks[:, 1]
+    if len(peaks) and x.min() >= half and y.min() >= half and x.max() < w - half and y.max() < h - half:
+        k = 2 * half + 1
+        views = np.lib.stride_tricks.as_strided(patch, (h - k + 1, w - k + 1, k, k), patch.strides * 2, writeable=False)
+        return views[y - half, x - half], np.True_
+    offsets = np.arange(-half, half + 1)
+    px = x[:, None] + offsets  # (n, k): the windows' columns and rows
+    py = y[:, None] + offsets
+    valid = ((py >= 0) & (py < h))[:, :, None] & ((px >= 0) & (px < w))[:, None, :]
+    return patch[np.clip(py, 0, h - 1)[:, :, None], np.clip(px, 0, w - 1)[:, None, :]], valid
 
 
 def _elongation(signal: np.ndarray, dx: np.ndarray, dy: np.ndarray, total: np.ndarray) -> np.ndarray:
@@ -551,31 +607,45 @@ def _nearest_others(
     candidate's window (``radius``), each ``(n, k, k)``.
 
     Only each candidate's ``neighbours`` nearest others within ``reach`` can come near its
-    window, so only those are measured (cost linear in candidates), one neighbour rank at a
-    time; a squared distance is the sum of its x and y parts (two ``(n, k)`` tables).
+    window, so only those are measured (cost linear in candidates), all at once: each
+    candidate's others are laid out in slots (unused ones infinitely far), a squared distance
+    is the sum of its x and y parts, and the slots are reduced (a minimum and an "any").
     """
     n, k = len(peaks), len(offsets)
-    nearest = np.full((n, k, k), np.inf, np.float32)
-    inside = np.zeros((n, k, k), bool)
-    if n == 1:
-        return nearest, inside
-    distance, others = cKDTree(peaks).query(peaks, k=min(n, neighbours + 1), distance_upper_bound=reach)
+    rows, other = _neighbour_pairs(peaks, reach, neighbours) if n > 1 else (np.zeros(0, int),) * 2
+    if not len(rows):
+        return np.full((n, k, k), np.inf, np.float32), np.zeros((n, k, k), bool)
+    first = np.flatnonzero(np.diff(rows, prepend=-1))  # rows are sorted: each candidate's first pair
+    slot = np.arange(len(rows)) - np.repeat(first, np.diff(np.append(first, len(rows))))
+    gap = np.full((n, int(slot.max()) + 1, 2), np.inf, np.float32)
+    gap[rows, slot] = peaks[rows] - peaks[other]
+    reach2 = np.zeros(gap.shape[:2], np.float32)
+    reach2[rows, slot] = (radius[other] + 0.5) ** 2
     step = offsets.astype(np.float32)
-    for rank in range(1, distance.shape[1]):  # nearest first: once none is within reach, none farther is
-        rows = np.flatnonzero(np.isfinite(distance[:, rank]))
-        if not len(rows):
-            break
-        other = others[rows, rank]
-        gap = (peaks[rows] - peaks[other]).astype(np.float32)
-        d2 = ((gap[:, 1, None] + step) ** 2)[:, :, None] + ((gap[:, 0, None] + step) ** 2)[:, None, :]
-        near = d2 <= ((radius[other] + 0.5) ** 2).astype(np.float32)[:, None, None]
-        if len(rows) == n:  # every candidate has a neighbour of this rank: in place
-            np.minimum(nearest, d2, out=nearest)
-            inside |= near
-        else:
-            nearest[rows] = np.minimum(nearest[rows], d2)
-            inside[rows] |= near
-    return nearest, inside
+    d2 = ((gap[..., 1, None] + step) ** 2)[..., :, None] + ((gap[..., 0, None] + step) ** 2)[..., None, :]
+    return d2.min(axis=1), (d2 <= reach2[..., None, None]).any(axis=1)
+
+
+#: Up to this many candidates, their neighbours come from all pairwise distances (a k-d tree
+#: costs more to build than a few hundred differences).
+_PAIRWISE_CANDIDATES = 48
+
+
+def _neighbour_pairs(peaks: np.ndarray, reach: float, neighbours: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each candidate's ``neighbours`` nearest others nearer than ``reach``, as pairs
+    ``(candidate, other)`` sorted by candidate: the k-d tree's choice, from all pairwise
+    distances where every candidate has at most ``neighbours`` such others (then the choice is
+    all of them)."""
+    n = len(peaks)
+    if n <= _PAIRWISE_CANDIDATES:
+        x, y = peaks[:, 0], peaks[:, 1]
+        within = (x[:, None] - x) ** 2 + (y[:, None] - y) ** 2 < reach * reach
+        within.flat[:: n + 1] = False  # not its own neighbour
+        if within.sum(axis=1).max() <= neighbours:
+            return np.nonzero(within)
+    distance, others = cKDTree(peaks).query(peaks, k=min(n, neighbours + 1), distance_upper_bound=reach)
+    rows, rank = np.nonzero(np.isfinite(distance[:, 1:]))  # rank 0 is the candidate itself
+    return rows, others[rows, rank + 1]
 
 
 def fit_gaussians_masked(
@@ -583,8 +653,7 @@ def fit_gaussians_masked(
     window: np.ndarray,
     background: np.ndarray,
     saturation: float,
-    ox: np.ndarray,
-    oy: np.ndarray,
+    grid: _WindowGrid,
     ceiling: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Fit ``A·exp(−r²/2s²)`` to the unsaturated pixels of every candidate's window at once.
@@ -593,7 +662,7 @@ def fit_gaussians_masked(
     (weights ``(I − b)²``, which undo the logarithm's noise amplification) over window pixels
     from 5 % to ``ceiling`` of the clip level above the background (a compressed frame rings
     just below the clip level: a clipped anchor's plateau shows 238–249 DN dips that would read
-    as its peak); ``ox``/``oy`` are the window offsets from the peak pixel. Batched over candidates: one 4×4 normal system each. Returns
+    as its peak); ``grid`` holds the window's offsets from the peak pixel. Batched over candidates: one 4×4 normal system each. Returns
     the centre offsets, the Gaussian's volume ``2π·A·s²`` and whether the fit is a peak inside
     the window.
     """
@@ -602,10 +671,9 @@ def fit_gaussians_masked(
     use = window & (level < ceiling * top) & (level > 0.05 * top)
     weight = np.where(use, level, 0.0) ** 2
     log_level = np.log(np.where(use, level, 1.0))
-    basis = np.stack([np.ones_like(ox), ox, oy, ox * ox + oy * oy]).astype(float).reshape(4, -1)  # (4, k²)
     n = len(values)
-    normal = (weight.reshape(n, -1) @ (basis[:, None] * basis[None]).reshape(16, -1).T).reshape(n, 4, 4)
-    rhs = (weight * log_level).reshape(n, -1) @ basis.T
+    normal = (weight.reshape(n, -1) @ grid.products).reshape(n, 4, 4)
+    rhs = (weight * log_level).reshape(n, -1) @ grid.basis.T
     ok = use.sum(axis=(1, 2)) >= 6
     safe = np.where(ok[:, None, None], normal, np.eye(4))
     ok &= np.abs(np.linalg.det(safe)) > 1e-9
@@ -614,7 +682,7 @@ def fit_gaussians_masked(
     ok &= c3 < 0
     c3 = np.where(ok, c3, -1.0)
     x0, y0 = -c1 / (2 * c3), -c2 / (2 * c3)
-    half = ox.max()
+    half = grid.offsets[-1]
     ok &= (np.abs(x0) <= half) & (np.abs(y0) <= half)
     s2 = -1.0 / (2 * c3)
     volume = 2 * np.pi * np.exp(np.clip(c0 - c3 * (x0 * x0 + y0 * y0), -50, 50)) * s2

@@ -375,7 +375,8 @@ class _Followed:
     track's corners); ``empty_px`` / ``erased_px`` are the checked cells, ``*_owner`` their
     tracks. The grid fits of all tracks run as one batch padded to the most glints:
     ``fit_cells`` (cell units), ``fit_glints`` (indices) and ``fit_mask`` (which are real) per
-    track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``.
+    track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``; ``fit_source`` is
+    the fits' source side, the same every frame.
     """
 
     points: np.ndarray
@@ -398,6 +399,7 @@ class _Followed:
     fit_mask: np.ndarray
     fit_corners: np.ndarray
     grids: np.ndarray
+    fit_source: _DltSource
 
     @classmethod
     def of(cls, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
@@ -435,6 +437,7 @@ class _Followed:
             fit_mask=fit_mask,
             fit_corners=np.stack([_unit_cells(g, [(0, 0), (0, g - 1), (g - 1, g - 1), (g - 1, 0)]) for g in grids]),
             grids=grids,
+            fit_source=_DltSource.of(fit_cells, fit_mask.astype(float)),
         )
 
     def moved(self, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
@@ -478,7 +481,7 @@ def _grid_fits(followed: _Followed, pixels: np.ndarray) -> list[tuple[np.ndarray
     and the cell spacing it implies (``None``, ∞, 0 with fewer than four glints); one batch."""
     f = followed
     src, dst, mask = f.fit_cells, pixels[f.fit_glints], f.fit_mask
-    H, ok = _dlt(src, dst, mask)
+    H, ok = _dlt_to(f.fit_source, dst)
     count = mask.sum(axis=1)
     residual = np.sqrt(np.sum(np.where(mask, np.sum((_apply_many(H, src) - dst) ** 2, axis=2), 0.0), axis=1) / count)
     px = _apply_many(H, f.fit_corners)
@@ -519,16 +522,38 @@ def _dlt(src: np.ndarray, dst: np.ndarray, mask: np.ndarray | None = None) -> tu
     left out of the normalisation and give zero rows, which leave the solution unchanged.
     """
     weight = np.ones(src.shape[:2]) if mask is None else mask.astype(float)
-    Ts, Td = _normalisers(src, weight), _normalisers(dst, weight)
-    a, b = _apply_many(Ts, src), _apply_many(Td, dst)
-    m, n, _ = a.shape
-    xy1 = np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None]
-    zero = np.zeros((m, n, 3))
+    return _dlt_to(_DltSource.of(src, weight), dst)
+
+
+@dataclass(frozen=True, eq=False)
+class _DltSource:
+    """The source side of a batch of DLT systems, which a tracked marker's cells fix: the
+    similarities ``T`` that normalise each set, its normalised points as ``(x, y, 1)`` rows
+    (zero where padded) and the real points' ``weight`` (1 or 0), ``(m, n)``."""
+
+    T: np.ndarray
+    xy1: np.ndarray
+    weight: np.ndarray
+
+    @classmethod
+    def of(cls, src: np.ndarray, weight: np.ndarray) -> _DltSource:
+        T = _normalisers(src, weight)
+        a = _apply_many(T, src)
+        m, n, _ = a.shape
+        return cls(T, np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None], weight)
+
+
+def _dlt_to(source: _DltSource, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_dlt` from a prepared source side to the points ``dst`` ``(m, n, 2)``."""
+    xy1, weight = source.xy1, source.weight
+    Td = _normalisers(dst, weight)
+    b = _apply_many(Td, dst)
+    zero = np.zeros(xy1.shape)
     rows = np.concatenate(
         [np.concatenate([xy1, zero, -b[..., :1] * xy1], axis=2), np.concatenate([zero, xy1, -b[..., 1:] * xy1], axis=2)], axis=1
     )
     _, singular, vt = np.linalg.svd(rows)
-    H = np.linalg.inv(Td) @ vt[:, -1].reshape(m, 3, 3) @ Ts
+    H = np.linalg.inv(Td) @ vt[:, -1].reshape(len(xy1), 3, 3) @ source.T
     scale = H[:, 2, 2]
     ok = (singular[:, -2] > 1e-9 * singular[:, 0]) & (np.abs(scale) > 1e-12)  # collinear points: many solutions
     return H / np.where(ok, scale, 1.0)[:, None, None], ok
