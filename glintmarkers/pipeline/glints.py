@@ -478,15 +478,14 @@ def refine_centres(
     """
     half = int(math.ceil(math.sqrt(2.0) * float(radius.max())))
     grid = _window_grid(half)
-    ox, oy = grid.ox, grid.oy
-    values, valid = _windows_of(patch, peaks, half)
+    values, valid = windows_around(patch, peaks, half)
     own = grid.own[None]  # squared distance to the window's own candidate
     r2 = (radius + 0.5)[:, None, None] ** 2
     nearest_other, in_other = _nearest_others(peaks, grid.offsets, radius, 2.0 * half)
     window = valid & (own <= nearest_other) & (own <= r2)
     ring = valid & (own > r2) & (own <= 2.0 * r2) & ~in_other
-    background, bright = _ring_levels(values, ring)
     count = ring.sum(axis=(1, 2))
+    background, bright = _ring_levels(values, ring, count)
     dark = (
         ((values < dark_below) & ring).sum(axis=(1, 2)) >= params.dark_ring_fraction * count
         if math.isfinite(dark_below)
@@ -496,9 +495,10 @@ def refine_centres(
     signal = np.where(window, np.maximum(level, 0.0), 0.0)
     total = signal.sum(axis=(1, 2))
     safe = np.where(total > 0, total, 1.0)
-    mx, my = (signal * ox[None]).sum(axis=(1, 2)) / safe, (signal * oy[None]).sum(axis=(1, 2)) / safe
+    moments = (signal.reshape(len(peaks), -1) @ grid.moments) / safe[:, None]  # x, y, x², y², xy
+    mx, my = moments[:, 0], moments[:, 1]
     cx, cy = peaks[:, 0] + mx, peaks[:, 1] + my
-    elongation = _elongation(signal, ox - mx[:, None, None], oy - my[:, None, None], safe)
+    elongation = _elongation(moments)
     peak = np.where(window, values, 0.0).max(axis=(1, 2))
     prominent = (count == 0) | (peak - bright >= params.min_prominence * (peak - background))
     area = (window & (level > 0.5 * (peak - background)[:, None, None])).sum(axis=(1, 2))
@@ -507,7 +507,7 @@ def refine_centres(
     if fitted.any():
         clipped = np.flatnonzero(fitted)
         dx, dy, volume, fitted[clipped] = fit_gaussians_masked(
-            values[clipped], window[clipped], background[clipped], params.saturation, grid, params.fit_ceiling
+            level[clipped], window[clipped], params.saturation - background[clipped], grid, params.fit_ceiling
         )
         cx[clipped] = np.where(fitted[clipped], peaks[clipped, 0] + dx, cx[clipped])
         cy[clipped] = np.where(fitted[clipped], peaks[clipped, 1] + dy, cy[clipped])
@@ -525,18 +525,18 @@ class _WindowGrid:
     """The pixel offsets of a refinement window of half-width ``half`` and what every refinement
     derives from them alone, built once per half-width (read-only: shared by every call).
 
-    ``offsets`` run from ``-half`` to ``half``; ``ox``/``oy`` are their ``(k, k)`` grid and
-    ``own`` its squared distance to the centre; ``basis`` ``(4, k²)`` holds the Gaussian fit's
+    ``offsets`` run from ``-half`` to ``half``; ``own`` ``(k, k)`` is each pixel's squared
+    distance to the centre; ``basis`` ``(4, k²)`` holds the Gaussian fit's
     terms ``1, x, y, x² + y²`` at each pixel and ``products`` ``(k², 16)`` their pairwise
-    products, the normal matrix's entries before weighting.
+    products, the normal matrix's entries before weighting; ``moments`` ``(k², 5)`` holds
+    ``x, y, x², y², xy``, whose weighted sums are a spot's centroid and second moments.
     """
 
     offsets: np.ndarray
-    ox: np.ndarray
-    oy: np.ndarray
     own: np.ndarray
     basis: np.ndarray
     products: np.ndarray
+    moments: np.ndarray
 
 
 @functools.lru_cache(maxsize=16)
@@ -545,13 +545,14 @@ def _window_grid(half: int) -> _WindowGrid:
     ox, oy = np.meshgrid(offsets, offsets)
     basis = np.stack([np.ones_like(ox), ox, oy, ox * ox + oy * oy]).astype(float).reshape(4, -1)
     products = (basis[:, None] * basis[None]).reshape(16, -1).T.copy()
-    arrays = (offsets, ox, oy, ox * ox + oy * oy, basis, products)
+    moments = np.column_stack([ox.ravel(), oy.ravel(), (ox * ox).ravel(), (oy * oy).ravel(), (ox * oy).ravel()]).astype(float)
+    arrays = (offsets, ox * ox + oy * oy, basis, products, moments)
     for array in arrays:
         array.flags.writeable = False
     return _WindowGrid(*arrays)
 
 
-def _windows_of(patch: np.ndarray, peaks: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
+def windows_around(patch: np.ndarray, peaks: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
     """The ``(n, k, k)`` window of ``patch`` around each peak (``(n, 2)`` x, y; k = 2·half + 1) and
     which of its pixels lie in the patch (edge pixels repeated outside it: they are masked out).
 
@@ -571,24 +572,24 @@ def _windows_of(patch: np.ndarray, peaks: np.ndarray, half: int) -> tuple[np.nda
     return patch[np.clip(py, 0, h - 1)[:, :, None], np.clip(px, 0, w - 1)[:, None, :]], valid
 
 
-def _elongation(signal: np.ndarray, dx: np.ndarray, dy: np.ndarray, total: np.ndarray) -> np.ndarray:
-    """√(λ_max/λ_min) of each spot's second moments: ≈ 1 for one round glint, more for two blended ones."""
-    xx = (signal * dx * dx).sum(axis=(1, 2)) / total
-    yy = (signal * dy * dy).sum(axis=(1, 2)) / total
-    xy = (signal * dx * dy).sum(axis=(1, 2)) / total
+def _elongation(moments: np.ndarray) -> np.ndarray:
+    """√(λ_max/λ_min) of each spot's second moments about its centroid, from its raw moments
+    ``(n, 5)`` (x, y, x², y², xy, each over its total): ≈ 1 for one round glint, more for two
+    blended ones."""
+    mx, my = moments[:, 0], moments[:, 1]
+    xx, yy, xy = moments[:, 2] - mx * mx, moments[:, 3] - my * my, moments[:, 4] - mx * my
     half_trace, half_gap = 0.5 * (xx + yy), np.sqrt(0.25 * (xx - yy) ** 2 + xy * xy)
     return np.sqrt((half_trace + half_gap) / np.maximum(half_trace - half_gap, 1e-9))
 
 
-def _ring_levels(values: np.ndarray, ring: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The median and the 90th percentile of each candidate's annulus.
+def _ring_levels(values: np.ndarray, ring: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The median and the 90th percentile of each candidate's annulus (``count`` pixels).
 
     Where crowding leaves no annulus, the window's 10th percentile stands for both. Sorted with
     the pixels outside the annulus last, so one sort serves every candidate.
     """
     n = len(values)
     ordered = np.sort(np.where(ring, values, np.inf).reshape(n, -1), axis=1)
-    count = ring.reshape(n, -1).sum(axis=1)
     last = np.maximum(count - 1, 0)
     rows = np.arange(n)
     median = 0.5 * (ordered[rows, last // 2] + ordered[rows, (last + 1) // 2])
@@ -649,12 +650,7 @@ def _neighbour_pairs(peaks: np.ndarray, reach: float, neighbours: int) -> tuple[
 
 
 def fit_gaussians_masked(
-    values: np.ndarray,
-    window: np.ndarray,
-    background: np.ndarray,
-    saturation: float,
-    grid: _WindowGrid,
-    ceiling: float,
+    level: np.ndarray, window: np.ndarray, top: np.ndarray, grid: _WindowGrid, ceiling: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Fit ``A·exp(−r²/2s²)`` to the unsaturated pixels of every candidate's window at once.
 
@@ -662,16 +658,16 @@ def fit_gaussians_masked(
     (weights ``(I − b)²``, which undo the logarithm's noise amplification) over window pixels
     from 5 % to ``ceiling`` of the clip level above the background (a compressed frame rings
     just below the clip level: a clipped anchor's plateau shows 238–249 DN dips that would read
-    as its peak); ``grid`` holds the window's offsets from the peak pixel. Batched over candidates: one 4×4 normal system each. Returns
-    the centre offsets, the Gaussian's volume ``2π·A·s²`` and whether the fit is a peak inside
-    the window.
+    as its peak). ``level`` ``(n, k, k)`` is each window above its background, ``top`` the clip
+    level above it, ``grid`` the window's offsets from the peak pixel. Batched over candidates:
+    one 4×4 normal system each. Returns the centre offsets, the Gaussian's volume ``2π·A·s²``
+    and whether the fit is a peak inside the window.
     """
-    level = values - background[:, None, None]
-    top = (saturation - background)[:, None, None]
+    top = top[:, None, None]
     use = window & (level < ceiling * top) & (level > 0.05 * top)
     weight = np.where(use, level, 0.0) ** 2
     log_level = np.log(np.where(use, level, 1.0))
-    n = len(values)
+    n = len(level)
     normal = (weight.reshape(n, -1) @ grid.products).reshape(n, 4, 4)
     rhs = (weight * log_level).reshape(n, -1) @ grid.basis.T
     ok = use.sum(axis=(1, 2)) >= 6

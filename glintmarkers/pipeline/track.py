@@ -34,6 +34,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -45,7 +46,7 @@ import numpy as np
 from glintmarkers.glint_model import point_blur_sigma_px
 from glintmarkers.layout import MarkerLayout, PatchRole, bit_cells, cell_centre
 from glintmarkers.params import Params, setting
-from glintmarkers.pipeline.glints import GlintParams, refine_centres, window_radius
+from glintmarkers.pipeline.glints import GlintParams, refine_centres, window_radius, windows_around
 from glintmarkers.pipeline.identify import IdentifyParams, ReadableRegion
 from glintmarkers.pipeline.results import Glint, Identification, Pupil
 
@@ -282,8 +283,8 @@ class Tracker:
         previous, (x0, y0, x1, y1) = self._previous
         h, w = grey.shape
         shift = np.subtract(pupil.centre, self._pupil.centre)
-        nx0 = int(np.clip(x0 + round(float(shift[0])), 0, w - (x1 - x0)))
-        ny0 = int(np.clip(y0 + round(float(shift[1])), 0, h - (y1 - y0)))
+        nx0 = min(max(x0 + round(float(shift[0])), 0), w - (x1 - x0))
+        ny0 = min(max(y0 + round(float(shift[1])), 0), h - (y1 - y0))
         origin, moved = np.array([x0, y0], np.float32), np.array([nx0, ny0], np.float32)
         before = self._followed.points.astype(np.float32)
         guess = np.clip(before + shift.astype(np.float32) - moved, 0, [x1 - x0 - 1, y1 - y0 - 1]).astype(np.float32)
@@ -322,12 +323,12 @@ class Tracker:
         if crop is None:
             return "lost glint (outside the frame)"
         glints, contrast = crop.glints(predicted, radius[f.owner], f.window, f.sigma, self.glint_params, pupil.pupil_level)
-        pixels = np.array([g.xy for g in glints])
+        measured = np.array([(g.x, g.y, g.brightness) for g in glints])
+        pixels, brightness = measured[:, :2], measured[:, 2]
         if np.any(np.hypot(*(pixels - predicted).T) > radius[f.owner]):
             return "lost glint (no peak)"
         if np.any(pupil.ellipse.normalised_radius(pixels) >= self.glint_params.inside):
             return "lost glint (left the pupil)"
-        brightness = np.array([g.brightness for g in glints])
         ratio = brightness / f.reference
         if np.any(ratio < params.min_brightness) or np.any(ratio > params.max_brightness):
             return "lost glint (brightness)"
@@ -462,7 +463,7 @@ def _cells_of(tracks: Sequence[Track], which: str) -> tuple[np.ndarray, np.ndarr
 
 def _identification(track: Track, H: np.ndarray, error: float, spacing: float, indices: range) -> Identification:
     """The reading of a followed marker: the track's cells and code, ``H`` (cell units) in millimetres."""
-    H = H @ np.diag([1.0 / track.pitch_mm, 1.0 / track.pitch_mm, 1.0])
+    H = H * [1.0 / track.pitch_mm, 1.0 / track.pitch_mm, 1.0]  # columns scaled: H @ diag(1/pitch, 1/pitch, 1)
     return Identification(
         layout_id=track.layout_id,
         layout_name=track.layout_name,
@@ -470,7 +471,7 @@ def _identification(track: Track, H: np.ndarray, error: float, spacing: float, i
         patch_indices=track.patch_indices,
         outliers=(),
         erasures=track.erasures,
-        homography=tuple(tuple(float(v) for v in row) for row in H),
+        homography=tuple(map(tuple, H.tolist())),
         error_px=error,
         spacing_px=spacing,
     )
@@ -553,7 +554,7 @@ def _dlt_to(source: _DltSource, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray
         [np.concatenate([xy1, zero, -b[..., :1] * xy1], axis=2), np.concatenate([zero, xy1, -b[..., 1:] * xy1], axis=2)], axis=1
     )
     _, singular, vt = np.linalg.svd(rows)
-    H = np.linalg.inv(Td) @ vt[:, -1].reshape(len(xy1), 3, 3) @ source.T
+    H = _similarity_inverse(Td) @ vt[:, -1].reshape(len(xy1), 3, 3) @ source.T
     scale = H[:, 2, 2]
     ok = (singular[:, -2] > 1e-9 * singular[:, 0]) & (np.abs(scale) > 1e-12)  # collinear points: many solutions
     return H / np.where(ok, scale, 1.0)[:, None, None], ok
@@ -571,6 +572,16 @@ def _normalisers(points: np.ndarray, weight: np.ndarray) -> np.ndarray:
     T[:, :2, 2] = -scale[:, None] * mean
     T[:, 2, 2] = 1.0
     return T
+
+
+def _similarity_inverse(T: np.ndarray) -> np.ndarray:
+    """The inverses of ``(m, 3, 3)`` similarities ``[[s, 0, tx], [0, s, ty], [0, 0, 1]]`` (:func:`_normalisers`')."""
+    inverse = np.zeros_like(T)
+    scale = 1.0 / T[:, 0, 0]
+    inverse[:, 0, 0] = inverse[:, 1, 1] = scale
+    inverse[:, :2, 2] = -T[:, :2, 2] * scale[:, None]
+    inverse[:, 2, 2] = 1.0
+    return inverse
 
 
 def _apply_many(H: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -653,6 +664,15 @@ def _unit_cells(grid: int, cells: Sequence[tuple[int, int]]) -> np.ndarray:
     return np.column_stack(cell_centre(grid, 1.0, rows, cols)).astype(np.float64)
 
 
+@functools.lru_cache(maxsize=8)
+def _square(half: int) -> tuple[np.ndarray, np.ndarray]:
+    """The x and y offsets of a ``(2 half + 1)²`` square of pixels around its centre (read-only)."""
+    offsets = np.arange(-half, half + 1)
+    ox, oy = np.meshgrid(offsets, offsets)
+    ox.flags.writeable = oy.flags.writeable = False
+    return ox, oy
+
+
 def _box(points: np.ndarray, margin: float, shape: tuple[int, int]) -> tuple[int, int, int, int]:
     h, w = shape
     x0, y0 = np.floor(points.min(axis=0) - margin).astype(int)
@@ -681,19 +701,19 @@ class _Crop:
         return cls(patch, cv2.blur(patch, (size, size)), np.array([x0, y0], float))
 
     def brightest(self, image: np.ndarray, at: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The brightest pixel of ``image`` within ``radius`` of each point (crop coordinates) and its value."""
+        """The brightest pixel of ``image`` within ``radius`` of each point (crop coordinates) and its value
+        (the first in row-major order on a tie)."""
         local = at - self.origin
-        window = int(math.ceil(radius.max()))
-        offsets = np.arange(-window, window + 1)
-        ox, oy = np.meshgrid(offsets, offsets)
-        px = np.clip(np.round(local[:, 0, None, None]).astype(int) + ox[None], 0, image.shape[1] - 1)
-        py = np.clip(np.round(local[:, 1, None, None]).astype(int) + oy[None], 0, image.shape[0] - 1)
-        near = (px - local[:, 0, None, None]) ** 2 + (py - local[:, 1, None, None]) ** 2 <= radius[:, None, None] ** 2
-        values = np.where(near, image[py, px], -np.inf).reshape(len(at), -1)
+        half = int(math.ceil(radius.max()))
+        centre = np.round(local).astype(int)
+        values, valid = windows_around(image, centre, half)
+        ox, oy = _square(half)
+        frac = local - centre  # exact: the pixel distances below are those from ``local``
+        near = valid & ((ox - frac[:, 0, None, None]) ** 2 + (oy - frac[:, 1, None, None]) ** 2 <= radius[:, None, None] ** 2)
+        values = np.where(near, values, -np.inf).reshape(len(at), -1)
         best = values.argmax(axis=1)
-        rows = np.arange(len(at))
-        peaks = np.column_stack([px.reshape(len(at), -1)[rows, best], py.reshape(len(at), -1)[rows, best]])
-        return peaks, values[rows, best]
+        peaks = centre + np.column_stack([ox.flat[best], oy.flat[best]])
+        return peaks, values[np.arange(len(at)), best]
 
     def glints(
         self,
@@ -708,9 +728,7 @@ class _Crop:
         coordinates), and each one's smoothed peak above ``background`` (what an empty cell's
         spot is compared with)."""
         peaks, _ = self.brightest(self.patch, at, radius)
-        refined, _ = refine_centres(self.patch, peaks, window, sigma, params)
-        x0, y0 = self.origin
-        glints = [Glint(g.x + x0, g.y + y0, g.brightness, g.area, g.peak, g.scale, g.saturated, g.elongation) for g in refined]
+        glints, _ = refine_centres(self.patch, peaks, window, sigma, params, origin=self.origin)
         return glints, self.smooth[peaks[:, 1], peaks[:, 0]] - background
 
     def spot_contrast(self, at: np.ndarray, radius: np.ndarray, background: float) -> np.ndarray:
