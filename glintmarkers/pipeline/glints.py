@@ -665,15 +665,17 @@ def fit_gaussians_masked(
     """
     top = top[:, None, None]
     use = window & (level < ceiling * top) & (level > 0.05 * top)
-    weight = np.where(use, level, 0.0) ** 2
-    log_level = np.log(np.where(use, level, 1.0))
+    weight = np.multiply(level, level, where=use, out=np.zeros_like(level))
+    log_level = np.log(level, where=use, out=np.zeros_like(level))  # 0 (the log of 1) outside
     n = len(level)
     normal = (weight.reshape(n, -1) @ grid.products).reshape(n, 4, 4)
     rhs = (weight * log_level).reshape(n, -1) @ grid.basis.T
     ok = use.sum(axis=(1, 2)) >= 6
-    safe = np.where(ok[:, None, None], normal, np.eye(4))
+    safe = normal if ok.all() else np.where(ok[:, None, None], normal, np.eye(4))
     ok &= np.abs(np.linalg.det(safe)) > 1e-9
-    coef = np.linalg.solve(np.where(ok[:, None, None], safe, np.eye(4)), np.where(ok[:, None], rhs, 0.0)[..., None])[..., 0]
+    if not ok.all():  # no system (the identity, solved for 0) where too few pixels or a singular one
+        safe, rhs = np.where(ok[:, None, None], safe, np.eye(4)), np.where(ok[:, None], rhs, 0.0)
+    coef = np.linalg.solve(safe, rhs[..., None])[..., 0]
     c0, c1, c2, c3 = coef.T
     ok &= c3 < 0
     c3 = np.where(ok, c3, -1.0)

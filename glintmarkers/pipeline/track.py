@@ -308,24 +308,25 @@ class Tracker:
         """Steps 2–4 for every track at once: one refinement, one check, one batch of grid fits."""
         params, f = self.params, self._followed
         shift = np.add.reduceat(predicted - f.points, f.starts[:-1], axis=0) / f.counts[:, None]  # each marker's mean flow
-        cells = np.vstack([f.erased_px + shift[f.erased_owner], f.empty_px + shift[f.empty_owner]])
-        cell_owner = np.concatenate([f.erased_owner, f.empty_owner])
+        cell_owner = f.cell_owner
+        cells = f.cells_px + shift[cell_owner]
         if len(cells):  # one look at every followed cell: erased ones must stay out of view, empty ones are checked
             in_view = ReadableRegion.of_pupil(grey, pupil).contains(cells, _READ_RADIUS * f.spacing[cell_owner])
-            if in_view[: len(f.erased_owner)].any():
+            if in_view[: f.erased_count].any():
                 return "a cell came into view"
-            in_view[: len(f.erased_owner)] = False
+            in_view[: f.erased_count] = False
             empty, empty_owner = cells[in_view], cell_owner[in_view]
         else:
             empty, empty_owner = cells, cell_owner
         radius = params.search_radius * f.spacing
+        reach = radius[f.owner]
         crop = _Crop.around(grey, np.vstack([predicted, empty]), float(radius.max()), float(f.window.max()), float(f.sigma.max()))
         if crop is None:
             return "lost glint (outside the frame)"
-        glints, contrast = crop.glints(predicted, radius[f.owner], f.window, f.sigma, self.glint_params, pupil.pupil_level)
+        glints, contrast = crop.glints(predicted, reach, f.window, f.sigma, self.glint_params, pupil.pupil_level)
         measured = np.array([(g.x, g.y, g.brightness) for g in glints])
         pixels, brightness = measured[:, :2], measured[:, 2]
-        if np.any(np.hypot(*(pixels - predicted).T) > radius[f.owner]):
+        if np.any(np.hypot(*(pixels - predicted).T) > reach):
             return "lost glint (no peak)"
         if np.any(pupil.ellipse.normalised_radius(pixels) >= self.glint_params.inside):
             return "lost glint (left the pupil)"
@@ -373,8 +374,9 @@ class _Followed:
     Glint arrays run over every track's glints in order (``starts`` delimits them, ``owner``
     is each glint's track); ``window`` is each glint's refinement radius; ``anchors`` and
     ``corners`` index the anchor's and the corners' glints (``corner_starts`` delimits each
-    track's corners); ``empty_px`` / ``erased_px`` are the checked cells, ``*_owner`` their
-    tracks. The grid fits of all tracks run as one batch padded to the most glints:
+    track's corners); ``cells_px`` are the checked cells, every track's erased ones
+    (``erased_count`` of them) then every track's empty ones, and ``cell_owner`` their tracks.
+    The grid fits of all tracks run as one batch padded to the most glints:
     ``fit_cells`` (cell units), ``fit_glints`` (indices) and ``fit_mask`` (which are real) per
     track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``; ``fit_source`` is
     the fits' source side, the same every frame.
@@ -391,10 +393,9 @@ class _Followed:
     anchors: np.ndarray
     corners: np.ndarray
     corner_starts: np.ndarray
-    empty_px: np.ndarray
-    empty_owner: np.ndarray
-    erased_px: np.ndarray
-    erased_owner: np.ndarray
+    cells_px: np.ndarray
+    cell_owner: np.ndarray
+    erased_count: int
     fit_cells: np.ndarray
     fit_glints: np.ndarray
     fit_mask: np.ndarray
@@ -415,8 +416,7 @@ class _Followed:
         fit_cells[fit_mask] = np.vstack([t.cell_units for t in tracks])
         fit_glints = np.where(fit_mask, starts[:-1, None] + np.arange(widest)[None], 0)
         grids = np.array([t.grid for t in tracks])
-        empty_px, empty_owner = _cells_of(tracks, "empty_px")
-        erased_px, erased_owner = _cells_of(tracks, "erased_px")
+        cells_px, cell_owner = _cells_of(tracks)
         return cls(
             points=np.array([g.xy for g in glints], float),
             counts=counts,
@@ -429,10 +429,9 @@ class _Followed:
             anchors=np.array([starts[i] + t.anchor for i, t in enumerate(tracks)]),
             corners=np.concatenate(corners),
             corner_starts=np.concatenate([[0], np.cumsum([len(c) for c in corners])[:-1]]).astype(int),
-            empty_px=empty_px,
-            empty_owner=empty_owner,
-            erased_px=erased_px,
-            erased_owner=erased_owner,
+            cells_px=cells_px,
+            cell_owner=cell_owner,
+            erased_count=sum(len(t.erased_px) for t in tracks),
             fit_cells=fit_cells,
             fit_glints=fit_glints,
             fit_mask=fit_mask,
@@ -449,15 +448,14 @@ class _Followed:
             points=np.array([g.xy for g in glints], float),
             spacing=np.array([t.spacing_px for t in tracks]),
             window=_windows(glints, self.sigma, blur_sigma_px),
-            empty_px=_cells_of(tracks, "empty_px")[0],
-            erased_px=_cells_of(tracks, "erased_px")[0],
+            cells_px=_cells_of(tracks)[0],
         )
 
 
-def _cells_of(tracks: Sequence[Track], which: str) -> tuple[np.ndarray, np.ndarray]:
-    """Every track's empty (or erased) cells in the image, and the track of each."""
-    parts = [getattr(t, which) for t in tracks]
-    owner = np.repeat(np.arange(len(parts)), [len(p) for p in parts]).astype(int)
+def _cells_of(tracks: Sequence[Track]) -> tuple[np.ndarray, np.ndarray]:
+    """Every track's erased cells, then every track's empty cells, in the image, and the track of each."""
+    parts = [t.erased_px for t in tracks] + [t.empty_px for t in tracks]
+    owner = np.repeat(np.tile(np.arange(len(tracks)), 2), [len(p) for p in parts]).astype(int)
     return np.vstack(parts).reshape(-1, 2), owner
 
 
@@ -483,10 +481,11 @@ def _grid_fits(followed: _Followed, pixels: np.ndarray) -> list[tuple[np.ndarray
     f = followed
     src, dst, mask = f.fit_cells, pixels[f.fit_glints], f.fit_mask
     H, ok = _dlt_to(f.fit_source, dst)
-    count = mask.sum(axis=1)
+    count = f.fit_source.count
     residual = np.sqrt(np.sum(np.where(mask, np.sum((_apply_many(H, src) - dst) ** 2, axis=2), 0.0), axis=1) / count)
     px = _apply_many(H, f.fit_corners)
-    spacing = np.mean(np.linalg.norm(np.roll(px, -1, axis=1) - px, axis=2), axis=1) / (f.grids - 1)
+    sides = px[:, [1, 2, 3, 0]] - px  # the grid's four sides
+    spacing = np.mean(np.sqrt(np.sum(sides * sides, axis=2)), axis=1) / (f.grids - 1)
     return [
         (H[i] if ok[i] else None, float(residual[i]), float(spacing[i])) if count[i] >= 4 else (None, math.inf, 0.0)
         for i in range(len(count))
@@ -530,24 +529,26 @@ def _dlt(src: np.ndarray, dst: np.ndarray, mask: np.ndarray | None = None) -> tu
 class _DltSource:
     """The source side of a batch of DLT systems, which a tracked marker's cells fix: the
     similarities ``T`` that normalise each set, its normalised points as ``(x, y, 1)`` rows
-    (zero where padded) and the real points' ``weight`` (1 or 0), ``(m, n)``."""
+    (zero where padded), the real points' ``weight`` (1 or 0), ``(m, n)``, and their ``count``."""
 
     T: np.ndarray
     xy1: np.ndarray
     weight: np.ndarray
+    count: np.ndarray
 
     @classmethod
     def of(cls, src: np.ndarray, weight: np.ndarray) -> _DltSource:
-        T = _normalisers(src, weight)
+        count = weight.sum(axis=1)
+        T = _normalisers(src, weight, count)
         a = _apply_many(T, src)
         m, n, _ = a.shape
-        return cls(T, np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None], weight)
+        return cls(T, np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None], weight, count)
 
 
 def _dlt_to(source: _DltSource, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_dlt` from a prepared source side to the points ``dst`` ``(m, n, 2)``."""
     xy1, weight = source.xy1, source.weight
-    Td = _normalisers(dst, weight)
+    Td = _normalisers(dst, weight, source.count)
     b = _apply_many(Td, dst)
     zero = np.zeros(xy1.shape)
     rows = np.concatenate(
@@ -560,10 +561,9 @@ def _dlt_to(source: _DltSource, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return H / np.where(ok, scale, 1.0)[:, None, None], ok
 
 
-def _normalisers(points: np.ndarray, weight: np.ndarray) -> np.ndarray:
+def _normalisers(points: np.ndarray, weight: np.ndarray, count: np.ndarray) -> np.ndarray:
     """For ``(m, n, 2)`` point sets, the ``(m, 3, 3)`` similarities that centre each and scale it
-    to RMS radius √2, over the points of weight 1 (``(m, n)``, 1 or 0)."""
-    count = weight.sum(axis=1)
+    to RMS radius √2, over the points of weight 1 (``(m, n)``, 1 or 0; ``count`` per set)."""
     mean = np.sum(points * weight[..., None], axis=1) / count[:, None]
     rms = np.sqrt(np.sum(np.sum((points - mean[:, None]) ** 2, axis=2) * weight, axis=1) / count)
     scale = math.sqrt(2.0) / np.maximum(rms, 1e-12)

@@ -156,6 +156,32 @@ def test_the_padded_batch_of_grid_fits_is_each_markers_own_fit():
         assert np.allclose(batch[k], alone, rtol=1e-9, atol=1e-9)
 
 
+def test_the_peak_search_finds_the_first_brightest_pixel_in_each_disc():
+    """``_Crop.brightest`` against a scan of every pixel: the brightest within the radius of each
+    point, the first in row-major order on a tie (values of few levels make many), near the
+    crop's edge too."""
+    rng = np.random.default_rng(11)
+    image = rng.integers(0, 6, (30, 40)).astype(np.float32)
+    crop = track._Crop(image, image, np.array([100.0, 200.0]))
+    at = np.array([[110.3, 215.6], [101.2, 201.7], [138.6, 228.9], [125.5, 207.5]])
+    radius = np.array([3.2, 2.5, 4.0, 1.5])
+    peaks, values = crop.brightest(image, at, radius)
+    ys, xs = np.mgrid[0:30, 0:40]
+    for (x, y), r, peak, value in zip(at - crop.origin, radius, peaks, values):
+        inside = (xs - x) ** 2 + (ys - y) ** 2 <= r * r
+        best = np.flatnonzero(np.where(inside, image, -np.inf).ravel() == image[inside].max())[0]
+        assert (peak[0], peak[1]) == (xs.flat[best], ys.flat[best])
+        assert value == image[inside].max()
+
+
+def test_the_similarity_inverse_undoes_the_normalisers():
+    rng = np.random.default_rng(2)
+    points = rng.normal(50.0, 20.0, (3, 7, 2))
+    weight = np.ones((3, 7))
+    T = track._normalisers(points, weight, weight.sum(axis=1))
+    assert np.allclose(track._similarity_inverse(T) @ T, np.eye(3), atol=1e-12)
+
+
 # ---- rendered 4K sequences at 90 Hz -----------------------------------------------------------
 def _render(scene, person, frames, seed=0):
     rig = person.rig(0)
