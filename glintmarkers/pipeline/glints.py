@@ -561,7 +561,8 @@ def windows_around(patch: np.ndarray, peaks: np.ndarray, half: int) -> tuple[np.
     """
     h, w = patch.shape
     x, y = peaks[:, 0], peaks[:, 1]
-    if len(peaks) and x.min() >= half and y.min() >= half and x.max() < w - half and y.max() < h - half:
+    low, high = (peaks.min(axis=0), peaks.max(axis=0)) if len(peaks) else ((-1, -1), (w, h))
+    if min(low) >= half and high[0] < w - half and high[1] < h - half:
         k = 2 * half + 1
         views = np.lib.stride_tricks.as_strided(patch, (h - k + 1, w - k + 1, k, k), patch.strides * 2, writeable=False)
         return views[y - half, x - half], np.True_

@@ -34,7 +34,6 @@ Examples
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -664,15 +663,6 @@ def _unit_cells(grid: int, cells: Sequence[tuple[int, int]]) -> np.ndarray:
     return np.column_stack(cell_centre(grid, 1.0, rows, cols)).astype(np.float64)
 
 
-@functools.lru_cache(maxsize=8)
-def _square(half: int) -> tuple[np.ndarray, np.ndarray]:
-    """The x and y offsets of a ``(2 half + 1)²`` square of pixels around its centre (read-only)."""
-    offsets = np.arange(-half, half + 1)
-    ox, oy = np.meshgrid(offsets, offsets)
-    ox.flags.writeable = oy.flags.writeable = False
-    return ox, oy
-
-
 def _box(points: np.ndarray, margin: float, shape: tuple[int, int]) -> tuple[int, int, int, int]:
     h, w = shape
     x0, y0 = np.floor(points.min(axis=0) - margin).astype(int)
@@ -707,12 +697,16 @@ class _Crop:
         half = int(math.ceil(radius.max()))
         centre = np.round(local).astype(int)
         values, valid = windows_around(image, centre, half)
-        ox, oy = _square(half)
+        offsets = np.arange(-half, half + 1)
         frac = local - centre  # exact: the pixel distances below are those from ``local``
-        near = valid & ((ox - frac[:, 0, None, None]) ** 2 + (oy - frac[:, 1, None, None]) ** 2 <= radius[:, None, None] ** 2)
+        dx2, dy2 = (offsets - frac[:, :1]) ** 2, (offsets - frac[:, 1:]) ** 2  # (n, k) each
+        near = dy2[:, :, None] + dx2[:, None, :] <= radius[:, None, None] ** 2
+        if valid is not np.True_:  # a window reaching past the image
+            near &= valid
         values = np.where(near, values, -np.inf).reshape(len(at), -1)
         best = values.argmax(axis=1)
-        peaks = centre + np.column_stack([ox.flat[best], oy.flat[best]])
+        k = len(offsets)
+        peaks = centre + np.column_stack([offsets[best % k], offsets[best // k]])
         return peaks, values[np.arange(len(at)), best]
 
     def glints(
