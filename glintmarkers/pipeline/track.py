@@ -45,7 +45,7 @@ import numpy as np
 from glintmarkers.glint_model import point_blur_sigma_px
 from glintmarkers.layout import MarkerLayout, PatchRole, bit_cells, cell_centre
 from glintmarkers.params import Params, setting
-from glintmarkers.pipeline.glints import GlintParams, refine_centres, window_radius
+from glintmarkers.pipeline.glints import GlintParams, refine_centres, window_radius, windows_around
 from glintmarkers.pipeline.identify import IdentifyParams, ReadableRegion
 from glintmarkers.pipeline.results import Glint, Identification, Pupil
 
@@ -282,8 +282,8 @@ class Tracker:
         previous, (x0, y0, x1, y1) = self._previous
         h, w = grey.shape
         shift = np.subtract(pupil.centre, self._pupil.centre)
-        nx0 = int(np.clip(x0 + round(float(shift[0])), 0, w - (x1 - x0)))
-        ny0 = int(np.clip(y0 + round(float(shift[1])), 0, h - (y1 - y0)))
+        nx0 = min(max(x0 + round(float(shift[0])), 0), w - (x1 - x0))
+        ny0 = min(max(y0 + round(float(shift[1])), 0), h - (y1 - y0))
         origin, moved = np.array([x0, y0], np.float32), np.array([nx0, ny0], np.float32)
         before = self._followed.points.astype(np.float32)
         guess = np.clip(before + shift.astype(np.float32) - moved, 0, [x1 - x0 - 1, y1 - y0 - 1]).astype(np.float32)
@@ -307,27 +307,28 @@ class Tracker:
         """Steps 2–4 for every track at once: one refinement, one check, one batch of grid fits."""
         params, f = self.params, self._followed
         shift = np.add.reduceat(predicted - f.points, f.starts[:-1], axis=0) / f.counts[:, None]  # each marker's mean flow
-        cells = np.vstack([f.erased_px + shift[f.erased_owner], f.empty_px + shift[f.empty_owner]])
-        cell_owner = np.concatenate([f.erased_owner, f.empty_owner])
+        cell_owner = f.cell_owner
+        cells = f.cells_px + shift[cell_owner]
         if len(cells):  # one look at every followed cell: erased ones must stay out of view, empty ones are checked
             in_view = ReadableRegion.of_pupil(grey, pupil).contains(cells, _READ_RADIUS * f.spacing[cell_owner])
-            if in_view[: len(f.erased_owner)].any():
+            if in_view[: f.erased_count].any():
                 return "a cell came into view"
-            in_view[: len(f.erased_owner)] = False
+            in_view[: f.erased_count] = False
             empty, empty_owner = cells[in_view], cell_owner[in_view]
         else:
             empty, empty_owner = cells, cell_owner
         radius = params.search_radius * f.spacing
+        reach = radius[f.owner]
         crop = _Crop.around(grey, np.vstack([predicted, empty]), float(radius.max()), float(f.window.max()), float(f.sigma.max()))
         if crop is None:
             return "lost glint (outside the frame)"
-        glints, contrast = crop.glints(predicted, radius[f.owner], f.window, f.sigma, self.glint_params, pupil.pupil_level)
-        pixels = np.array([g.xy for g in glints])
-        if np.any(np.hypot(*(pixels - predicted).T) > radius[f.owner]):
+        glints, contrast = crop.glints(predicted, reach, f.window, f.sigma, self.glint_params, pupil.pupil_level)
+        measured = np.array([(g.x, g.y, g.brightness) for g in glints])
+        pixels, brightness = measured[:, :2], measured[:, 2]
+        if np.any(np.hypot(*(pixels - predicted).T) > reach):
             return "lost glint (no peak)"
         if np.any(pupil.ellipse.normalised_radius(pixels) >= self.glint_params.inside):
             return "lost glint (left the pupil)"
-        brightness = np.array([g.brightness for g in glints])
         ratio = brightness / f.reference
         if np.any(ratio < params.min_brightness) or np.any(ratio > params.max_brightness):
             return "lost glint (brightness)"
@@ -372,10 +373,12 @@ class _Followed:
     Glint arrays run over every track's glints in order (``starts`` delimits them, ``owner``
     is each glint's track); ``window`` is each glint's refinement radius; ``anchors`` and
     ``corners`` index the anchor's and the corners' glints (``corner_starts`` delimits each
-    track's corners); ``empty_px`` / ``erased_px`` are the checked cells, ``*_owner`` their
-    tracks. The grid fits of all tracks run as one batch padded to the most glints:
+    track's corners); ``cells_px`` are the checked cells, every track's erased ones
+    (``erased_count`` of them) then every track's empty ones, and ``cell_owner`` their tracks.
+    The grid fits of all tracks run as one batch padded to the most glints:
     ``fit_cells`` (cell units), ``fit_glints`` (indices) and ``fit_mask`` (which are real) per
-    track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``.
+    track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``; ``fit_source`` is
+    the fits' source side, the same every frame.
     """
 
     points: np.ndarray
@@ -389,15 +392,15 @@ class _Followed:
     anchors: np.ndarray
     corners: np.ndarray
     corner_starts: np.ndarray
-    empty_px: np.ndarray
-    empty_owner: np.ndarray
-    erased_px: np.ndarray
-    erased_owner: np.ndarray
+    cells_px: np.ndarray
+    cell_owner: np.ndarray
+    erased_count: int
     fit_cells: np.ndarray
     fit_glints: np.ndarray
     fit_mask: np.ndarray
     fit_corners: np.ndarray
     grids: np.ndarray
+    fit_source: _DltSource
 
     @classmethod
     def of(cls, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
@@ -412,8 +415,7 @@ class _Followed:
         fit_cells[fit_mask] = np.vstack([t.cell_units for t in tracks])
         fit_glints = np.where(fit_mask, starts[:-1, None] + np.arange(widest)[None], 0)
         grids = np.array([t.grid for t in tracks])
-        empty_px, empty_owner = _cells_of(tracks, "empty_px")
-        erased_px, erased_owner = _cells_of(tracks, "erased_px")
+        cells_px, cell_owner = _cells_of(tracks)
         return cls(
             points=np.array([g.xy for g in glints], float),
             counts=counts,
@@ -426,15 +428,15 @@ class _Followed:
             anchors=np.array([starts[i] + t.anchor for i, t in enumerate(tracks)]),
             corners=np.concatenate(corners),
             corner_starts=np.concatenate([[0], np.cumsum([len(c) for c in corners])[:-1]]).astype(int),
-            empty_px=empty_px,
-            empty_owner=empty_owner,
-            erased_px=erased_px,
-            erased_owner=erased_owner,
+            cells_px=cells_px,
+            cell_owner=cell_owner,
+            erased_count=sum(len(t.erased_px) for t in tracks),
             fit_cells=fit_cells,
             fit_glints=fit_glints,
             fit_mask=fit_mask,
             fit_corners=np.stack([_unit_cells(g, [(0, 0), (0, g - 1), (g - 1, g - 1), (g - 1, 0)]) for g in grids]),
             grids=grids,
+            fit_source=_DltSource.of(fit_cells, fit_mask.astype(float)),
         )
 
     def moved(self, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
@@ -445,21 +447,20 @@ class _Followed:
             points=np.array([g.xy for g in glints], float),
             spacing=np.array([t.spacing_px for t in tracks]),
             window=_windows(glints, self.sigma, blur_sigma_px),
-            empty_px=_cells_of(tracks, "empty_px")[0],
-            erased_px=_cells_of(tracks, "erased_px")[0],
+            cells_px=_cells_of(tracks)[0],
         )
 
 
-def _cells_of(tracks: Sequence[Track], which: str) -> tuple[np.ndarray, np.ndarray]:
-    """Every track's empty (or erased) cells in the image, and the track of each."""
-    parts = [getattr(t, which) for t in tracks]
-    owner = np.repeat(np.arange(len(parts)), [len(p) for p in parts]).astype(int)
+def _cells_of(tracks: Sequence[Track]) -> tuple[np.ndarray, np.ndarray]:
+    """Every track's erased cells, then every track's empty cells, in the image, and the track of each."""
+    parts = [t.erased_px for t in tracks] + [t.empty_px for t in tracks]
+    owner = np.repeat(np.tile(np.arange(len(tracks)), 2), [len(p) for p in parts]).astype(int)
     return np.vstack(parts).reshape(-1, 2), owner
 
 
 def _identification(track: Track, H: np.ndarray, error: float, spacing: float, indices: range) -> Identification:
     """The reading of a followed marker: the track's cells and code, ``H`` (cell units) in millimetres."""
-    H = H @ np.diag([1.0 / track.pitch_mm, 1.0 / track.pitch_mm, 1.0])
+    H = H * [1.0 / track.pitch_mm, 1.0 / track.pitch_mm, 1.0]  # columns scaled: H @ diag(1/pitch, 1/pitch, 1)
     return Identification(
         layout_id=track.layout_id,
         layout_name=track.layout_name,
@@ -467,7 +468,7 @@ def _identification(track: Track, H: np.ndarray, error: float, spacing: float, i
         patch_indices=track.patch_indices,
         outliers=(),
         erasures=track.erasures,
-        homography=tuple(tuple(float(v) for v in row) for row in H),
+        homography=tuple(map(tuple, H.tolist())),
         error_px=error,
         spacing_px=spacing,
     )
@@ -478,11 +479,12 @@ def _grid_fits(followed: _Followed, pixels: np.ndarray) -> list[tuple[np.ndarray
     and the cell spacing it implies (``None``, ∞, 0 with fewer than four glints); one batch."""
     f = followed
     src, dst, mask = f.fit_cells, pixels[f.fit_glints], f.fit_mask
-    H, ok = _dlt(src, dst, mask)
-    count = mask.sum(axis=1)
+    H, ok = _dlt_to(f.fit_source, dst)
+    count = f.fit_source.count
     residual = np.sqrt(np.sum(np.where(mask, np.sum((_apply_many(H, src) - dst) ** 2, axis=2), 0.0), axis=1) / count)
     px = _apply_many(H, f.fit_corners)
-    spacing = np.mean(np.linalg.norm(np.roll(px, -1, axis=1) - px, axis=2), axis=1) / (f.grids - 1)
+    sides = px[:, [1, 2, 3, 0]] - px  # the grid's four sides
+    spacing = np.mean(np.sqrt(np.sum(sides * sides, axis=2)), axis=1) / (f.grids - 1)
     return [
         (H[i] if ok[i] else None, float(residual[i]), float(spacing[i])) if count[i] >= 4 else (None, math.inf, 0.0)
         for i in range(len(count))
@@ -519,25 +521,48 @@ def _dlt(src: np.ndarray, dst: np.ndarray, mask: np.ndarray | None = None) -> tu
     left out of the normalisation and give zero rows, which leave the solution unchanged.
     """
     weight = np.ones(src.shape[:2]) if mask is None else mask.astype(float)
-    Ts, Td = _normalisers(src, weight), _normalisers(dst, weight)
-    a, b = _apply_many(Ts, src), _apply_many(Td, dst)
-    m, n, _ = a.shape
-    xy1 = np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None]
-    zero = np.zeros((m, n, 3))
+    return _dlt_to(_DltSource.of(src, weight), dst)
+
+
+@dataclass(frozen=True, eq=False)
+class _DltSource:
+    """The source side of a batch of DLT systems, which a tracked marker's cells fix: the
+    similarities ``T`` that normalise each set, its normalised points as ``(x, y, 1)`` rows
+    (zero where padded), the real points' ``weight`` (1 or 0), ``(m, n)``, and their ``count``."""
+
+    T: np.ndarray
+    xy1: np.ndarray
+    weight: np.ndarray
+    count: np.ndarray
+
+    @classmethod
+    def of(cls, src: np.ndarray, weight: np.ndarray) -> _DltSource:
+        count = weight.sum(axis=1)
+        T = _normalisers(src, weight, count)
+        a = _apply_many(T, src)
+        m, n, _ = a.shape
+        return cls(T, np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None], weight, count)
+
+
+def _dlt_to(source: _DltSource, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_dlt` from a prepared source side to the points ``dst`` ``(m, n, 2)``."""
+    xy1, weight = source.xy1, source.weight
+    Td = _normalisers(dst, weight, source.count)
+    b = _apply_many(Td, dst)
+    zero = np.zeros(xy1.shape)
     rows = np.concatenate(
         [np.concatenate([xy1, zero, -b[..., :1] * xy1], axis=2), np.concatenate([zero, xy1, -b[..., 1:] * xy1], axis=2)], axis=1
     )
     _, singular, vt = np.linalg.svd(rows)
-    H = np.linalg.inv(Td) @ vt[:, -1].reshape(m, 3, 3) @ Ts
+    H = _similarity_inverse(Td) @ vt[:, -1].reshape(len(xy1), 3, 3) @ source.T
     scale = H[:, 2, 2]
     ok = (singular[:, -2] > 1e-9 * singular[:, 0]) & (np.abs(scale) > 1e-12)  # collinear points: many solutions
     return H / np.where(ok, scale, 1.0)[:, None, None], ok
 
 
-def _normalisers(points: np.ndarray, weight: np.ndarray) -> np.ndarray:
+def _normalisers(points: np.ndarray, weight: np.ndarray, count: np.ndarray) -> np.ndarray:
     """For ``(m, n, 2)`` point sets, the ``(m, 3, 3)`` similarities that centre each and scale it
-    to RMS radius √2, over the points of weight 1 (``(m, n)``, 1 or 0)."""
-    count = weight.sum(axis=1)
+    to RMS radius √2, over the points of weight 1 (``(m, n)``, 1 or 0; ``count`` per set)."""
     mean = np.sum(points * weight[..., None], axis=1) / count[:, None]
     rms = np.sqrt(np.sum(np.sum((points - mean[:, None]) ** 2, axis=2) * weight, axis=1) / count)
     scale = math.sqrt(2.0) / np.maximum(rms, 1e-12)
@@ -546,6 +571,16 @@ def _normalisers(points: np.ndarray, weight: np.ndarray) -> np.ndarray:
     T[:, :2, 2] = -scale[:, None] * mean
     T[:, 2, 2] = 1.0
     return T
+
+
+def _similarity_inverse(T: np.ndarray) -> np.ndarray:
+    """The inverses of ``(m, 3, 3)`` similarities ``[[s, 0, tx], [0, s, ty], [0, 0, 1]]`` (:func:`_normalisers`')."""
+    inverse = np.zeros_like(T)
+    scale = 1.0 / T[:, 0, 0]
+    inverse[:, 0, 0] = inverse[:, 1, 1] = scale
+    inverse[:, :2, 2] = -T[:, :2, 2] * scale[:, None]
+    inverse[:, 2, 2] = 1.0
+    return inverse
 
 
 def _apply_many(H: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -656,19 +691,23 @@ class _Crop:
         return cls(patch, cv2.blur(patch, (size, size)), np.array([x0, y0], float))
 
     def brightest(self, image: np.ndarray, at: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The brightest pixel of ``image`` within ``radius`` of each point (crop coordinates) and its value."""
+        """The brightest pixel of ``image`` within ``radius`` of each point (crop coordinates) and its value
+        (the first in row-major order on a tie)."""
         local = at - self.origin
-        window = int(math.ceil(radius.max()))
-        offsets = np.arange(-window, window + 1)
-        ox, oy = np.meshgrid(offsets, offsets)
-        px = np.clip(np.round(local[:, 0, None, None]).astype(int) + ox[None], 0, image.shape[1] - 1)
-        py = np.clip(np.round(local[:, 1, None, None]).astype(int) + oy[None], 0, image.shape[0] - 1)
-        near = (px - local[:, 0, None, None]) ** 2 + (py - local[:, 1, None, None]) ** 2 <= radius[:, None, None] ** 2
-        values = np.where(near, image[py, px], -np.inf).reshape(len(at), -1)
+        half = int(math.ceil(radius.max()))
+        centre = np.round(local).astype(int)
+        values, valid = windows_around(image, centre, half)
+        offsets = np.arange(-half, half + 1)
+        frac = local - centre  # exact: the pixel distances below are those from ``local``
+        dx2, dy2 = (offsets - frac[:, :1]) ** 2, (offsets - frac[:, 1:]) ** 2  # (n, k) each
+        near = dy2[:, :, None] + dx2[:, None, :] <= radius[:, None, None] ** 2
+        if valid is not np.True_:  # a window reaching past the image
+            near &= valid
+        values = np.where(near, values, -np.inf).reshape(len(at), -1)
         best = values.argmax(axis=1)
-        rows = np.arange(len(at))
-        peaks = np.column_stack([px.reshape(len(at), -1)[rows, best], py.reshape(len(at), -1)[rows, best]])
-        return peaks, values[rows, best]
+        k = len(offsets)
+        peaks = centre + np.column_stack([offsets[best % k], offsets[best // k]])
+        return peaks, values[np.arange(len(at)), best]
 
     def glints(
         self,
@@ -683,9 +722,7 @@ class _Crop:
         coordinates), and each one's smoothed peak above ``background`` (what an empty cell's
         spot is compared with)."""
         peaks, _ = self.brightest(self.patch, at, radius)
-        refined, _ = refine_centres(self.patch, peaks, window, sigma, params)
-        x0, y0 = self.origin
-        glints = [Glint(g.x + x0, g.y + y0, g.brightness, g.area, g.peak, g.scale, g.saturated, g.elongation) for g in refined]
+        glints, _ = refine_centres(self.patch, peaks, window, sigma, params, origin=self.origin)
         return glints, self.smooth[peaks[:, 1], peaks[:, 0]] - background
 
     def spot_contrast(self, at: np.ndarray, radius: np.ndarray, background: float) -> np.ndarray:
