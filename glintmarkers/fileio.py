@@ -116,6 +116,18 @@ def remove_uncommitted() -> None:
         _uncommitted.discard(path)
 
 
+def block_stop_signals() -> None:
+    """Block the stop signals in the calling thread (a worker thread's first call).
+
+    Python acts on a signal only in the main thread, but the kernel delivers a signal sent to the
+    process to any thread that does not block it; one delivered to a worker interrupts that
+    worker's system call instead. A worker that blocks them leaves them all to the main thread.
+    Does nothing where the platform has no ``pthread_sigmask`` (Windows).
+    """
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+
+
 @contextlib.contextmanager
 def held_signals() -> Iterator[None]:
     """Hold stop signals off for the block (a commit); one that arrived is raised right after it."""

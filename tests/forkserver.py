@@ -12,6 +12,7 @@ child signals itself (``os.kill``) and asks the server for the exit status.
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import os
 import subprocess
@@ -135,6 +136,7 @@ def _child(main, request: dict) -> None:
         sys.stdin = open(os.devnull)
         sys.stdout = open(os.devnull, "w")
         sys.stderr = open(2, "w", closefd=False)
+        faulthandler.enable(sys.stderr)  # a native crash prints every thread's stack to the trial's stderr
         code = main(request["argv"])
     except BaseException:
         import traceback

@@ -8,7 +8,10 @@ frames. After SIGTERM no temporary or staging file remains (SIGKILL cannot clean
 write into the folder removes what it left).
 
 Each killed command is small and is forked from a server that has imported the toolkit once
-(``tests/forkserver.py``), so 250 kills take seconds, not minutes.
+(``tests/forkserver.py``), so 250 kills take seconds, not minutes. A child that crashes prints
+every thread's stack (``faulthandler``) into the stderr a failure shows. ``GLINT_FAULT_KILLS=N``
+kills each command N times instead (a stress run: ``GLINT_FAULT_KILLS=1000 python -m pytest -q
+tests/test_fault_injection.py -k simulate``).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import numpy as np
 import pytest
 from forkserver import ForkServer
 
-KILLS = 50
+KILLS = int(os.environ.get("GLINT_FAULT_KILLS", "50"))
 pytestmark = pytest.mark.slow
 
 

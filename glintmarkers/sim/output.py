@@ -10,10 +10,11 @@ even if the process is killed.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -22,7 +23,7 @@ import cv2
 import numpy as np
 
 from glintmarkers.errors import GlintError, UsageError
-from glintmarkers.fileio import StagedFiles
+from glintmarkers.fileio import StagedFiles, block_stop_signals, held_signals
 from glintmarkers.optics import Rig
 from glintmarkers.sim.participants import Appearance, Participant
 from glintmarkers.sim.render import RenderSettings, render_session
@@ -110,10 +111,11 @@ def write_session(
 
         try:
             # Encoding runs in a worker thread (OpenCV releases the GIL), overlapping the next render.
-            with ThreadPoolExecutor(max_workers=1) as pool:
+            with _encoder() as pool:
                 pending: deque = deque()
                 for image, truth in render_session(scene, rig, seed, appearance=appearance, settings=settings):
-                    pending.append(pool.submit(sink, image, truth.frame))
+                    with held_signals():  # a stop inside submit could leave the thread it starts unjoined
+                        pending.append(pool.submit(sink, image, truth.frame))
                     while len(pending) > 2:
                         pending.popleft().result()
                     lines.append(truth_line(truth))
@@ -140,6 +142,28 @@ def write_session(
         folder / RIG_NAME,
         preview,
     )
+
+
+@contextlib.contextmanager
+def _encoder() -> Iterator[ThreadPoolExecutor]:
+    """The one worker thread that encodes frames behind the render, joined before the block ends.
+
+    A stop (SIGTERM, Ctrl-C) unwinds the main thread from wherever it is. Had it landed inside
+    ``submit`` (after the worker thread started, before the pool registered it) the pool's own
+    exit would not wait for that thread: the main thread released the video writer while the
+    thread was still inside ``VideoWriter.write``, a segmentation fault, and in ``--frames`` mode
+    the thread went on encoding and writing into the staging folder being removed. So the
+    caller submits with stop signals held (:func:`~glintmarkers.fileio.held_signals`), and this
+    exit cancels the frames still queued and joins the thread with stop signals held: a stop
+    waits at most for the frame being encoded. The thread blocks stop signals itself, so the
+    kernel hands them to the main thread, the only one in which Python acts on them.
+    """
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="glintmarkers-encode", initializer=block_stop_signals)
+    try:
+        yield pool
+    finally:
+        with held_signals():
+            pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _check_folders(folder: Path, preview: Path | None) -> None:

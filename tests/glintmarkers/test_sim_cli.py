@@ -324,3 +324,57 @@ def test_a_png_that_cannot_be_encoded_is_an_error_not_a_bad_file(tmp_path, monke
     with pytest.raises(GlintError, match="could not encode"):
         output.write_session(scene, rig, person, tmp_path / "o", as_frames=True)
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("as_frames", [True, False])
+def test_a_stop_while_the_encoder_thread_starts_waits_for_that_thread(tmp_path, monkeypatch, as_frames):
+    """SIGTERM landing inside the encoder pool's ``submit``, after its thread started and before
+    the pool registered it, left that thread running past the pool's exit: the main thread then
+    released the video writer under a ``VideoWriter.write`` (a segmentation fault at 4K), or, with
+    ``--frames``, removed the staging folder under the thread still encoding into it."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from glintmarkers.errors import Interrupted
+    from glintmarkers.fileio import stop_on_signals
+    from glintmarkers.sim import output, study1
+
+    scene, person = study1(seconds=0.2)
+    rig = person.rig().with_camera(person.rig().camera.scaled(160, 90))
+    masks = []
+
+    def slow(write):  # the encoder still busy when the main thread has unwound
+        def encode(*args):
+            masks.append(signal.pthread_sigmask(signal.SIG_BLOCK, []))
+            time.sleep(0.3)
+            return write(*args)
+
+        return encode
+
+    if as_frames:
+        monkeypatch.setattr(output, "_png", slow(output._png))
+    else:
+        real_open = output._open_video
+
+        def open_video(*args):
+            writer = real_open(*args)
+            return type("SlowWriter", (), {"write": staticmethod(slow(writer.write)), "release": writer.release})()
+
+        monkeypatch.setattr(output, "_open_video", open_video)
+    real_start = threading.Thread.start
+
+    def start_then_stop(thread):
+        real_start(thread)
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)  # the handler runs here, inside submit
+
+    monkeypatch.setattr(threading.Thread, "start", start_then_stop)
+    before = set(threading.enumerate())
+    with stop_on_signals(), pytest.raises(Interrupted):
+        output.write_session(scene, rig, person, tmp_path / "o", as_frames=as_frames)
+    monkeypatch.undo()
+    assert set(threading.enumerate()) - before == set()  # the encoder thread was joined
+    assert list(tmp_path.iterdir()) == []
+    assert masks and all(signal.SIGTERM in mask for mask in masks)  # stops go to the main thread
