@@ -23,8 +23,8 @@ file, and a stop (Ctrl-C, SIGTERM, SIGHUP, an error) leaves no temporary file be
 
 Without ``overwrite`` an existing file is never replaced, not even one that appears during the
 write. :func:`stop_on_signals` turns SIGTERM and SIGHUP into the same unwinding as Ctrl-C
-(:class:`~glintmarkers.errors.Interrupted`), and :func:`held_signals` keeps a stop from landing
-in the middle of a commit.
+(:class:`~glintmarkers.errors.Interrupted`), :func:`held_signals` keeps a stop from landing
+in the middle of a commit, and :func:`block_stop_signals` keeps them out of a worker thread.
 """
 
 from __future__ import annotations

@@ -156,7 +156,7 @@ def _encoder() -> Iterator[ThreadPoolExecutor]:
     caller submits with stop signals held (:func:`~glintmarkers.fileio.held_signals`), and this
     exit cancels the frames still queued and joins the thread with stop signals held: a stop
     waits at most for the frame being encoded. The thread blocks stop signals itself, so the
-    kernel hands them to the main thread, the only one in which Python acts on them.
+    kernel never hands it one (Python acts on signals in the main thread only).
     """
     pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="glintmarkers-encode", initializer=block_stop_signals)
     try:
