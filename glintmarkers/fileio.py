@@ -23,8 +23,8 @@ file, and a stop (Ctrl-C, SIGTERM, SIGHUP, an error) leaves no temporary file be
 
 Without ``overwrite`` an existing file is never replaced, not even one that appears during the
 write. :func:`stop_on_signals` turns SIGTERM and SIGHUP into the same unwinding as Ctrl-C
-(:class:`~glintmarkers.errors.Interrupted`), and :func:`held_signals` keeps a stop from landing
-in the middle of a commit.
+(:class:`~glintmarkers.errors.Interrupted`), :func:`held_signals` keeps a stop from landing
+in the middle of a commit, and :func:`block_stop_signals` keeps them out of a worker thread.
 """
 
 from __future__ import annotations
@@ -114,6 +114,18 @@ def remove_uncommitted() -> None:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(path)
         _uncommitted.discard(path)
+
+
+def block_stop_signals() -> None:
+    """Block the stop signals in the calling thread (a worker thread's first call).
+
+    Python acts on a signal only in the main thread, but the kernel delivers a signal sent to the
+    process to any thread that does not block it; one delivered to a worker interrupts that
+    worker's system call instead. A worker that blocks them leaves them all to the main thread.
+    Does nothing where the platform has no ``pthread_sigmask`` (Windows).
+    """
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
 
 
 @contextlib.contextmanager
