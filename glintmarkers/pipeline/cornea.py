@@ -55,6 +55,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import ClassVar
@@ -63,7 +64,7 @@ import cv2
 import numpy as np
 
 from glintmarkers.ellipse import Ellipse
-from glintmarkers.frames import so3_exp, so3_log
+from glintmarkers.frames import so3_exp, so3_exp_many, so3_log_many
 from glintmarkers.optics import (
     Camera,
     EyeModel,
@@ -405,7 +406,7 @@ def solve_cornea_pose(
     J = _jacobian(RX, depth, res, w, P)  # at the refined poses: the covariance's, and the next frame's warm step
     # The exact forward check of the refined poses: the error, the residual variance.
     d = _Glints(px, lateral[:n], cornea, eye, model.camera).residuals(Rs @ X.T + ts[:, :, None])
-    return _solutions(Rs, ts, d, J, _inverse(J.transpose(0, 2, 1) @ J), model, params)
+    return _solutions(Rs, ts, (d * d).sum(axis=(1, 2)), n, J, _inverse(J.transpose(0, 2, 1) @ J), model, params)
 
 
 def follow_cornea_pose(
@@ -430,45 +431,114 @@ def follow_cornea_pose(
     linearisation), or a ray misses the cornea, this returns ``None`` and the caller poses the
     marker from scratch (:func:`solve_cornea_pose`). Errors, covariances and the residual
     variance come from the fresh forward check: a followed pose is re-verified, never assumed.
+    :func:`follow_cornea_poses` follows all of a frame's markers at once, with the same results.
     """
-    px = np.asarray(pixels, dtype=float).reshape(-1, 2)
-    n = len(px)
-    if not previous or any(s.jacobian is None or s.jacobian.shape[0] != 2 * n for s in previous):
-        return None
-    camera, eye = model.camera, model.eye
-    back = _back_project(camera, cornea, eye, px)
-    if back is None:
-        return None
-    X = np.zeros((n, 3))
-    X[:, :2] = np.asarray(object_points_mm, dtype=float)[:, :2]
-    last_R = np.array([s.R_cam for s in previous])
-    last_t = np.array([s.t_cam_mm for s in previous])
-    Rs, ts = last_R, last_t
-    if all(s.motion is not None for s in previous):  # constant velocity: the hypothesis moves as it did last frame
-        Rs = np.array([so3_exp(s.motion[:3]) @ R for s, R in zip(previous, last_R)])
-        ts = last_t + np.array([s.motion[3:] for s in previous])
-    J = np.array([s.jacobian for s in previous])  # (m, 2n, 6)
-    N = np.array([s.normal_inverse for s in previous])
-    G = N @ J.transpose(0, 2, 1)  # (m, 6, 2n): the least-squares step per residual
-    glints = _Glints(px, back[0], cornea, eye, camera)
-    dof, floor = max(2 * n - 6, 1), params.glint_noise_px**2
+    return follow_cornea_poses([(pixels, previous, object_points_mm)], model, cornea, params)[0]
+
+
+def follow_cornea_poses(
+    markers: Sequence[tuple[np.ndarray, tuple[CorneaSolution, ...], np.ndarray]],
+    model: EyeRig,
+    cornea: Cornea,
+    params: CorneaParams = CorneaParams(),
+) -> list[tuple[CorneaSolution, ...] | None]:
+    """:func:`follow_cornea_pose` of each of one frame's tracked markers, given as (pixels,
+    previous solutions, object points): their glints back-projected, checked and stepped together.
+
+    The markers share the frame's cornea and camera, and every glint's forward residual depends
+    only on its own patch: all markers' glints go through one back-projection and one forward check
+    per step, each marker's padded to the most glints (numpy's per-call cost, not the arithmetic,
+    is what a few markers of 4–9 glints spend). Each marker converges, or gives up, on its own.
+    """
+    out: list[tuple[CorneaSolution, ...] | None] = [None] * len(markers)
+    groups: dict[int, list[tuple[int, np.ndarray, tuple[CorneaSolution, ...], np.ndarray]]] = {}
+    for i, (pixels, previous, obj) in enumerate(markers):
+        px = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        if previous and all(s.jacobian is not None and s.jacobian.shape[0] == 2 * len(px) for s in previous):
+            groups.setdefault(len(previous), []).append((i, px, previous, np.asarray(obj, dtype=float)))
+    for group in groups.values():  # markers with the same number of hypotheses (two, but for a degenerate IPPE)
+        back = _back_project(model.camera, cornea, model.eye, np.concatenate([px for _, px, _, _ in group]))
+        if back is None and len(group) > 1:  # a ray missed: only its own marker gives way
+            for member in group:
+                out[member[0]] = follow_cornea_poses([member[1:]], model, cornea, params)[0]
+        elif back is not None:
+            for i, solved in zip((member[0] for member in group), _follow_group(group, back[0], model, cornea, params)):
+                out[i] = solved
+    return out
+
+
+def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, params: CorneaParams):
+    """The warm-started steps of markers with the same number of hypotheses m (K markers, glints
+    padded to n: a padded place repeats the marker's first glint and patch, its residual is zeroed)."""
+    counts = np.array([len(px) for _, px, _, _ in group])
+    K, n, m = len(group), int(counts.max()), len(group[0][2])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    place = np.arange(n)
+    valid = place[None, :] < counts[:, None]  # (K, n)
+    index = starts[:, None] + np.where(valid, place[None, :], 0)  # each padded place repeats the first glint
+    pixels = np.concatenate([px for _, px, _, _ in group])[index.ravel()]
+    X = np.zeros((K, n, 3))
+    J = np.zeros((K, m, 2 * n, 6))
+    for k, (_, px, previous, obj) in enumerate(group):
+        X[k, :, :2] = obj[np.where(valid[k], place, 0), :2]
+        for h, s in enumerate(previous):
+            J[k, h, : 2 * len(px)] = s.jacobian
+    last_R = np.array([[s.R_cam for s in previous] for _, _, previous, _ in group])  # (K, m, 3, 3)
+    last_t = np.array([[s.t_cam_mm for s in previous] for _, _, previous, _ in group])  # (K, m, 3)
+    N = np.array([[s.normal_inverse for s in previous] for _, _, previous, _ in group])  # (K, m, 6, 6)
+    Rs, ts = last_R.copy(), last_t.copy()
+    moves = [all(s.motion is not None for s in previous) for _, _, previous, _ in group]
+    if any(moves):  # constant velocity: a hypothesis moves as it did last frame
+        moved = np.array(moves)
+        motion = np.array([[s.motion for s in member[2]] for member, go in zip(group, moves) if go])
+        Rs[moved] = so3_exp_many(motion[..., :3]) @ last_R[moved]
+        ts[moved] = last_t[moved] + motion[..., 3:]
+    G = N @ J.transpose(0, 1, 3, 2)  # (K, m, 6, 2n): the least-squares step per residual
+    glints = _Glints(pixels, lateral[index.ravel()], cornea, model.eye, model.camera)
+    dof, floor = np.maximum(2 * counts - 6, 1), params.glint_noise_px**2
+    keep = valid[:, None, :, None]
+    XT = X.transpose(0, 2, 1)[:, None]  # (K, 1, 3, n)
+    settled = np.zeros(K, dtype=bool)
+    found: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = [None] * K
     for k in range(params.follow_steps + 1):
-        d = glints.residuals(Rs @ X.T + ts[:, :, None]).reshape(len(Rs), 2 * n, 1)
-        step = -(G @ d)[:, :, 0]  # (m, 6)
-        gain = ((J @ step[:, :, None]) ** 2).sum(axis=(1, 2))  # the linear model's cost reduction ‖J δ‖²
-        cost = (d * d).sum(axis=(1, 2))
+        points = (Rs @ XT + ts[..., None]).transpose(1, 2, 0, 3).reshape(m, 3, K * n)
+        d = glints.residuals(points).reshape(m, K, n, 2).transpose(1, 0, 2, 3)
+        d = np.where(keep, d, 0.0).reshape(K, m, 2 * n, 1)
+        step = -(G @ d)[..., 0]  # (K, m, 6)
+        gain = ((J @ step[..., None]) ** 2).sum(axis=(2, 3))  # the linear model's cost reduction ‖J δ‖²
+        cost = (d * d).sum(axis=(2, 3))
         # The sequential test weighs the hypotheses' costs in units of the better one's residual
         # variance, so each must converge to within a fraction of that unit, the worse one too.
-        variance = max(float((cost - gain).min()) / dof, floor)
-        moving = gain > params.follow_tolerance * variance
-        if not moving.any():
-            motion = [np.concatenate([so3_log(R @ R0.T), t - t0]) for R, R0, t, t0 in zip(Rs, last_R, ts, last_t)]
-            return _solutions(Rs, ts, d.reshape(len(Rs), n, 2), J, N, model, params, motion)
-        if k == params.follow_steps:
-            return None  # the last frame's linearisation no longer reaches the optimum: pose from scratch
-        Rs = np.array([so3_exp(s[:3]) @ R if go else R for s, R, go in zip(step, Rs, moving)])
-        ts = ts + np.where(moving[:, None], step[:, 3:], 0.0)
-    return None
+        variance = np.maximum((cost - gain).min(axis=1) / dof, floor)
+        moving = gain > params.follow_tolerance * variance[:, None]
+        for j in np.flatnonzero(~moving.any(axis=1) & ~settled):
+            found[j] = (Rs[j].copy(), ts[j].copy(), cost[j])
+        settled |= ~moving.any(axis=1)
+        if settled.all() or k == params.follow_steps:
+            break  # the rest: the last frame's linearisation no longer reaches the optimum, pose from scratch
+        Rs = np.where(moving[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
+        ts = ts + np.where(moving[..., None], step[..., 3:], 0.0)
+    done = np.flatnonzero(settled)
+    if not len(done):
+        return [None] * K
+    R_done = np.array([found[j][0] for j in done])
+    t_done = np.array([found[j][1] for j in done])
+    motion = np.concatenate([so3_log_many(R_done @ last_R[done].transpose(0, 1, 3, 2)), t_done - last_t[done]], axis=-1)
+    solutions = _solutions(
+        R_done.reshape(-1, 3, 3),
+        t_done.reshape(-1, 3),
+        np.concatenate([found[j][2] for j in done]),
+        np.repeat(counts[done], m),
+        [s.jacobian for j in done for s in group[j][2]],
+        N[done].reshape(-1, 6, 6),
+        model,
+        params,
+        list(motion.reshape(-1, 6)),
+    )
+    out = [None] * K
+    for r, j in enumerate(done):
+        out[j] = solutions[r * m : (r + 1) * m]
+    return out
 
 
 def _back_project(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np.ndarray):
@@ -558,13 +628,13 @@ def _conic_depth(r2, R, Q):
     return r2 / (R + np.sqrt(np.maximum(R * R - (1.0 + Q) * r2, 0.0)))
 
 
-def _solutions(Rs, ts, d, J, N, model: EyeRig, params: CorneaParams, motion=None) -> tuple[CorneaSolution, ...]:
-    """The solutions of poses (R, t in the camera frame) from their exact residuals ``d`` (m, n, 2),
-    Jacobians ``J`` (m, 2n, 6), normal inverses ``N`` (m, 6, 6) and motions since the last frame."""
-    m, n = d.shape[:2]
-    sq = (d * d).sum(axis=(1, 2))
+def _solutions(Rs, ts, sq, n, J, N, model: EyeRig, params: CorneaParams, motion=None) -> tuple[CorneaSolution, ...]:
+    """The solutions of poses (R, t in the camera frame, (m, 3, 3) and (m, 3)) from their summed squared
+    exact residuals ``sq`` (m,) over ``n`` glints (an int or (m,)), Jacobians ``J`` (m of 2n × 6),
+    normal inverses ``N`` (m, 6, 6) and motions since the last frame."""
+    m = len(sq)
     errors = np.sqrt(sq / n)
-    variance = np.maximum(sq / max(2 * n - 6, 1), params.glint_noise_px**2)
+    variance = np.maximum(sq / np.maximum(2 * np.asarray(n) - 6, 1), params.glint_noise_px**2)
     covariance = _covariance_to_head(variance[:, None, None] * N, model)
     R_hm, positions = model.to_head(Rs, ts)  # every solution at once
     motion = [None] * m if motion is None else motion
@@ -660,4 +730,13 @@ def _covariance_to_head(covariance_cam: np.ndarray, model: EyeRig) -> np.ndarray
     return T @ covariance_cam @ T.T
 
 
-__all__ = ["Cornea", "CorneaParams", "CorneaSolution", "EyeRig", "estimate_cornea", "follow_cornea_pose", "solve_cornea_pose"]
+__all__ = [
+    "Cornea",
+    "CorneaParams",
+    "CorneaSolution",
+    "EyeRig",
+    "estimate_cornea",
+    "follow_cornea_pose",
+    "follow_cornea_poses",
+    "solve_cornea_pose",
+]

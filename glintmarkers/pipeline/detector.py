@@ -241,7 +241,7 @@ class Detector:
             glints, identified, rejected = self._detect(grey, pupil, lap)
         stage = self._pose_stage(camera)
         stage.begin_frame(pupil.ellipse, camera)
-        measured = [self._measure(glints, ident, stage, tracked is not None) for ident in identified]
+        measured = self._measure(glints, identified, stage, tracked is not None)
         kept = self._best_per_id(identified, measured)
         posed = [
             self._marker(glints, ident, m, stage, t, index) if i in kept else None
@@ -286,16 +286,29 @@ class Detector:
         unread = tuple(Candidate(r.centroid, None) for r in rejected if len(r.glints) >= self.params.clusters.min_glints)
         return tuple(Candidate(m.centroid, m.id, m.error_px) for m in markers) + unread
 
-    def _measure(self, glints: tuple[Glint, ...], ident: Identification, stage: PoseStage, tracked: bool) -> Measurement | None:
-        """Both pose solutions of one identified cluster, if its error is within the limit (on a
-        tracked frame warm-started from the marker's last poses, re-verified all the same)."""
-        obj = self._patch_centres(ident.layout_id)[list(ident.patch_indices)]
-        pixels = np.array([glints[i].xy for i in ident.glint_indices])
-        measurement = stage.measure(obj, pixels, (ident.layout_id, ident.patch_indices), tracked)
-        limit = max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
-        if measurement is None or measurement.error_px > limit:
-            return None
-        return measurement
+    def _measure(
+        self, glints: tuple[Glint, ...], identified: Sequence[Identification], stage: PoseStage, tracked: bool
+    ) -> list[Measurement | None]:
+        """Both pose solutions of each identified cluster, where its error is within the limit (on a
+        tracked frame warm-started from the markers' last poses, all at once, re-verified all the same)."""
+        measurements = stage.measure_frame(
+            [
+                (
+                    self._patch_centres(ident.layout_id)[list(ident.patch_indices)],
+                    [glints[i].xy for i in ident.glint_indices],
+                    (ident.layout_id, ident.patch_indices),
+                )
+                for ident in identified
+            ],
+            tracked,
+        )
+        return [
+            None
+            if m is None
+            or m.error_px > max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
+            else m
+            for ident, m in zip(identified, measurements)
+        ]
 
     def _patch_centres(self, layout_id: int) -> np.ndarray:
         """The layout's patch centres (mm, ``layout.patches()`` order) as one ``(n, 2)`` array, built once per layout."""

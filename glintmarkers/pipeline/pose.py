@@ -66,10 +66,13 @@ from glintmarkers.pipeline.cornea import (
     EyeRig,
     estimate_cornea,
     follow_cornea_pose,
+    follow_cornea_poses,
     solve_cornea_pose,
 )
 from glintmarkers.pipeline.results import RawPose
 
+#: No warm start was stepped beforehand for this marker (``PoseStage._measure``).
+_UNSET = object()
 #: The pose methods.
 METHODS = ("planar", "cornea")
 #: The half-turn about the marker normal that a mirrored planar pose carries (``calibration``).
@@ -465,12 +468,44 @@ class PoseStage:
         forward projection) instead of IPPE and the refinement of both solutions from scratch; a
         warm start that does not converge falls back to that. :attr:`follow_outcomes` counts how.
         """
-        obj = np.asarray(object_points_mm, dtype=float)[:, :2]
-        pixels = np.asarray(pixels, dtype=float)
+        return self.measure_frame([(object_points_mm, pixels, marker)], tracked)[0]
+
+    def measure_frame(
+        self, markers: Sequence[tuple[np.ndarray, np.ndarray, tuple[int, Sequence[int]] | None]], tracked: bool = False
+    ) -> list[Measurement | None]:
+        """:meth:`measure` of each of one frame's markers, given as (patches in mm, glints, marker),
+        in order; with the same results. On a tracked frame the warm starts of all markers whose ID
+        is read once are stepped together (:func:`~glintmarkers.pipeline.cornea.follow_cornea_poses`)."""
+        objects = [np.asarray(obj, dtype=float)[:, :2] for obj, _, _ in markers]
+        pixels = [np.asarray(px, dtype=float) for _, px, _ in markers]
+        keys = [None if marker is None else (int(marker[0]), tuple(int(i) for i in marker[1])) for _, _, marker in markers]
+        followed = self._follow(objects, pixels, keys) if tracked and self._cornea is not None else {}
+        return [
+            self._measure(obj, px, key, tracked, followed.get(i, _UNSET))
+            for i, (obj, px, key) in enumerate(zip(objects, pixels, keys))
+        ]
+
+    def _follow(
+        self, objects: list[np.ndarray], pixels: list[np.ndarray], keys: list
+    ) -> dict[int, tuple[CorneaSolution, ...] | None]:
+        """The warm starts of the markers a tracked frame follows, all at once: those whose ID is read
+        once this frame (a repeated ID's readings change each other's warm start) and whose last
+        solutions, of the last frame and the same patches, are kept."""
+        ids = Counter(key[0] for key in keys if key is not None)
+        chosen = []
+        for i, key in enumerate(keys):
+            last = None if key is None or ids[key[0]] > 1 else self._last.get(key[0])
+            if last is not None and last[0] == self._frames - 1 and last[1] == key[1]:
+                chosen.append((i, (pixels[i], last[2], objects[i])))
+        solved = follow_cornea_poses([item for _, item in chosen], self.model, self._cornea, self.params.cornea)
+        return {i: s for (i, _), s in zip(chosen, solved)}
+
+    def _measure(self, obj: np.ndarray, pixels: np.ndarray, key, tracked: bool, followed) -> Measurement | None:
+        """One marker's measurement (:meth:`measure`); ``followed``: its warm start if already stepped."""
         method = self.params.method
         model_based: tuple[Solution, ...] = ()
         if self._cornea is not None:
-            model_based = _as_solutions(self._model_based(obj, pixels, marker, tracked), len(obj))
+            model_based = _as_solutions(self._model_based(obj, pixels, key, tracked, followed), len(obj))
         if method == "cornea":
             return Measurement(method, model_based) if model_based else None
         planar = planar_solutions(np.column_stack([obj / 1000.0, np.zeros(len(obj))]), pixels, self.camera)
@@ -481,16 +516,16 @@ class PoseStage:
             planar = _through_cornea(planar, model_based, self.model, normal, self.params.association_margin_deg)
         return Measurement(method, planar)
 
-    def _model_based(
-        self, obj: np.ndarray, pixels: np.ndarray, marker: tuple[int, Sequence[int]] | None, tracked: bool
-    ) -> tuple[CorneaSolution, ...]:
-        """The model-based solutions, warm-started on a tracked frame when the marker's last ones allow."""
+    def _model_based(self, obj: np.ndarray, pixels: np.ndarray, key, tracked: bool, followed) -> tuple[CorneaSolution, ...]:
+        """The model-based solutions, warm-started on a tracked frame when the marker's last ones allow
+        (``followed``: that warm start already stepped, or ``_UNSET``)."""
         params, solved = self.params.cornea, None
-        key = None if marker is None else (int(marker[0]), tuple(int(i) for i in marker[1]))
         if tracked and key is not None:
             last = self._last.get(key[0])
             if last is not None and last[0] == self._frames - 1 and last[1] == key[1]:
-                solved = follow_cornea_pose(pixels, last[2], obj, self.model, self._cornea, params)
+                if followed is _UNSET:
+                    followed = follow_cornea_pose(pixels, last[2], obj, self.model, self._cornea, params)
+                solved = followed
                 if solved is not None and not self._decisive(key[0], solved, len(obj)):
                     solved = None
                     self.follow_outcomes["close call"] += 1
