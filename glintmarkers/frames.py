@@ -132,21 +132,9 @@ def so3_exp_rows(x: float, y: float, z: float) -> list[list[float]]:
 
 def so3_exp_many(omegas: np.ndarray) -> np.ndarray:
     """:func:`so3_exp` of every rotation vector of ``omegas`` (..., 3) at once: (..., 3, 3), the same
-    arithmetic as :func:`so3_exp_rows` elementwise (a frame's markers stepped together)."""
+    arithmetic (a frame's few markers stepped together: plain floats beat numpy's per-call cost)."""
     w = np.asarray(omegas, dtype=float)
-    x, y, z = w[..., 0], w[..., 1], w[..., 2]
-    theta2 = x * x + y * y + z * z
-    small = theta2 < 1e-16
-    safe = np.where(small, 1.0, theta2)
-    theta = np.sqrt(safe)
-    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(theta) / theta)
-    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(theta)) / safe)
-    R = np.empty(w.shape[:-1] + (3, 3))
-    bxy, bxz, byz, ax, ay, az = b * x * y, b * x * z, b * y * z, a * x, a * y, a * z
-    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = 1.0 - b * (y * y + z * z), bxy - az, bxz + ay
-    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = bxy + az, 1.0 - b * (x * x + z * z), byz - ax
-    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = bxz - ay, byz + ax, 1.0 - b * (x * x + y * y)
-    return R
+    return np.array([so3_exp_rows(x, y, z) for x, y, z in w.reshape(-1, 3).tolist()]).reshape(w.shape[:-1] + (3, 3))
 
 
 def so3_log(rotation: np.ndarray) -> np.ndarray:
@@ -183,19 +171,9 @@ def so3_log_rows(rows: Sequence[Sequence[float]]) -> tuple[float, float, float]:
 
 
 def so3_log_many(rotations: np.ndarray) -> np.ndarray:
-    """:func:`so3_log` of every rotation of ``rotations`` (..., 3, 3) at once: (..., 3), the same
-    arithmetic as :func:`so3_log_rows` elementwise (its numpy branch for the rare half-turn)."""
+    """:func:`so3_log` of every rotation of ``rotations`` (..., 3, 3) at once: (..., 3), the same arithmetic."""
     R = np.asarray(rotations, dtype=float)
-    cos = np.clip((R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0) / 2.0, -1.0, 1.0)
-    theta = np.arccos(cos)
-    v = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
-    tiny = theta < 1e-6
-    scale = np.where(tiny, 0.5, theta / (2.0 * np.sin(np.where(tiny, 1.0, theta))))
-    out = scale[..., None] * v
-    half_turns = np.argwhere(math.pi - theta <= 1e-4)
-    for index in map(tuple, half_turns):
-        out[index] = so3_log_rows(R[index].tolist())
-    return out
+    return np.array([so3_log_rows(rows) for rows in R.reshape(-1, 3, 3).tolist()]).reshape(R.shape[:-2] + (3,))
 
 
 def nearest_rotation(matrix: np.ndarray) -> np.ndarray:

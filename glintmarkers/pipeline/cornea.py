@@ -457,12 +457,12 @@ def follow_cornea_poses(
         if previous and all(s.jacobian is not None and s.jacobian.shape[0] == 2 * len(px) for s in previous):
             groups.setdefault(len(previous), []).append((i, px, previous, np.asarray(obj, dtype=float)))
     for group in groups.values():  # markers with the same number of hypotheses (two, but for a degenerate IPPE)
-        back = _back_project(model.camera, cornea, model.eye, np.concatenate([px for _, px, _, _ in group]))
-        if back is None and len(group) > 1:  # a ray missed: only its own marker gives way
+        lateral = _reflection_points(model.camera, cornea, model.eye, np.concatenate([px for _, px, _, _ in group]))
+        if lateral is None and len(group) > 1:  # a ray missed: only its own marker gives way
             for member in group:
                 out[member[0]] = follow_cornea_poses([member[1:]], model, cornea, params)[0]
-        elif back is not None:
-            for i, solved in zip((member[0] for member in group), _follow_group(group, back[0], model, cornea, params)):
+        elif lateral is not None:
+            for i, solved in zip((member[0] for member in group), _follow_group(group, lateral, model, cornea, params)):
                 out[i] = solved
     return out
 
@@ -483,14 +483,19 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
         X[k, :, :2] = obj[np.where(valid[k], place, 0), :2]
         for h, s in enumerate(previous):
             J[k, h, : 2 * len(px)] = s.jacobian
-    last_R = np.array([[s.R_cam for s in previous] for _, _, previous, _ in group])  # (K, m, 3, 3)
-    last_t = np.array([[s.t_cam_mm for s in previous] for _, _, previous, _ in group])  # (K, m, 3)
-    N = np.array([[s.normal_inverse for s in previous] for _, _, previous, _ in group])  # (K, m, 6, 6)
-    Rs, ts = last_R.copy(), last_t.copy()
+    hypotheses = [s for _, _, previous, _ in group for s in previous]
+    last_R = np.array([s.R_cam for s in hypotheses]).reshape(K, m, 3, 3)
+    last_t = np.array([s.t_cam_mm for s in hypotheses]).reshape(K, m, 3)
+    N = np.array([s.normal_inverse for s in hypotheses]).reshape(K, m, 6, 6)
+    Rs, ts = last_R, last_t
     moves = [all(s.motion is not None for s in previous) for _, _, previous, _ in group]
-    if any(moves):  # constant velocity: a hypothesis moves as it did last frame
+    if all(moves):  # constant velocity: a hypothesis moves as it did last frame
+        motion = np.array([s.motion for s in hypotheses]).reshape(K, m, 6)
+        Rs, ts = so3_exp_many(motion[..., :3]) @ last_R, last_t + motion[..., 3:]
+    elif any(moves):
         moved = np.array(moves)
-        motion = np.array([[s.motion for s in member[2]] for member, go in zip(group, moves) if go])
+        motion = np.array([s.motion for member, go in zip(group, moves) if go for s in member[2]]).reshape(-1, m, 6)
+        Rs, ts = last_R.copy(), last_t.copy()
         Rs[moved] = so3_exp_many(motion[..., :3]) @ last_R[moved]
         ts[moved] = last_t[moved] + motion[..., 3:]
     G = N @ J.transpose(0, 1, 3, 2)  # (K, m, 6, 2n): the least-squares step per residual
@@ -551,20 +556,31 @@ def _back_project(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np.ndar
     and the unit reflected directions (camera frame), each (k, 3); ``None`` when a ray misses.
     """
     v = camera_rays(camera, pixels) @ cornea.lateral_frame.T  # (k, 3) in the lateral frame
-    R, Q = eye.cornea_radius_mm, eye.asphericity
+    p = _reflection_points(camera, cornea, eye, pixels, v)
+    if p is None:
+        return None
     apex, basis = cornea.pose.apex_head_mm, cornea.lateral_frame
-    ox, oy, oz = (-(basis @ apex)).tolist()  # the camera centre
+    normal = p * np.array([1.0, 1.0, 1.0 + eye.asphericity]) + np.array([0.0, 0.0, eye.cornea_radius_mm])
+    normal /= np.sqrt((normal * normal).sum(axis=1))[:, None]
+    w = v - (2.0 * (v * normal).sum(axis=1))[:, None] * normal
+    return p, p @ basis + apex, w @ basis
+
+
+def _reflection_points(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np.ndarray, v: np.ndarray | None = None):
+    """Where the camera rays through ``pixels`` (k, 2) meet the anterior cornea, in the lateral frame
+    (k, 3) (:func:`_back_project`'s first part, all a tracked frame needs; ``v``: the rays in the
+    lateral frame when known); ``None`` when a ray misses."""
+    if v is None:
+        v = camera_rays(camera, pixels) @ cornea.lateral_frame.T
+    R, Q = eye.cornea_radius_mm, eye.asphericity
+    ox, oy, oz = (-(cornea.lateral_frame @ cornea.pose.apex_head_mm)).tolist()  # the camera centre
     a = (v * v) @ np.array([1.0, 1.0, 1.0 + Q])
     b = 2.0 * (v @ np.array([ox, oy, (1.0 + Q) * oz + R]))
     c = ox * ox + oy * oy + (1.0 + Q) * oz * oz + 2.0 * R * oz
     disc = b * b - 4.0 * c * a
     if not disc.min() >= 0.0:  # a ray misses the cornea (or a pixel is NaN)
         return None
-    p = (v * ((-b - np.sqrt(disc)) / (2.0 * a))[:, None]) + np.array([ox, oy, oz])  # the first intersection
-    normal = p * np.array([1.0, 1.0, 1.0 + Q]) + np.array([0.0, 0.0, R])
-    normal /= np.sqrt((normal * normal).sum(axis=1))[:, None]
-    w = v - (2.0 * (v * normal).sum(axis=1))[:, None] * normal
-    return p, p @ basis + apex, w @ basis
+    return (v * ((-b - np.sqrt(disc)) / (2.0 * a))[:, None]) + np.array([ox, oy, oz])  # the first intersection
 
 
 class _Glints:
