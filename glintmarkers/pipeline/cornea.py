@@ -598,37 +598,34 @@ class _Glints:
         R, Q = self.R, self.Q = eye.cornea_radius_mm, eye.asphericity
         # What does not depend on the posed patches, once per marker: the observed reflection points'
         # lateral coordinates (``lateral``: (n, 3) in the lateral frame), moved by h along each lateral
-        # axis (3, 1, n), their depths and normals' axial parts, and the unit directions to the camera.
-        q = lateral[:, :2].T[:, None, :]
-        self.x, self.y = q[0] + _NEWTON_OFFSETS[0], q[1] + _NEWTON_OFFSETS[1]
-        self.x, self.y = self.x[:, None], self.y[:, None]
-        self.z = _conic_depth(self.x * self.x + self.y * self.y, R, Q)
-        self.w = R - (1.0 + Q) * self.z
-        ox, oy, oz = (-(self.basis @ self.apex)).tolist()  # the camera centre in the lateral frame
-        ax, ay, az = ox - self.x, oy - self.y, oz + self.z
-        na = np.sqrt(ax * ax + ay * ay + az * az)
-        self.ax, self.ay, self.az = ax / na, ay / na, az / na
+        # axis (2, 3, 1, n), the points on the surface (3, 3, 1, n: x, y and the negated depth), their
+        # normals' axial parts and the unit directions to the camera.
+        self.xy = (lateral[:, :2].T[:, None, :] + _NEWTON_OFFSETS)[:, :, None]
+        z = _conic_depth(self.xy[0] * self.xy[0] + self.xy[1] * self.xy[1], R, Q)
+        self.surface = np.concatenate([self.xy, -z[None]])
+        self.w = R - (1.0 + Q) * z
+        to_camera = (-(self.basis @ self.apex))[:, None, None, None] - self.surface
+        self.to_camera = to_camera / np.sqrt((to_camera * to_camera).sum(axis=0))
 
     def residuals(self, points: np.ndarray) -> np.ndarray:
         """Forward projection minus observed glint (m, n, 2) of patches ``points`` (m, 3, n), camera frame (mm)."""
         m, n = points.shape[0], points.shape[2]
-        b = self.basis @ (points - self.apex[:, None])  # (m, 3, n) in the lateral frame
-        x, y, z, R, Q = self.x, self.y, self.z, self.R, self.Q
-        bx, by, bz = b[:, 0] - x, b[:, 1] - y, b[:, 2] + z  # (3, m, n)
-        nb = np.sqrt(bx * bx + by * by + bz * bz)
-        cz = self.az + bz / nb
-        f1, f2 = (self.ax + bx / nb) * self.w - cz * x, (self.ay + by / nb) * self.w - cz * y  # c × normal = 0
-        h = _NEWTON_STEP
-        j11, j21, j12, j22 = f1[1] - f1[0], f2[1] - f2[0], f1[2] - f1[0], f2[2] - f2[0]  # × h
-        det = (j11 * j22 - j12 * j21) / h
-        sx = x[0] - (j22 * f1[0] - j12 * f2[0]) / det
-        sy = y[0] - (j11 * f2[0] - j21 * f1[0]) / det
-        reflection = np.stack([sx, sy, -_conic_depth(sx * sx + sy * sy, R, Q)], axis=-1) @ self.basis + self.apex
-        camera = self.camera
-        if camera.has_distortion:
-            pixels = camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2)
+        b = (self.basis @ (points - self.apex[:, None])).transpose(1, 0, 2)[:, None]  # (3, 1, m, n) in the lateral frame
+        c = b - self.surface  # (3, 3, m, n): from each surface point to the patch
+        s = self.to_camera + c / np.sqrt((c * c).sum(axis=0))
+        f = s[:2] * self.w - s[2] * self.xy  # (2, 3, m, n): the bisector × the normal = 0
+        j = f[:, 1:] - f[:, :1]  # (2, 2, m, n): its Jacobian × h
+        (j11, j12), (j21, j22) = j
+        (f1, f2), (x, y) = f[:, 0], self.xy[:, 0]
+        det = (j11 * j22 - j12 * j21) / _NEWTON_STEP
+        sx = x - (j22 * f1 - j12 * f2) / det
+        sy = y - (j11 * f2 - j21 * f1) / det
+        lateral = np.stack([sx, sy, -_conic_depth(sx * sx + sy * sy, self.R, self.Q)], axis=-1)  # (m, n, 3)
+        reflection = lateral @ self.basis + self.apex
+        if self.camera.has_distortion:
+            pixels = self.camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2)
         else:
-            (fx, skew, cx), (_, fy, cy), _ = camera.K
+            (fx, skew, cx), (_, fy, cy), _ = self.camera.K
             u, v = reflection[..., 0] / reflection[..., 2], reflection[..., 1] / reflection[..., 2]
             pixels = np.stack([fx * u + skew * v + cx, fy * v + cy], axis=-1)
         return pixels - self.pixels
