@@ -470,19 +470,18 @@ def follow_cornea_poses(
 def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, params: CorneaParams):
     """The warm-started steps of markers with the same number of hypotheses m (K markers, glints
     padded to n: a padded place repeats the marker's first glint and patch, its residual is zeroed)."""
-    counts = np.array([len(px) for _, px, _, _ in group])
-    K, n, m = len(group), int(counts.max()), len(group[0][2])
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    place = np.arange(n)
-    valid = place[None, :] < counts[:, None]  # (K, n)
-    index = starts[:, None] + np.where(valid, place[None, :], 0)  # each padded place repeats the first glint
-    pixels = np.concatenate([px for _, px, _, _ in group])[index.ravel()]
+    sizes = [len(px) for _, px, _, _ in group]
+    K, n, m = len(group), max(sizes), len(group[0][2])
+    starts = np.cumsum([0] + sizes[:-1])
+    counts = np.array(sizes)
+    valid = np.arange(n) < counts[:, None]  # (K, n)
+    index = (starts[:, None] + np.arange(n) * valid).ravel()  # each padded place repeats the marker's first glint
+    pixels = np.concatenate([px for _, px, _, _ in group])[index]
     X = np.zeros((K, n, 3))
+    X[..., :2] = np.concatenate([obj[:, :2] for _, _, _, obj in group])[index].reshape(K, n, 2)
     J = np.zeros((K, m, 2 * n, 6))
-    for k, (_, px, previous, obj) in enumerate(group):
-        X[k, :, :2] = obj[np.where(valid[k], place, 0), :2]
-        for h, s in enumerate(previous):
-            J[k, h, : 2 * len(px)] = s.jacobian
+    for k, (_, _, previous, _) in enumerate(group):
+        J[k, :, : 2 * sizes[k]] = [s.jacobian for s in previous]
     hypotheses = [s for _, _, previous, _ in group for s in previous]
     last_R = np.array([s.R_cam for s in hypotheses]).reshape(K, m, 3, 3)
     last_t = np.array([s.t_cam_mm for s in hypotheses]).reshape(K, m, 3)
@@ -499,7 +498,7 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
         Rs[moved] = so3_exp_many(motion[..., :3]) @ last_R[moved]
         ts[moved] = last_t[moved] + motion[..., 3:]
     G = N @ J.transpose(0, 1, 3, 2)  # (K, m, 6, 2n): the least-squares step per residual
-    glints = _Glints(pixels, lateral[index.ravel()], cornea, model.eye, model.camera)
+    glints = _Glints(pixels, lateral[index], cornea, model.eye, model.camera)
     dof, floor = np.maximum(2 * counts - 6, 1), params.glint_noise_px**2
     keep = valid[:, None, :, None]
     XT = X.transpose(0, 2, 1)[:, None]  # (K, 1, 3, n)

@@ -505,7 +505,7 @@ class PoseStage:
         method = self.params.method
         model_based: tuple[Solution, ...] = ()
         if self._cornea is not None:
-            model_based = _as_solutions(self._model_based(obj, pixels, key, tracked, followed), len(obj))
+            model_based = self._model_based(obj, pixels, key, tracked, followed)
         if method == "cornea":
             return Measurement(method, model_based) if model_based else None
         planar = planar_solutions(np.column_stack([obj / 1000.0, np.zeros(len(obj))]), pixels, self.camera)
@@ -516,18 +516,19 @@ class PoseStage:
             planar = _through_cornea(planar, model_based, self.model, normal, self.params.association_margin_deg)
         return Measurement(method, planar)
 
-    def _model_based(self, obj: np.ndarray, pixels: np.ndarray, key, tracked: bool, followed) -> tuple[CorneaSolution, ...]:
+    def _model_based(self, obj: np.ndarray, pixels: np.ndarray, key, tracked: bool, followed) -> tuple[Solution, ...]:
         """The model-based solutions, warm-started on a tracked frame when the marker's last ones allow
         (``followed``: that warm start already stepped, or ``_UNSET``)."""
-        params, solved = self.params.cornea, None
+        params, solved, solutions = self.params.cornea, None, None
         if tracked and key is not None:
             last = self._last.get(key[0])
             if last is not None and last[0] == self._frames - 1 and last[1] == key[1]:
                 if followed is _UNSET:
                     followed = follow_cornea_pose(pixels, last[2], obj, self.model, self._cornea, params)
                 solved = followed
-                if solved is not None and not self._decisive(key[0], solved, len(obj)):
-                    solved = None
+                solutions = None if solved is None else _as_solutions(solved, len(obj))
+                if solved is not None and not self._decisive(key[0], solutions):
+                    solved = solutions = None
                     self.follow_outcomes["close call"] += 1
                 elif solved is not None:
                     still = not any(a.motion.any() for a in solved)
@@ -538,24 +539,24 @@ class PoseStage:
                 self.follow_outcomes["from scratch"] += 1
         if solved is None:
             solved = solve_cornea_pose(obj, pixels, self.model, self._cornea, params)
+            solutions = _as_solutions(solved, len(obj))
         if key is not None:
             last = self._last.get(key[0])
             if last is not None and last[0] == self._frames:  # read twice in one frame: neither warm-starts the next
                 self._last[key[0]] = (self._frames, (), ())
             elif solved:
                 self._last[key[0]] = (self._frames, key[1], solved)
-        return solved
+        return solutions
 
-    def _decisive(self, marker_id: int, solved: tuple[CorneaSolution, ...], n: int) -> bool:
+    def _decisive(self, marker_id: int, solutions: tuple[Solution, ...]) -> bool:
         """Whether followed solutions give the marker's sequential test its full evidence of one
         frame (``max_frame_evidence``). A followed hypothesis is converged, one posed from scratch
         only refined once from IPPE, so the wrong one's residuals differ; where they still decide
         the test (a close call), the frame is posed from scratch, exactly as a detected one."""
         entry = self._trackers.get(marker_id)
-        if entry is None or len(solved) != 2:
+        if entry is None or len(solutions) != 2:
             return False
-        a, b = _as_solutions(solved, n)
-        return abs(entry[1]._data_evidence(a, b)) >= self.params.max_frame_evidence
+        return abs(entry[1]._data_evidence(*solutions)) >= self.params.max_frame_evidence
 
     def choose(self, marker_id: int, measurement: Measurement, t: float, frame: int) -> RawPose:
         """Update the marker's sequential test with this frame's measurement; the pose it keeps."""
