@@ -11,7 +11,14 @@ from glintmarkers.calibrate.recordings import pose_stage
 from glintmarkers.evaluation.glintlevel import glint_level_recording
 from glintmarkers.frames import marker_points_in_head, rotation_angle_deg, rotation_from_angles
 from glintmarkers.optics import EyeModel, Rig
-from glintmarkers.pipeline.cornea import CorneaParams, EyeRig, estimate_cornea, follow_cornea_pose, solve_cornea_pose
+from glintmarkers.pipeline.cornea import (
+    CorneaParams,
+    EyeRig,
+    estimate_cornea,
+    follow_cornea_pose,
+    follow_cornea_poses,
+    solve_cornea_pose,
+)
 from glintmarkers.pipeline.pose import PoseParams, PoseStage
 from glintmarkers.sim import study1
 from glintmarkers.sim.glintlevel import pupil_ellipse
@@ -136,3 +143,54 @@ def test_a_recording_posed_as_tracked_frames_keeps_the_solutions_posed_from_scra
         for a, b in kept
     ]
     assert np.mean(same) == 1.0
+
+
+def test_a_frames_markers_followed_together_are_each_followed_alone():
+    """The batch (glints padded to the most glints of a marker) gives each marker its own result:
+    the same poses and errors, a marker without a usable warm start None, one that moved too far None."""
+    cornea = estimate_cornea(MODEL, pupil_ellipse(ASPHERIC, GAZE))
+    frames = sweep(3, 1.0, 0.02)
+    subsets = [np.arange(16), np.arange(12), np.array([0, 3, 5, 6, 9, 12, 15])]
+    markers, alone = [], []
+    for keep in subsets:
+        last = solve_cornea_pose(SQUARE[keep], frames[0][keep], MODEL, cornea)
+        markers.append((frames[1][keep], last, SQUARE[keep]))
+    markers.append((frames[1][:8], markers[0][1], SQUARE[:8]))  # other glints than its last solutions: no warm start
+    jumped = glints(35.0, -8.0, 4.0, (0.3, -0.1, 3.0))
+    markers.append((jumped, markers[0][1], SQUARE))  # too far for the last linearisation
+    alone = [follow_cornea_pose(*marker, MODEL, cornea) for marker in markers]
+    together = follow_cornea_poses(markers, MODEL, cornea)
+    assert alone[3] is None and together[3] is None and alone[4] is None and together[4] is None
+    missed = follow_cornea_poses(markers[:3] + [(frames[1] + 3000.0, markers[0][1], SQUARE)], MODEL, cornea)
+    assert missed[3] is None  # its rays miss the cornea: only that marker gives way
+    assert [m[0].error_px for m in missed[:3]] == pytest.approx([t[0].error_px for t in together[:3]], abs=1e-9)
+    for a, b in zip(alone[:3], together[:3]):
+        assert a is not None and b is not None and len(a) == len(b) == 2
+        for s, t in zip(a, b):
+            assert s.jacobian.shape == t.jacobian.shape
+            assert np.allclose(s.R_cam, t.R_cam, rtol=0, atol=1e-9) and np.allclose(s.t_cam_mm, t.t_cam_mm, rtol=0, atol=1e-9)
+            assert s.error_px == pytest.approx(t.error_px, abs=1e-9)
+            assert np.allclose(s.covariance, t.covariance, rtol=1e-9, atol=0) and np.allclose(s.motion, t.motion, atol=1e-9)
+
+
+def test_measure_frame_gives_what_one_marker_at_a_time_gives():
+    """PoseStage.measure_frame (warm starts stepped together) against measure per marker, on a stream
+    of two markers of which one is read twice on one frame (its readings are not warm-started)."""
+    ellipse = pupil_ellipse(ASPHERIC, GAZE)
+    frames = sweep(5, 0.5, 0.02, seed=2)
+    keep = np.arange(12)
+    batched, single = PoseStage(PoseParams(), MODEL), PoseStage(PoseParams(), MODEL)
+    for k, pixels in enumerate(frames):
+        markers = [(SQUARE, pixels, (7, tuple(range(16)))), (SQUARE[keep], pixels[keep] + 40.0, (9, tuple(keep)))]
+        if k == 3:
+            markers.append((SQUARE, pixels + 0.01, (7, tuple(range(16)))))
+        batched.begin_frame(ellipse)
+        single.begin_frame(ellipse)
+        together = batched.measure_frame(markers, tracked=k > 0)
+        alone = [single.measure(*marker, tracked=k > 0) for marker in markers]
+        for a, b, (_, _, (marker_id, _)) in zip(alone, together, markers):
+            assert [s.error_px for s in a.solutions] == pytest.approx([s.error_px for s in b.solutions], abs=1e-9)
+            pa, pb = single.choose(marker_id, a, k / 15.0, k), batched.choose(marker_id, b, k / 15.0, k)
+            assert np.allclose(pa.rotation, pb.rotation, atol=1e-9) and pa.solution == pb.solution
+    assert batched.follow_outcomes == single.follow_outcomes
+    assert batched.follow_outcomes["followed"] + batched.follow_outcomes["still"] >= 6

@@ -10,7 +10,11 @@ from glintmarkers.frames import (
     distance_m,
     marker_points_in_head,
     rotation_from_angles,
+    so3_exp,
+    so3_exp_many,
     so3_exp_rows,
+    so3_log,
+    so3_log_many,
     so3_log_rows,
     wrap_degrees,
 )
@@ -71,6 +75,18 @@ def test_plain_float_rotation_vectors_agree_with_scipy(direction, angle):
     assert np.allclose(
         so3_log_rows(Rotation.from_rotvec(omega).as_matrix().tolist()), omega, atol=1e-4 if near_half_turn else 1e-8
     )
+
+
+def test_batched_rotation_vectors_are_the_one_at_a_time_ones():
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(4, 5, 3))
+    angles = np.array([0.0, 1e-9, 1e-3, 1.0, np.pi - 1e-5])[None, :, None]
+    omegas = axes / np.linalg.norm(axes, axis=-1, keepdims=True) * angles
+    rotations = so3_exp_many(omegas)
+    assert rotations.shape == (4, 5, 3, 3)
+    assert np.array_equal(rotations, np.array([[so3_exp(w) for w in row] for row in omegas]))
+    assert np.array_equal(so3_log_many(rotations), np.array([[so3_log(R) for R in row] for row in rotations]))
+    assert so3_exp_many(np.zeros((0, 3))).shape == (0, 3, 3)
 
 
 def test_marker_points_in_head():
