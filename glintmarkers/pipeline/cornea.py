@@ -474,11 +474,15 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
     K, n, m = len(group), max(sizes), len(group[0][2])
     starts = np.cumsum([0] + sizes[:-1])
     counts = np.array(sizes)
+    padded = min(sizes) < n
     valid = np.arange(n) < counts[:, None]  # (K, n)
     index = (starts[:, None] + np.arange(n) * valid).ravel()  # each padded place repeats the marker's first glint
-    pixels = np.concatenate([px for _, px, _, _ in group])[index]
+    pixels = np.concatenate([px for _, px, _, _ in group])
+    patches = np.concatenate([obj[:, :2] for _, _, _, obj in group])
+    if padded:
+        pixels, patches, lateral = pixels[index], patches[index], lateral[index]
     X = np.zeros((K, n, 3))
-    X[..., :2] = np.concatenate([obj[:, :2] for _, _, _, obj in group])[index].reshape(K, n, 2)
+    X[..., :2] = patches.reshape(K, n, 2)
     J = np.zeros((K, m, 2 * n, 6))
     for k, (_, _, previous, _) in enumerate(group):
         J[k, :, : 2 * sizes[k]] = [s.jacobian for s in previous]
@@ -498,7 +502,7 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
         Rs[moved] = so3_exp_many(motion[..., :3]) @ last_R[moved]
         ts[moved] = last_t[moved] + motion[..., 3:]
     G = N @ J.transpose(0, 1, 3, 2)  # (K, m, 6, 2n): the least-squares step per residual
-    glints = _Glints(pixels, lateral[index], cornea, model.eye, model.camera)
+    glints = _Glints(pixels, lateral, cornea, model.eye, model.camera)
     dof, floor = np.maximum(2 * counts - 6, 1), params.glint_noise_px**2
     keep = valid[:, None, :, None]
     XT = X.transpose(0, 2, 1)[:, None]  # (K, 1, 3, n)
@@ -507,7 +511,7 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
     for k in range(params.follow_steps + 1):
         points = (Rs @ XT + ts[..., None]).transpose(1, 2, 0, 3).reshape(m, 3, K * n)
         d = glints.residuals(points).reshape(m, K, n, 2).transpose(1, 0, 2, 3)
-        d = np.where(keep, d, 0.0).reshape(K, m, 2 * n, 1)
+        d = (np.where(keep, d, 0.0) if padded else d).reshape(K, m, 2 * n, 1)
         step = -(G @ d)[..., 0]  # (K, m, 6)
         gain = ((J @ step[..., None]) ** 2).sum(axis=(2, 3))  # the linear model's cost reduction ‖J δ‖²
         cost = (d * d).sum(axis=(2, 3))
