@@ -472,21 +472,21 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
     padded to n: a padded place repeats the marker's first glint and patch, its residual is zeroed)."""
     sizes = [len(px) for _, px, _, _ in group]
     K, n, m = len(group), max(sizes), len(group[0][2])
-    starts = np.cumsum([0] + sizes[:-1])
-    counts = np.array(sizes)
+    hypotheses = [s for _, _, previous, _ in group for s in previous]
     padded = min(sizes) < n
-    valid = np.arange(n) < counts[:, None]  # (K, n)
-    index = (starts[:, None] + np.arange(n) * valid).ravel()  # each padded place repeats the marker's first glint
-    pixels = np.concatenate([px for _, px, _, _ in group])
-    patches = np.concatenate([obj[:, :2] for _, _, _, obj in group])
+    pixels = np.concatenate([px for _, px, _, _ in group]) if K > 1 else group[0][1]
+    patches = np.concatenate([obj[:, :2] for _, _, _, obj in group]) if K > 1 else group[0][3][:, :2]
     if padded:
+        valid = np.arange(n) < np.array(sizes)[:, None]  # (K, n)
+        index = (np.cumsum([0] + sizes[:-1])[:, None] + np.arange(n) * valid).ravel()  # a padded place repeats the first glint
         pixels, patches, lateral = pixels[index], patches[index], lateral[index]
+        J = np.zeros((K, m, 2 * n, 6))
+        for k, (_, _, previous, _) in enumerate(group):
+            J[k, :, : 2 * sizes[k]] = [s.jacobian for s in previous]
+    else:
+        J = np.array([s.jacobian for s in hypotheses]).reshape(K, m, 2 * n, 6)
     X = np.zeros((K, n, 3))
     X[..., :2] = patches.reshape(K, n, 2)
-    J = np.zeros((K, m, 2 * n, 6))
-    for k, (_, _, previous, _) in enumerate(group):
-        J[k, :, : 2 * sizes[k]] = [s.jacobian for s in previous]
-    hypotheses = [s for _, _, previous, _ in group for s in previous]
     last_R = np.array([s.R_cam for s in hypotheses]).reshape(K, m, 3, 3)
     last_t = np.array([s.t_cam_mm for s in hypotheses]).reshape(K, m, 3)
     N = np.array([s.normal_inverse for s in hypotheses]).reshape(K, m, 6, 6)
@@ -503,15 +503,14 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
         ts[moved] = last_t[moved] + motion[..., 3:]
     G = N @ J.transpose(0, 1, 3, 2)  # (K, m, 6, 2n): the least-squares step per residual
     glints = _Glints(pixels, lateral, cornea, model.eye, model.camera)
-    dof, floor = np.maximum(2 * counts - 6, 1), params.glint_noise_px**2
-    keep = valid[:, None, :, None]
+    dof, floor = np.array([max(2 * size - 6, 1) for size in sizes]), params.glint_noise_px**2
     XT = X.transpose(0, 2, 1)[:, None]  # (K, 1, 3, n)
     settled = np.zeros(K, dtype=bool)
     found: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = [None] * K
     for k in range(params.follow_steps + 1):
         points = (Rs @ XT + ts[..., None]).transpose(1, 2, 0, 3).reshape(m, 3, K * n)
         d = glints.residuals(points).reshape(m, K, n, 2).transpose(1, 0, 2, 3)
-        d = (np.where(keep, d, 0.0) if padded else d).reshape(K, m, 2 * n, 1)
+        d = (np.where(valid[:, None, :, None], d, 0.0) if padded else d).reshape(K, m, 2 * n, 1)
         step = -(G @ d)[..., 0]  # (K, m, 6)
         gain = ((J @ step[..., None]) ** 2).sum(axis=(2, 3))  # the linear model's cost reduction ‖J δ‖²
         cost = (d * d).sum(axis=(2, 3))
@@ -519,9 +518,10 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
         # variance, so each must converge to within a fraction of that unit, the worse one too.
         variance = np.maximum((cost - gain).min(axis=1) / dof, floor)
         moving = gain > params.follow_tolerance * variance[:, None]
-        for j in np.flatnonzero(~moving.any(axis=1) & ~settled):
+        still = ~moving.any(axis=1)
+        for j in np.flatnonzero(still & ~settled):
             found[j] = (Rs[j].copy(), ts[j].copy(), cost[j])
-        settled |= ~moving.any(axis=1)
+        settled |= still
         if settled.all() or k == params.follow_steps:
             break  # the rest: the last frame's linearisation no longer reaches the optimum, pose from scratch
         Rs = np.where(moving[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
@@ -536,7 +536,7 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
         R_done.reshape(-1, 3, 3),
         t_done.reshape(-1, 3),
         np.concatenate([found[j][2] for j in done]),
-        np.repeat(counts[done], m),
+        np.repeat(np.array(sizes)[done], m),
         [s.jacobian for j in done for s in group[j][2]],
         N[done].reshape(-1, 6, 6),
         model,
