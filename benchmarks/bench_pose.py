@@ -22,6 +22,13 @@ Subcommands (one command each):
 - ``speed``: cost of the pose stage per marker per frame, ``cornea`` against ``planar``: the variants
   take turns on every frame and each frame keeps its quietest of five passes, so a shared
   machine's load hits them alike and the ratio is measured in one run.
+- ``stream --against OTHER``: the detector on the ``bench_pipeline.py speed`` stream (Study 2, six
+  3×3 markers at 2 m, 120 rendered 4K frames), with this tree's code and with the package under
+  ``OTHER`` (a directory holding another version's ``glintmarkers``, e.g. main's from
+  ``git archive main glintmarkers | tar -x -C OTHER``), run in a second process: the largest
+  difference of every reported marker field (IDs, glints, the pose and its alternative,
+  covariance, confidence, yaw/pitch/roll, distance) and the tracked frames' pose-stage median of
+  each (CPU time, the two runs minutes apart; ``bench_pipeline.py speed`` times them in turns).
 - ``default-model``: fit the bundled shared model (``templates/calibration/shared-model.json``)
   on simulated participants 100–109 (disjoint from the benchmark's).
 
@@ -35,6 +42,7 @@ Run::
     python benchmarks/bench_pose.py study3 [--rendered --step 3]
     python benchmarks/bench_pose.py turned-start --sessions 40 [--rendered]
     python benchmarks/bench_pose.py speed
+    python benchmarks/bench_pose.py stream --against OTHER [--frames 120]
     python benchmarks/bench_pose.py default-model -o templates/calibration/shared-model.json
 """
 
@@ -637,6 +645,86 @@ def bench_speed(args) -> int:
     return 0
 
 
+def bench_stream(args) -> int:
+    """This code's detector against ``--against``'s on the same rendered stream (see the module docstring)."""
+    import pickle
+    import subprocess
+    import tempfile
+
+    mine = _stream_results(args.frames)
+    if args.dump:
+        with open(args.dump, "wb") as f:
+            pickle.dump(mine, f)
+        return 0
+    if not args.against:
+        print("stream: --against OTHER is needed (a directory holding another glintmarkers)", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory() as tmp:
+        dump = os.path.join(tmp, "other.pkl")
+        env = dict(os.environ, PYTHONPATH=os.path.abspath(args.against))
+        command = [sys.executable, os.path.abspath(__file__), "stream", "--frames", str(args.frames), "--dump", dump]
+        subprocess.run(command, env=env, check=True)
+        with open(dump, "rb") as f:
+            theirs = pickle.load(f)
+    print(f"this code: {mine['package']}; other: {theirs['package']}")
+    same_ids = all([m["id"] for m in a] == [m["id"] for m in b] for a, b in zip(mine["markers"], theirs["markers"]))
+    print(f"frames: {len(mine['markers'])}; the same markers reported on every frame: {same_ids}")
+    if not same_ids:
+        return 1
+    worst: dict[str, float] = {}
+    for a, b in zip(mine["markers"], theirs["markers"]):
+        for x, y in zip(a, b):
+            _largest_difference(x, y, "", worst)
+    print("largest difference per reported marker field (this code − other):")
+    for name, value in sorted(worst.items()):
+        print(f"  {name:<40} {value:.3g}")
+    print(f"  all fields: {max(worst.values()):.3g}")
+    for label, result in (("this code", mine), ("other", theirs)):
+        tracked = [ms for ms, outcome in zip(result["pose_ms"], result["outcomes"]) if outcome == "tracked" and ms is not None]
+        print(f"{label}: tracked frames' pose stage median {np.median(tracked):.2f} ms (CPU, {len(tracked)} frames)")
+    return 0
+
+
+def _stream_results(frames: int) -> dict:
+    """The reported markers of every frame of the speed stream as plain data (fields by name), and
+    each frame's pose-stage CPU time and tracking outcome."""
+    from dataclasses import asdict
+
+    import glintmarkers
+    from glintmarkers.pipeline.detector import Detector
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_pipeline import render_stream
+
+    images, camera = render_stream(frames, 8.0)
+    Detector.clock = staticmethod(time.thread_time)
+    detector = Detector(open_library("paper-3x3"), camera)
+    markers, pose_ms, outcomes = [], [], []
+    for i, image in enumerate(images):
+        result = detector.process(image, i / 15.0)
+        markers.append([asdict(m) for m in result.markers])
+        pose_ms.append(result.timings_ms.get("pose"))
+        outcomes.append(detector.tracker.outcome)
+    return {"package": os.path.dirname(glintmarkers.__file__), "markers": markers, "pose_ms": pose_ms, "outcomes": outcomes}
+
+
+def _largest_difference(a, b, name: str, worst: dict[str, float]) -> None:
+    """Record in ``worst`` the largest absolute difference of field ``name`` (nested dicts and tuples by path)."""
+    if isinstance(a, dict):
+        for key in a:
+            _largest_difference(a[key], b[key], f"{name}.{key}" if name else key, worst)
+        return
+    if a is None or b is None or isinstance(a, (str, bool)):
+        worst[name] = max(worst.get(name, 0.0), 0.0 if a == b else math.inf)
+        return
+    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if x.shape != y.shape:
+        worst[name] = math.inf
+        return
+    equal = (x == y) | (np.isnan(x) & np.isnan(y))
+    worst[name] = max(worst.get(name, 0.0), float(np.where(equal, 0.0, np.abs(x - y)).max(initial=0.0)))
+
+
 #: The speed benchmark's warm-started variant: every frame a tracked one.
 TRACKED = "cornea, tracked frames (warm start)"
 
@@ -722,17 +810,22 @@ def main(argv: list[str] | None = None) -> int:
     ts = sub.add_parser("turned-start", parents=[common], help="sessions starting at yaw ±30° (issue 18, mechanism 4)")
     ts.add_argument("--sessions", type=int, default=40)
     sub.add_parser("speed", parents=[common], help="pose cost per marker per frame")
+    st = sub.add_parser("stream", help="the detector's poses on the speed stream against another glintmarkers")
+    st.add_argument("--against", metavar="OTHER", help="directory holding the other version's glintmarkers package")
+    st.add_argument("--frames", type=int, default=120, help="frames of the bench_pipeline.py speed stream (default 120)")
+    st.add_argument("--dump", help=argparse.SUPPRESS)
     dm = sub.add_parser("default-model", parents=[common], help="fit the bundled shared model")
     dm.add_argument("--participants", type=int, default=10)
     dm.add_argument("-o", "--output", default="templates/calibration/shared-model.json")
     args = parser.parse_args(argv)
     global REDETECT
-    REDETECT = args.tracked
+    REDETECT = getattr(args, "tracked", 0)
     handlers = {
         "study1": bench_study1,
         "study3": bench_study3,
         "turned-start": bench_turned_start,
         "speed": bench_speed,
+        "stream": bench_stream,
         "default-model": bench_default_model,
     }
     return handlers[args.bench](args)

@@ -30,7 +30,9 @@ the reflection instead, with the same optics the renderer uses (:mod:`glintmarke
    takes Gauss–Newton steps with the last frame's Jacobian on the exact forward residuals (no
    back-projection of rays for the Jacobian, no IPPE) until it has converged; its error and
    covariance come from that fresh forward check, and when it does not converge the marker is
-   posed from scratch.
+   posed from scratch. All of a frame's tracked markers are followed at once
+   (:func:`follow_cornea_poses`): they share the cornea and the camera, so their glints go through
+   one back-projection and one forward check per step.
 
 Poses are reported in the head frame H (``docs/frames.md``): ``R_HM`` and the marker centre in
 metres, through the rig's ``R_head_from_cam`` and head origin (the corneal centre at the
@@ -503,9 +505,9 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
         ts[moved] = last_t[moved] + motion[..., 3:]
     G = N @ J.transpose(0, 1, 3, 2)  # (K, m, 6, 2n): the least-squares step per residual
     glints = _Glints(pixels, lateral, cornea, model.eye, model.camera)
-    dof, floor = np.array([max(2 * size - 6, 1) for size in sizes]), params.glint_noise_px**2
+    dof, floor = [max(2 * size - 6, 1) for size in sizes], params.glint_noise_px**2
     XT = X.transpose(0, 2, 1)[:, None]  # (K, 1, 3, n)
-    settled = np.zeros(K, dtype=bool)
+    settled = [False] * K
     found: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = [None] * K
     for k in range(params.follow_steps + 1):
         points = (Rs @ XT + ts[..., None]).transpose(1, 2, 0, 3).reshape(m, 3, K * n)
@@ -514,20 +516,23 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
         step = -(G @ d)[..., 0]  # (K, m, 6)
         gain = ((J @ step[..., None]) ** 2).sum(axis=(2, 3))  # the linear model's cost reduction ‖J δ‖²
         cost = (d * d).sum(axis=(2, 3))
-        # The sequential test weighs the hypotheses' costs in units of the better one's residual
-        # variance, so each must converge to within a fraction of that unit, the worse one too.
-        variance = np.maximum((cost - gain).min(axis=1) / dof, floor)
-        moving = gain > params.follow_tolerance * variance[:, None]
-        still = ~moving.any(axis=1)
-        for j in np.flatnonzero(still & ~settled):
-            found[j] = (Rs[j].copy(), ts[j].copy(), cost[j])
-        settled |= still
-        if settled.all() or k == params.follow_steps:
+        moving = [[False] * m for _ in range(K)]
+        for j, (costs, gains) in enumerate(zip(cost.tolist(), gain.tolist())):  # plain floats: a few markers
+            if settled[j]:
+                continue
+            # The sequential test weighs the hypotheses' costs in units of the better one's residual
+            # variance, so each must converge to within a fraction of that unit, the worse one too.
+            variance = max(min(c - g for c, g in zip(costs, gains)) / dof[j], floor)
+            moving[j] = [g > params.follow_tolerance * variance for g in gains]
+            if not any(moving[j]):
+                settled[j], found[j] = True, (Rs[j], ts[j], cost[j])  # views: Rs and ts are replaced, not written
+        if all(settled) or k == params.follow_steps:
             break  # the rest: the last frame's linearisation no longer reaches the optimum, pose from scratch
-        Rs = np.where(moving[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
-        ts = ts + np.where(moving[..., None], step[..., 3:], 0.0)
-    done = np.flatnonzero(settled)
-    if not len(done):
+        go = np.array(moving)
+        Rs = np.where(go[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
+        ts = ts + np.where(go[..., None], step[..., 3:], 0.0)
+    done = [j for j in range(K) if settled[j]]
+    if not done:
         return [None] * K
     R_done = np.array([found[j][0] for j in done])
     t_done = np.array([found[j][1] for j in done])
