@@ -302,13 +302,11 @@ class Detector:
             ],
             tracked,
         )
-        return [
-            None
-            if m is None
-            or m.error_px > max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
-            else m
-            for ident, m in zip(identified, measurements)
-        ]
+        return [None if m is None or m.error_px > self._pose_limit(ident) else m for ident, m in zip(identified, measurements)]
+
+    def _pose_limit(self, ident: Identification) -> float:
+        """The largest pose error (px) a reading of this cluster may have."""
+        return max(self.params.max_pose_error_px, self.params.max_pose_error_fraction * ident.spacing_px)
 
     def _patch_centres(self, layout_id: int) -> np.ndarray:
         """The layout's patch centres (mm, ``layout.patches()`` order) as one ``(n, 2)`` array, built once per layout."""
