@@ -130,6 +130,13 @@ def so3_exp_rows(x: float, y: float, z: float) -> list[list[float]]:
     ]
 
 
+def so3_exp_many(omegas: np.ndarray) -> np.ndarray:
+    """:func:`so3_exp` of every rotation vector of ``omegas`` (..., 3) at once: (..., 3, 3), the same
+    arithmetic (a frame's few markers stepped together: plain floats beat numpy's per-call cost)."""
+    w = np.asarray(omegas, dtype=float)
+    return np.array([so3_exp_rows(x, y, z) for x, y, z in w.reshape(-1, 3).tolist()]).reshape(w.shape[:-1] + (3, 3))
+
+
 def so3_log(rotation: np.ndarray) -> np.ndarray:
     """The rotation vector ω (radians, |ω| ≤ π) with ``so3_exp(ω) == rotation``.
 
@@ -161,6 +168,12 @@ def so3_log_rows(rows: Sequence[Sequence[float]]) -> tuple[float, float, float]:
         k = -k
     x, y, z = (theta * k).tolist()
     return x, y, z
+
+
+def so3_log_many(rotations: np.ndarray) -> np.ndarray:
+    """:func:`so3_log` of every rotation of ``rotations`` (..., 3, 3) at once: (..., 3), the same arithmetic."""
+    R = np.asarray(rotations, dtype=float)
+    return np.array([so3_log_rows(rows) for rows in R.reshape(-1, 3, 3).tolist()]).reshape(R.shape[:-2] + (3,))
 
 
 def nearest_rotation(matrix: np.ndarray) -> np.ndarray:

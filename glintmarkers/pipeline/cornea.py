@@ -30,7 +30,9 @@ the reflection instead, with the same optics the renderer uses (:mod:`glintmarke
    takes Gauss–Newton steps with the last frame's Jacobian on the exact forward residuals (no
    back-projection of rays for the Jacobian, no IPPE) until it has converged; its error and
    covariance come from that fresh forward check, and when it does not converge the marker is
-   posed from scratch.
+   posed from scratch. All of a frame's tracked markers are followed at once
+   (:func:`follow_cornea_poses`): they share the cornea and the camera, so their glints go through
+   one back-projection and one forward check per step.
 
 Poses are reported in the head frame H (``docs/frames.md``): ``R_HM`` and the marker centre in
 metres, through the rig's ``R_head_from_cam`` and head origin (the corneal centre at the
@@ -55,6 +57,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import ClassVar
@@ -63,7 +66,7 @@ import cv2
 import numpy as np
 
 from glintmarkers.ellipse import Ellipse
-from glintmarkers.frames import so3_exp, so3_log
+from glintmarkers.frames import so3_exp, so3_exp_many, so3_log_many
 from glintmarkers.optics import (
     Camera,
     EyeModel,
@@ -405,7 +408,7 @@ def solve_cornea_pose(
     J = _jacobian(RX, depth, res, w, P)  # at the refined poses: the covariance's, and the next frame's warm step
     # The exact forward check of the refined poses: the error, the residual variance.
     d = _Glints(px, lateral[:n], cornea, eye, model.camera).residuals(Rs @ X.T + ts[:, :, None])
-    return _solutions(Rs, ts, d, J, _inverse(J.transpose(0, 2, 1) @ J), model, params)
+    return _solutions(Rs, ts, (d * d).sum(axis=(1, 2)), n, J, _inverse(J.transpose(0, 2, 1) @ J), model, params)
 
 
 def follow_cornea_pose(
@@ -430,45 +433,125 @@ def follow_cornea_pose(
     linearisation), or a ray misses the cornea, this returns ``None`` and the caller poses the
     marker from scratch (:func:`solve_cornea_pose`). Errors, covariances and the residual
     variance come from the fresh forward check: a followed pose is re-verified, never assumed.
+    :func:`follow_cornea_poses` follows all of a frame's markers at once, with the same results.
     """
-    px = np.asarray(pixels, dtype=float).reshape(-1, 2)
-    n = len(px)
-    if not previous or any(s.jacobian is None or s.jacobian.shape[0] != 2 * n for s in previous):
-        return None
-    camera, eye = model.camera, model.eye
-    back = _back_project(camera, cornea, eye, px)
-    if back is None:
-        return None
-    X = np.zeros((n, 3))
-    X[:, :2] = np.asarray(object_points_mm, dtype=float)[:, :2]
-    last_R = np.array([s.R_cam for s in previous])
-    last_t = np.array([s.t_cam_mm for s in previous])
+    return follow_cornea_poses([(pixels, previous, object_points_mm)], model, cornea, params)[0]
+
+
+def follow_cornea_poses(
+    markers: Sequence[tuple[np.ndarray, tuple[CorneaSolution, ...], np.ndarray]],
+    model: EyeRig,
+    cornea: Cornea,
+    params: CorneaParams = CorneaParams(),
+) -> list[tuple[CorneaSolution, ...] | None]:
+    """:func:`follow_cornea_pose` of each of one frame's tracked markers, given as (pixels,
+    previous solutions, object points): their glints back-projected, checked and stepped together.
+
+    The markers share the frame's cornea and camera, and every glint's forward residual depends
+    only on its own patch: all markers' glints go through one back-projection and one forward check
+    per step, each marker's padded to the most glints (numpy's per-call cost, not the arithmetic,
+    is what a few markers of 4–9 glints spend). Each marker converges, or gives up, on its own.
+    """
+    out: list[tuple[CorneaSolution, ...] | None] = [None] * len(markers)
+    groups: dict[int, list[tuple[int, np.ndarray, tuple[CorneaSolution, ...], np.ndarray]]] = {}
+    for i, (pixels, previous, obj) in enumerate(markers):
+        px = np.asarray(pixels, dtype=float).reshape(-1, 2)
+        if previous and all(s.jacobian is not None and s.jacobian.shape[0] == 2 * len(px) for s in previous):
+            groups.setdefault(len(previous), []).append((i, px, previous, np.asarray(obj, dtype=float)))
+    for group in groups.values():  # markers with the same number of hypotheses (two, but for a degenerate IPPE)
+        lateral = _reflection_points(model.camera, cornea, model.eye, np.concatenate([px for _, px, _, _ in group]))
+        if lateral is None and len(group) > 1:  # a ray missed: only its own marker gives way
+            for member in group:
+                out[member[0]] = follow_cornea_poses([member[1:]], model, cornea, params)[0]
+        elif lateral is not None:
+            for i, solved in zip((member[0] for member in group), _follow_group(group, lateral, model, cornea, params)):
+                out[i] = solved
+    return out
+
+
+def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, params: CorneaParams):
+    """The warm-started steps of markers with the same number of hypotheses m (K markers, glints
+    padded to n: a padded place repeats the marker's first glint and patch, its residual is zeroed)."""
+    sizes = [len(px) for _, px, _, _ in group]
+    K, n, m = len(group), max(sizes), len(group[0][2])
+    hypotheses = [s for _, _, previous, _ in group for s in previous]
+    padded = min(sizes) < n
+    pixels = np.concatenate([px for _, px, _, _ in group]) if K > 1 else group[0][1]
+    patches = np.concatenate([obj[:, :2] for _, _, _, obj in group]) if K > 1 else group[0][3][:, :2]
+    if padded:
+        valid = np.arange(n) < np.array(sizes)[:, None]  # (K, n)
+        index = (np.cumsum([0] + sizes[:-1])[:, None] + np.arange(n) * valid).ravel()  # a padded place repeats the first glint
+        pixels, patches, lateral = pixels[index], patches[index], lateral[index]
+        J = np.zeros((K, m, 2 * n, 6))
+        for k, (_, _, previous, _) in enumerate(group):
+            J[k, :, : 2 * sizes[k]] = [s.jacobian for s in previous]
+    else:
+        J = np.array([s.jacobian for s in hypotheses]).reshape(K, m, 2 * n, 6)
+    X = np.zeros((K, n, 3))
+    X[..., :2] = patches.reshape(K, n, 2)
+    last_R = np.array([s.R_cam for s in hypotheses]).reshape(K, m, 3, 3)
+    last_t = np.array([s.t_cam_mm for s in hypotheses]).reshape(K, m, 3)
+    N = np.array([s.normal_inverse for s in hypotheses]).reshape(K, m, 6, 6)
     Rs, ts = last_R, last_t
-    if all(s.motion is not None for s in previous):  # constant velocity: the hypothesis moves as it did last frame
-        Rs = np.array([so3_exp(s.motion[:3]) @ R for s, R in zip(previous, last_R)])
-        ts = last_t + np.array([s.motion[3:] for s in previous])
-    J = np.array([s.jacobian for s in previous])  # (m, 2n, 6)
-    N = np.array([s.normal_inverse for s in previous])
-    G = N @ J.transpose(0, 2, 1)  # (m, 6, 2n): the least-squares step per residual
-    glints = _Glints(px, back[0], cornea, eye, camera)
-    dof, floor = max(2 * n - 6, 1), params.glint_noise_px**2
+    moves = [all(s.motion is not None for s in previous) for _, _, previous, _ in group]
+    if all(moves):  # constant velocity: a hypothesis moves as it did last frame
+        motion = np.array([s.motion for s in hypotheses]).reshape(K, m, 6)
+        Rs, ts = so3_exp_many(motion[..., :3]) @ last_R, last_t + motion[..., 3:]
+    elif any(moves):
+        moved = np.array(moves)
+        motion = np.array([s.motion for member, go in zip(group, moves) if go for s in member[2]]).reshape(-1, m, 6)
+        Rs, ts = last_R.copy(), last_t.copy()
+        Rs[moved] = so3_exp_many(motion[..., :3]) @ last_R[moved]
+        ts[moved] = last_t[moved] + motion[..., 3:]
+    G = N @ J.transpose(0, 1, 3, 2)  # (K, m, 6, 2n): the least-squares step per residual
+    glints = _Glints(pixels, lateral, cornea, model.eye, model.camera)
+    dof, floor = [max(2 * size - 6, 1) for size in sizes], params.glint_noise_px**2
+    XT = X.transpose(0, 2, 1)[:, None]  # (K, 1, 3, n)
+    settled = [False] * K
+    found: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = [None] * K
     for k in range(params.follow_steps + 1):
-        d = glints.residuals(Rs @ X.T + ts[:, :, None]).reshape(len(Rs), 2 * n, 1)
-        step = -(G @ d)[:, :, 0]  # (m, 6)
-        gain = ((J @ step[:, :, None]) ** 2).sum(axis=(1, 2))  # the linear model's cost reduction ‖J δ‖²
-        cost = (d * d).sum(axis=(1, 2))
-        # The sequential test weighs the hypotheses' costs in units of the better one's residual
-        # variance, so each must converge to within a fraction of that unit, the worse one too.
-        variance = max(float((cost - gain).min()) / dof, floor)
-        moving = gain > params.follow_tolerance * variance
-        if not moving.any():
-            motion = [np.concatenate([so3_log(R @ R0.T), t - t0]) for R, R0, t, t0 in zip(Rs, last_R, ts, last_t)]
-            return _solutions(Rs, ts, d.reshape(len(Rs), n, 2), J, N, model, params, motion)
-        if k == params.follow_steps:
-            return None  # the last frame's linearisation no longer reaches the optimum: pose from scratch
-        Rs = np.array([so3_exp(s[:3]) @ R if go else R for s, R, go in zip(step, Rs, moving)])
-        ts = ts + np.where(moving[:, None], step[:, 3:], 0.0)
-    return None
+        points = (Rs @ XT + ts[..., None]).transpose(1, 2, 0, 3).reshape(m, 3, K * n)
+        d = glints.residuals(points).reshape(m, K, n, 2).transpose(1, 0, 2, 3)
+        d = (np.where(valid[:, None, :, None], d, 0.0) if padded else d).reshape(K, m, 2 * n, 1)
+        step = -(G @ d)[..., 0]  # (K, m, 6)
+        gain = ((J @ step[..., None]) ** 2).sum(axis=(2, 3))  # the linear model's cost reduction ‖J δ‖²
+        cost = (d * d).sum(axis=(2, 3))
+        moving = [[False] * m for _ in range(K)]
+        for j, (costs, gains) in enumerate(zip(cost.tolist(), gain.tolist())):  # plain floats: a few markers
+            if settled[j]:
+                continue
+            # The sequential test weighs the hypotheses' costs in units of the better one's residual
+            # variance, so each must converge to within a fraction of that unit, the worse one too.
+            variance = max(min(c - g for c, g in zip(costs, gains)) / dof[j], floor)
+            moving[j] = [g > params.follow_tolerance * variance for g in gains]
+            if not any(moving[j]):
+                settled[j], found[j] = True, (Rs[j], ts[j], cost[j])  # views: Rs and ts are replaced, not written
+        if all(settled) or k == params.follow_steps:
+            break  # the rest: the last frame's linearisation no longer reaches the optimum, pose from scratch
+        go = np.array(moving)
+        Rs = np.where(go[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
+        ts = ts + np.where(go[..., None], step[..., 3:], 0.0)
+    done = [j for j in range(K) if settled[j]]
+    if not done:
+        return [None] * K
+    R_done = np.array([found[j][0] for j in done])
+    t_done = np.array([found[j][1] for j in done])
+    motion = np.concatenate([so3_log_many(R_done @ last_R[done].transpose(0, 1, 3, 2)), t_done - last_t[done]], axis=-1)
+    solutions = _solutions(
+        R_done.reshape(-1, 3, 3),
+        t_done.reshape(-1, 3),
+        np.concatenate([found[j][2] for j in done]),
+        np.repeat(np.array(sizes)[done], m),
+        [s.jacobian for j in done for s in group[j][2]],
+        N[done].reshape(-1, 6, 6),
+        model,
+        params,
+        list(motion.reshape(-1, 6)),
+    )
+    out = [None] * K
+    for r, j in enumerate(done):
+        out[j] = solutions[r * m : (r + 1) * m]
+    return out
 
 
 def _back_project(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np.ndarray):
@@ -481,20 +564,31 @@ def _back_project(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np.ndar
     and the unit reflected directions (camera frame), each (k, 3); ``None`` when a ray misses.
     """
     v = camera_rays(camera, pixels) @ cornea.lateral_frame.T  # (k, 3) in the lateral frame
-    R, Q = eye.cornea_radius_mm, eye.asphericity
+    p = _reflection_points(camera, cornea, eye, pixels, v)
+    if p is None:
+        return None
     apex, basis = cornea.pose.apex_head_mm, cornea.lateral_frame
-    ox, oy, oz = (-(basis @ apex)).tolist()  # the camera centre
+    normal = p * np.array([1.0, 1.0, 1.0 + eye.asphericity]) + np.array([0.0, 0.0, eye.cornea_radius_mm])
+    normal /= np.sqrt((normal * normal).sum(axis=1))[:, None]
+    w = v - (2.0 * (v * normal).sum(axis=1))[:, None] * normal
+    return p, p @ basis + apex, w @ basis
+
+
+def _reflection_points(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np.ndarray, v: np.ndarray | None = None):
+    """Where the camera rays through ``pixels`` (k, 2) meet the anterior cornea, in the lateral frame
+    (k, 3) (:func:`_back_project`'s first part, all a tracked frame needs; ``v``: the rays in the
+    lateral frame when known); ``None`` when a ray misses."""
+    if v is None:
+        v = camera_rays(camera, pixels) @ cornea.lateral_frame.T
+    R, Q = eye.cornea_radius_mm, eye.asphericity
+    ox, oy, oz = (-(cornea.lateral_frame @ cornea.pose.apex_head_mm)).tolist()  # the camera centre
     a = (v * v) @ np.array([1.0, 1.0, 1.0 + Q])
     b = 2.0 * (v @ np.array([ox, oy, (1.0 + Q) * oz + R]))
     c = ox * ox + oy * oy + (1.0 + Q) * oz * oz + 2.0 * R * oz
     disc = b * b - 4.0 * c * a
     if not disc.min() >= 0.0:  # a ray misses the cornea (or a pixel is NaN)
         return None
-    p = (v * ((-b - np.sqrt(disc)) / (2.0 * a))[:, None]) + np.array([ox, oy, oz])  # the first intersection
-    normal = p * np.array([1.0, 1.0, 1.0 + Q]) + np.array([0.0, 0.0, R])
-    normal /= np.sqrt((normal * normal).sum(axis=1))[:, None]
-    w = v - (2.0 * (v * normal).sum(axis=1))[:, None] * normal
-    return p, p @ basis + apex, w @ basis
+    return (v * ((-b - np.sqrt(disc)) / (2.0 * a))[:, None]) + np.array([ox, oy, oz])  # the first intersection
 
 
 class _Glints:
@@ -512,37 +606,34 @@ class _Glints:
         R, Q = self.R, self.Q = eye.cornea_radius_mm, eye.asphericity
         # What does not depend on the posed patches, once per marker: the observed reflection points'
         # lateral coordinates (``lateral``: (n, 3) in the lateral frame), moved by h along each lateral
-        # axis (3, 1, n), their depths and normals' axial parts, and the unit directions to the camera.
-        q = lateral[:, :2].T[:, None, :]
-        self.x, self.y = q[0] + _NEWTON_OFFSETS[0], q[1] + _NEWTON_OFFSETS[1]
-        self.x, self.y = self.x[:, None], self.y[:, None]
-        self.z = _conic_depth(self.x * self.x + self.y * self.y, R, Q)
-        self.w = R - (1.0 + Q) * self.z
-        ox, oy, oz = (-(self.basis @ self.apex)).tolist()  # the camera centre in the lateral frame
-        ax, ay, az = ox - self.x, oy - self.y, oz + self.z
-        na = np.sqrt(ax * ax + ay * ay + az * az)
-        self.ax, self.ay, self.az = ax / na, ay / na, az / na
+        # axis (2, 3, 1, n), the points on the surface (3, 3, 1, n: x, y and the negated depth), their
+        # normals' axial parts and the unit directions to the camera.
+        self.xy = (lateral[:, :2].T[:, None, :] + _NEWTON_OFFSETS)[:, :, None]
+        z = _conic_depth(self.xy[0] * self.xy[0] + self.xy[1] * self.xy[1], R, Q)
+        self.surface = np.concatenate([self.xy, -z[None]])
+        self.w = R - (1.0 + Q) * z
+        to_camera = (-(self.basis @ self.apex))[:, None, None, None] - self.surface
+        self.to_camera = to_camera / np.sqrt((to_camera * to_camera).sum(axis=0))
 
     def residuals(self, points: np.ndarray) -> np.ndarray:
         """Forward projection minus observed glint (m, n, 2) of patches ``points`` (m, 3, n), camera frame (mm)."""
         m, n = points.shape[0], points.shape[2]
-        b = self.basis @ (points - self.apex[:, None])  # (m, 3, n) in the lateral frame
-        x, y, z, R, Q = self.x, self.y, self.z, self.R, self.Q
-        bx, by, bz = b[:, 0] - x, b[:, 1] - y, b[:, 2] + z  # (3, m, n)
-        nb = np.sqrt(bx * bx + by * by + bz * bz)
-        cz = self.az + bz / nb
-        f1, f2 = (self.ax + bx / nb) * self.w - cz * x, (self.ay + by / nb) * self.w - cz * y  # c × normal = 0
-        h = _NEWTON_STEP
-        j11, j21, j12, j22 = f1[1] - f1[0], f2[1] - f2[0], f1[2] - f1[0], f2[2] - f2[0]  # × h
-        det = (j11 * j22 - j12 * j21) / h
-        sx = x[0] - (j22 * f1[0] - j12 * f2[0]) / det
-        sy = y[0] - (j11 * f2[0] - j21 * f1[0]) / det
-        reflection = np.stack([sx, sy, -_conic_depth(sx * sx + sy * sy, R, Q)], axis=-1) @ self.basis + self.apex
-        camera = self.camera
-        if camera.has_distortion:
-            pixels = camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2)
+        b = (self.basis @ (points - self.apex[:, None])).transpose(1, 0, 2)[:, None]  # (3, 1, m, n) in the lateral frame
+        c = b - self.surface  # (3, 3, m, n): from each surface point to the patch
+        s = self.to_camera + c / np.sqrt((c * c).sum(axis=0))
+        f = s[:2] * self.w - s[2] * self.xy  # (2, 3, m, n): the bisector × the normal = 0
+        j = f[:, 1:] - f[:, :1]  # (2, 2, m, n): its Jacobian × h
+        (j11, j12), (j21, j22) = j
+        (f1, f2), (x, y) = f[:, 0], self.xy[:, 0]
+        det = (j11 * j22 - j12 * j21) / _NEWTON_STEP
+        sx = x - (j22 * f1 - j12 * f2) / det
+        sy = y - (j11 * f2 - j21 * f1) / det
+        lateral = np.stack([sx, sy, -_conic_depth(sx * sx + sy * sy, self.R, self.Q)], axis=-1)  # (m, n, 3)
+        reflection = lateral @ self.basis + self.apex
+        if self.camera.has_distortion:
+            pixels = self.camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2)
         else:
-            (fx, skew, cx), (_, fy, cy), _ = camera.K
+            (fx, skew, cx), (_, fy, cy), _ = self.camera.K
             u, v = reflection[..., 0] / reflection[..., 2], reflection[..., 1] / reflection[..., 2]
             pixels = np.stack([fx * u + skew * v + cx, fy * v + cy], axis=-1)
         return pixels - self.pixels
@@ -558,13 +649,13 @@ def _conic_depth(r2, R, Q):
     return r2 / (R + np.sqrt(np.maximum(R * R - (1.0 + Q) * r2, 0.0)))
 
 
-def _solutions(Rs, ts, d, J, N, model: EyeRig, params: CorneaParams, motion=None) -> tuple[CorneaSolution, ...]:
-    """The solutions of poses (R, t in the camera frame) from their exact residuals ``d`` (m, n, 2),
-    Jacobians ``J`` (m, 2n, 6), normal inverses ``N`` (m, 6, 6) and motions since the last frame."""
-    m, n = d.shape[:2]
-    sq = (d * d).sum(axis=(1, 2))
+def _solutions(Rs, ts, sq, n, J, N, model: EyeRig, params: CorneaParams, motion=None) -> tuple[CorneaSolution, ...]:
+    """The solutions of poses (R, t in the camera frame, (m, 3, 3) and (m, 3)) from their summed squared
+    exact residuals ``sq`` (m,) over ``n`` glints (an int or (m,)), Jacobians ``J`` (m of 2n × 6),
+    normal inverses ``N`` (m, 6, 6) and motions since the last frame."""
+    m = len(sq)
     errors = np.sqrt(sq / n)
-    variance = np.maximum(sq / max(2 * n - 6, 1), params.glint_noise_px**2)
+    variance = np.maximum(sq / np.maximum(2 * np.asarray(n) - 6, 1), params.glint_noise_px**2)
     covariance = _covariance_to_head(variance[:, None, None] * N, model)
     R_hm, positions = model.to_head(Rs, ts)  # every solution at once
     motion = [None] * m if motion is None else motion
@@ -660,4 +751,13 @@ def _covariance_to_head(covariance_cam: np.ndarray, model: EyeRig) -> np.ndarray
     return T @ covariance_cam @ T.T
 
 
-__all__ = ["Cornea", "CorneaParams", "CorneaSolution", "EyeRig", "estimate_cornea", "follow_cornea_pose", "solve_cornea_pose"]
+__all__ = [
+    "Cornea",
+    "CorneaParams",
+    "CorneaSolution",
+    "EyeRig",
+    "estimate_cornea",
+    "follow_cornea_pose",
+    "follow_cornea_poses",
+    "solve_cornea_pose",
+]
