@@ -84,10 +84,10 @@ class Ellipse:
 
     def radial_distance(self, xy: Any) -> np.ndarray:
         """Distance (pixels) from each point to the ellipse along the ray from its centre."""
-        pts = np.asarray(xy, dtype=float).reshape(-1, 2)
-        rel = self.normalised_radius(pts)
-        norm = np.linalg.norm(pts - self.centre, axis=1)
-        return np.abs(norm * (1.0 - 1.0 / np.maximum(rel, 1e-9)))
+        u, v, _, _ = self._frame(xy)
+        norm = np.hypot(u, v)  # the rotation keeps the distance to the centre
+        rel = np.hypot(u / (self.width / 2.0), v / (self.height / 2.0))
+        return np.abs(norm - norm / np.maximum(rel, 1e-9))
 
     def normalise(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Image coordinates mapped so the ellipse becomes the unit circle, keeping the image's
@@ -217,15 +217,16 @@ class Ellipse:
                 needed = _ransac_trials(count / len(scored), confidence)
         if best is None or best_count < 5:
             return None
-        ellipse = best
+        ellipse, fitted_on = best, None
+        inliers = ellipse.radial_distance(pts) < threshold_px
         for _ in range(refits):
+            if inliers.sum() < 5 or (fitted_on is not None and np.array_equal(inliers, fitted_on)):
+                break  # too few to refit, or the same inliers again: the same fit
+            ellipse, fitted_on = cls.fit_direct(pts[inliers]), inliers
             inliers = ellipse.radial_distance(pts) < threshold_px
-            if inliers.sum() < 5:
-                break
-            ellipse = cls.fit_direct(pts[inliers])
         if not ellipse.is_finite() or not accept(ellipse):
             return None
-        return ellipse, pts[ellipse.radial_distance(pts) < threshold_px]
+        return ellipse, pts[inliers]
 
 
 def _ransac_trials(inlier_ratio: float, confidence: float) -> int:

@@ -421,10 +421,16 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     if first is None:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
     points, precise = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
-    fitting = points[precise] if precise.sum() >= 5 else points  # glints all round: the imprecise rather than none
+    every = precise.all() or precise.sum() < 5  # glints all round: the imprecise rather than none
+    fitting = points if every else points[precise]
     fitted = ransac_ellipse(fitting, first, params) if len(fitting) >= 5 else None
     ellipse = fitted[0] if fitted is not None else first
-    inliers = points[ellipse.radial_distance(points) < inlier_threshold(first, params)] if fitted is not None else points[:0]
+    if fitted is None:
+        inliers = points[:0]
+    elif every:  # the fit's own inliers
+        inliers = fitted[1]
+    else:
+        inliers = points[ellipse.radial_distance(points) < inlier_threshold(first, params)]
     confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
     found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
     return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
@@ -437,9 +443,14 @@ def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
     would fall below the threshold and stay behind as a bright speck.
     """
     bright = cv2.threshold(full, threshold, 255, cv2.THRESH_BINARY)[1]
-    if factor > 1:  # one bright pixel of a block averages to 255/factor² ≥ 1 DN: the block is marked
-        bright = cv2.resize(bright, (full.shape[1] // factor, full.shape[0] // factor), interpolation=cv2.INTER_AREA)
-    return bright > 0
+    if factor == 1:
+        return bright > 0
+    mask = np.zeros((full.shape[0] // factor, full.shape[1] // factor), bool)
+    found = cv2.findNonZero(bright)  # glints are sparse: their pixels' blocks, not a pass over every block
+    if found is not None:
+        blocks = found.reshape(-1, 2) // factor
+        mask[blocks[:, 1], blocks[:, 0]] = True
+    return mask
 
 
 def _refine_levels(patch: np.ndarray, seed: _Seed, params: PupilParams) -> tuple[float, float] | None:
@@ -663,9 +674,11 @@ def _consensus_fit(
             return None
         if not ellipse.is_finite() or not accept(ellipse):
             return None
-        inliers = ellipse.radial_distance(points) < threshold
+        fitted_on, inliers = inliers, ellipse.radial_distance(points) < threshold
         if inliers.mean() < consensus:
             return None
+        if np.array_equal(inliers, fitted_on):  # settled: a refit on the same points is the same ellipse
+            break
     return ellipse, points[inliers]
 
 
@@ -688,8 +701,8 @@ def outline_confidence(
     """
     n = params.confidence_directions
     d = max(params.min_confidence_offset, params.confidence_offset * ellipse.minor)
-    img = clean.astype(np.float32)
-    inside, outside = _sample(img, ellipse.points(n, -d)), _sample(img, ellipse.points(n, d))
+    samples = _sample(clean.astype(np.float32), np.concatenate([ellipse.points(n, -d), ellipse.points(n, d)]))
+    inside, outside = samples[:n], samples[n:]
     contrast = float(np.mean(outside - inside > params.confidence_contrast * (iris_level - pupil_level)))
     if len(inliers) == 0:
         return 0.5 * contrast
@@ -699,5 +712,6 @@ def outline_confidence(
     u = rel[:, 0] * c + rel[:, 1] * s
     v = -rel[:, 0] * s + rel[:, 1] * c
     bins = np.floor(np.mod(np.arctan2(v / b, u / a), 2.0 * math.pi) / (2.0 * math.pi) * n).astype(int)
-    coverage = len(np.unique(np.clip(bins, 0, n - 1))) / n
-    return 0.5 * (contrast + coverage)
+    seen = np.zeros(n, bool)
+    seen[np.clip(bins, 0, n - 1)] = True
+    return 0.5 * (contrast + np.count_nonzero(seen) / n)
