@@ -42,6 +42,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -485,17 +486,22 @@ def remove_glints(patch: np.ndarray, glints: np.ndarray, params: PupilParams) ->
     if not glints.any():
         return patch, glints
     mask = cv2.dilate(glints.view(np.uint8), _disc(params.glint_margin)).view(bool)
-    keep = (~mask).astype(np.float32)
-    values = patch.astype(np.float32) * keep
     clean = patch.copy()
-    todo = mask
+    todo = mask.copy()
     radius = params.fill_radius
-    while todo.any() and radius < max(patch.shape):
-        size = (2 * int(round(radius)) + 1,) * 2
-        weight = cv2.blur(keep, size)
-        done = todo & (weight > 0)
-        clean[done] = np.round(cv2.blur(values, size)[done] / weight[done]).astype(np.uint8)
-        todo = todo & ~done
+    h, w = patch.shape
+    while todo.any() and radius < max(h, w):
+        half = int(round(radius))
+        # only the glints' bounding box grown by the box's reach: the sums there are the whole region's
+        x, y, bw, bh = cv2.boundingRect(todo.view(np.uint8))
+        box = np.s_[max(0, y - half) : min(h, y + bh + half), max(0, x - half) : min(w, x + bw + half)]
+        keep = (~mask[box]).astype(np.float32)
+        weight = cv2.blur(keep, (2 * half + 1,) * 2)
+        done = todo[box] & (weight > 0)
+        clean[box][done] = np.round(
+            cv2.blur(patch[box].astype(np.float32) * keep, (2 * half + 1,) * 2)[done] / weight[done]
+        ).astype(np.uint8)
+        todo[box] &= ~done
         radius *= 2
     return clean, mask
 
@@ -558,34 +564,35 @@ def outline_points(
     if found is None:
         return np.empty((0, 2)), np.empty(0, bool)
     found = found.reshape(-1, 2)
+    keep = np.abs(first.normalised_radius(found) - 1.0) < params.edge_band
+    glinted = glint_mask.any()
+    if glinted:
+        near_glint = cv2.dilate(glint_mask.view(np.uint8), _disc(params.glint_clearance)).view(bool)
+        keep &= ~near_glint[found[:, 1], found[:, 0]]
+    found = found[keep]
     xs, ys = found[:, 0], found[:, 1]
-    pts = found.astype(float)
-    rel = first.normalised_radius(pts)
-    keep = np.abs(rel - 1.0) < params.edge_band
-    if glint_mask.any():
-        near_glint = cv2.dilate(glint_mask.view(np.uint8), _disc(params.glint_clearance))
-        keep &= ~near_glint.view(bool)[ys, xs]
-    pts, xs, ys = pts[keep], xs[keep], ys[keep]
-    precise = np.ones(len(pts), bool)
-    if glint_mask.any():
-        reach = _EDGE_SUPPORT_SIGMAS * sigma + max(_STENCIL) + params.fit_clearance
-        precise = ~cv2.dilate(glint_mask.view(np.uint8), _disc(reach)).view(bool)[ys, xs]
     smooth_f = smooth.astype(np.float32)
     h, w = smooth_f.shape
     gx = smooth_f[ys, np.minimum(xs + 1, w - 1)] - smooth_f[ys, np.maximum(xs - 1, 0)]
     gy = smooth_f[np.minimum(ys + 1, h - 1), xs] - smooth_f[np.maximum(ys - 1, 0), xs]
+    pts = found.astype(float)
     radial = pts - first.centre
-    radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
+    radial /= np.maximum(np.sqrt(radial[:, 0] ** 2 + radial[:, 1] ** 2), 1e-9)[:, None]
     gnorm = np.hypot(gx, gy) + 1e-9
     outward = (gx * radial[:, 0] + gy * radial[:, 1]) / gnorm > params.min_outward
-    direction = np.column_stack([gx, gy]) / gnorm[:, None]
+    pts, radial, xs, ys = pts[outward], radial[outward], xs[outward], ys[outward]
+    direction = np.column_stack([gx[outward], gy[outward]]) / gnorm[outward, None]
+    if glinted:
+        reach = _EDGE_SUPPORT_SIGMAS * sigma + max(_STENCIL) + params.fit_clearance
+        precise = ~cv2.dilate(glint_mask.view(np.uint8), _disc(reach)).view(bool)[ys, xs]
+    else:
+        precise = np.ones(len(pts), bool)
     # one bilinear pass for the lid probe and the five samples of the sub-pixel step
     probes = np.concatenate([pts + radial * params.lid_probe * sigma, *(pts + k * direction for k in _STENCIL)])
     samples = _sample(smooth_f, probes).reshape(1 + len(_STENCIL), -1)
     not_lid = samples[0] < iris_level + params.lid_margin * contrast
     precise |= np.abs(samples[0] - iris_level) < params.fill_margin * contrast  # the outside is iris: no fill, no halo
-    keep = outward & not_lid
-    return _subpixel_along(pts[keep], direction[keep], samples[1:, keep].T), precise[keep]
+    return _subpixel_along(pts[not_lid], direction[not_lid], samples[1:, not_lid].T), precise[not_lid]
 
 
 def _sample(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -701,7 +708,7 @@ def outline_confidence(
     """
     n = params.confidence_directions
     d = max(params.min_confidence_offset, params.confidence_offset * ellipse.minor)
-    samples = _sample(clean.astype(np.float32), np.concatenate([ellipse.points(n, -d), ellipse.points(n, d)]))
+    samples = _sample(clean.astype(np.float32), _rings(ellipse, n, (-d, d)))
     inside, outside = samples[:n], samples[n:]
     contrast = float(np.mean(outside - inside > params.confidence_contrast * (iris_level - pupil_level)))
     if len(inliers) == 0:
@@ -713,5 +720,20 @@ def outline_confidence(
     v = -rel[:, 0] * s + rel[:, 1] * c
     bins = np.floor(np.mod(np.arctan2(v / b, u / a), 2.0 * math.pi) / (2.0 * math.pi) * n).astype(int)
     seen = np.zeros(n, bool)
-    seen[np.clip(bins, 0, n - 1)] = True
+    seen[np.minimum(bins, n - 1)] = True  # the angle is in [0, 2π]
     return 0.5 * (contrast + np.count_nonzero(seen) / n)
+
+
+@functools.cache
+def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    theta = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    return np.cos(theta), np.sin(theta)
+
+
+def _rings(ellipse: Ellipse, n: int, offsets: tuple[float, ...]) -> np.ndarray:
+    """``ellipse.points(n, offset)`` for each offset, stacked: the cosines computed once."""
+    cos_t, sin_t = _unit_circle(n)
+    c, s = math.cos(math.radians(ellipse.angle)), math.sin(math.radians(ellipse.angle))
+    u = np.concatenate([(ellipse.width / 2.0 + k) * cos_t for k in offsets])
+    v = np.concatenate([(ellipse.height / 2.0 + k) * sin_t for k in offsets])
+    return np.column_stack([ellipse.cx + u * c - v * s, ellipse.cy + u * s + v * c])
