@@ -588,27 +588,38 @@ def outline_points(
     else:
         precise = np.ones(len(pts), bool)
     # one bilinear pass for the lid probe and the five samples of the sub-pixel step
-    probes = np.concatenate([pts + radial * params.lid_probe * sigma, *(pts + k * direction for k in _STENCIL)])
-    samples = _sample(smooth_f, probes).reshape(1 + len(_STENCIL), -1)
+    stencil = np.array(_STENCIL)[:, None]
+    probe = radial * params.lid_probe * sigma
+    samples = _sample(
+        smooth_f,
+        np.vstack([pts[:, 0] + probe[:, 0], pts[:, 0] + stencil * direction[:, 0]]),
+        np.vstack([pts[:, 1] + probe[:, 1], pts[:, 1] + stencil * direction[:, 1]]),
+    )
     not_lid = samples[0] < iris_level + params.lid_margin * contrast
     precise |= np.abs(samples[0] - iris_level) < params.fill_margin * contrast  # the outside is iris: no fill, no halo
     return _subpixel_along(pts[not_lid], direction[not_lid], samples[1:, not_lid].T), precise[not_lid]
 
 
-def _sample(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``image`` at ``(n, 2)`` points (clamped at the border).
+def _sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``image`` at the points ``(x, y)`` (arrays of one shape; clamped at the border).
 
-    The points are laid out as rows of 1024 for ``cv2.remap``, whose maps must stay below
-    32767 rows.
+    ``cv2.remap`` reads them as one row of maps, or, beyond the :data:`_REMAP_LIMIT` columns
+    its maps allow, as rows of 1024.
     """
-    n = len(pts)
+    shape = np.shape(x)
+    xs, ys = np.asarray(x, np.float32).reshape(1, -1), np.asarray(y, np.float32).reshape(1, -1)
+    n = xs.shape[1]
     if n == 0:
-        return np.empty(0, np.float32)
-    width = 1024
-    padded = np.zeros((-(-n // width) * width, 2), np.float32)
-    padded[:n] = pts
-    maps = padded.reshape(-1, width, 2)
-    return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()[:n]
+        return np.empty(shape, np.float32)
+    if n >= _REMAP_LIMIT:
+        pad = ((0, 0), (0, -n % 1024))
+        xs, ys = np.pad(xs, pad).reshape(-1, 1024), np.pad(ys, pad).reshape(-1, 1024)
+    samples = cv2.remap(image, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return samples.ravel()[:n].reshape(shape)
+
+
+#: Columns ``cv2.remap``'s maps must stay below.
+_REMAP_LIMIT = 32767
 
 
 #: Offsets (px, along the gradient) of the five samples the sub-pixel edge step reads.
@@ -708,8 +719,7 @@ def outline_confidence(
     """
     n = params.confidence_directions
     d = max(params.min_confidence_offset, params.confidence_offset * ellipse.minor)
-    samples = _sample(clean.astype(np.float32), _rings(ellipse, n, (-d, d)))
-    inside, outside = samples[:n], samples[n:]
+    inside, outside = _sample(clean.astype(np.float32), *_rings(ellipse, n, (-d, d)))
     contrast = float(np.mean(outside - inside > params.confidence_contrast * (iris_level - pupil_level)))
     if len(inliers) == 0:
         return 0.5 * contrast
@@ -730,10 +740,10 @@ def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.cos(theta), np.sin(theta)
 
 
-def _rings(ellipse: Ellipse, n: int, offsets: tuple[float, ...]) -> np.ndarray:
-    """``ellipse.points(n, offset)`` for each offset, stacked: the cosines computed once."""
+def _rings(ellipse: Ellipse, n: int, offsets: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """x and y ``(len(offsets), n)`` of ``ellipse.points(n, offset)`` for each offset: the cosines computed once."""
     cos_t, sin_t = _unit_circle(n)
     c, s = math.cos(math.radians(ellipse.angle)), math.sin(math.radians(ellipse.angle))
-    u = np.concatenate([(ellipse.width / 2.0 + k) * cos_t for k in offsets])
-    v = np.concatenate([(ellipse.height / 2.0 + k) * sin_t for k in offsets])
-    return np.column_stack([ellipse.cx + u * c - v * s, ellipse.cy + u * s + v * c])
+    u = np.array([(ellipse.width / 2.0 + k) * cos_t for k in offsets])
+    v = np.array([(ellipse.height / 2.0 + k) * sin_t for k in offsets])
+    return ellipse.cx + u * c - v * s, ellipse.cy + u * s + v * c
