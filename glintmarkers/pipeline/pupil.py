@@ -474,6 +474,22 @@ def _disc(radius: float) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
+def _grown(mask: np.ndarray, radius: float) -> np.ndarray:
+    """A boolean ``mask`` dilated by a disc of ``radius`` (:func:`_disc`).
+
+    Only the box around the mask's pixels that the disc can reach is dilated: glints cover a
+    small part of a region, and outside that box the dilation is empty anyway.
+    """
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    grown = np.zeros_like(mask)
+    if w == 0:
+        return grown
+    reach = int(round(radius))
+    box = np.s_[max(0, y - reach) : y + h + reach, max(0, x - reach) : x + w + reach]
+    grown[box] = cv2.dilate(mask[box].view(np.uint8), _disc(radius)).view(bool)
+    return grown
+
+
 def remove_glints(patch: np.ndarray, glints: np.ndarray, params: PupilParams) -> tuple[np.ndarray, np.ndarray]:
     """Fill the ``glints`` (a boolean mask) of a region from their surroundings; returns the
     cleaned region and the grown mask.
@@ -485,7 +501,7 @@ def remove_glints(patch: np.ndarray, glints: np.ndarray, params: PupilParams) ->
     """
     if not glints.any():
         return patch, glints
-    mask = cv2.dilate(glints.view(np.uint8), _disc(params.glint_margin)).view(bool)
+    mask = _grown(glints, params.glint_margin)
     clean = patch.copy()
     todo = mask.copy()
     radius = params.fill_radius
@@ -567,7 +583,7 @@ def outline_points(
     keep = np.abs(first.normalised_radius(found) - 1.0) < params.edge_band
     glinted = glint_mask.any()
     if glinted:
-        near_glint = cv2.dilate(glint_mask.view(np.uint8), _disc(params.glint_clearance)).view(bool)
+        near_glint = _grown(glint_mask, params.glint_clearance)
         keep &= ~near_glint[found[:, 1], found[:, 0]]
     found = found[keep]
     xs, ys = found[:, 0], found[:, 1]
@@ -584,7 +600,7 @@ def outline_points(
     direction = np.column_stack([gx[outward], gy[outward]]) / gnorm[outward, None]
     if glinted:
         reach = _EDGE_SUPPORT_SIGMAS * sigma + max(_STENCIL) + params.fit_clearance
-        precise = ~cv2.dilate(glint_mask.view(np.uint8), _disc(reach)).view(bool)[ys, xs]
+        precise = ~_grown(glint_mask, reach)[ys, xs]
     else:
         precise = np.ones(len(pts), bool)
     # one bilinear pass for the lid probe and the five samples of the sub-pixel step
