@@ -26,6 +26,9 @@
    inside (outline contrast), averaged with the fraction of the outline covered by edge points
    (precise or not) within the inlier distance of the fit. Below ``blink_threshold`` (less
    than about 60 % of the outline seen) the frame is a blink.
+8. **Tightened fit**: the fit is refitted on the points within ``refit_sigmas`` robust σ of
+   it, which leaves out the edges a glint's skirt pushes outward; it places the pupil, the
+   confidence above judges it.
 
 Every number the steps use is a field of :class:`PupilParams` (``docs/parameters.md``).
 
@@ -194,6 +197,16 @@ class PupilParams(Params):
         "",
         "A RANSAC ellipse whose major axis differs from the blob's by more than this factor is a lid line or a lash arc, not the pupil.",
     )
+    refit_sigmas: float = setting(
+        2.5,
+        "robust σ",
+        "The found ellipse is refitted on the points within this many robust σ (1.4826 × their median radial distance) of it: "
+        "edges a glint's skirt pushes out by a pixel pass the inlier distance but not this, so they no longer bias the centre.",
+    )
+    refit_floor: float = setting(
+        0.2, "working px", "Least distance of that refit (a noise-free outline's σ is near zero: sub-pixel steps still count)."
+    )
+    refit_rounds: int = setting(2, "", "Refits of that kind (fewer when the kept points stop changing); 0 turns them off.")
     min_aspect: float = setting(0.3, "", "Least minor/major axis ratio of a pupil ellipse (a pupil seen 72° off axis).")
     max_centre_shift: float = setting(0.5, "major axes", "A RANSAC ellipse centred farther than this from the blob's is refused.")
     confidence_directions: int = setting(72, "", "Outline directions the confidence samples (every 5°).")
@@ -422,17 +435,18 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     if first is None:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
     points, precise = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
-    every = precise.all() or precise.sum() < 5  # glints all round: the imprecise rather than none
+    every = precise.sum() < 5 or precise.all()  # glints all round: the imprecise rather than none
     fitting = points if every else points[precise]
     fitted = ransac_ellipse(fitting, first, params) if len(fitting) >= 5 else None
     ellipse = fitted[0] if fitted is not None else first
     if fitted is None:
-        inliers = points[:0]
-    elif every:  # the fit's own inliers
-        inliers = fitted[1]
+        confidence = outline_confidence(clean, ellipse, points[:0], pupil_level, iris_level, params)
     else:
-        inliers = points[ellipse.radial_distance(points) < inlier_threshold(first, params)]
-    confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
+        distance = ellipse.radial_distance(points)
+        inliers = points[distance < inlier_threshold(first, params)]
+        confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
+        # the outline is judged as found; the tightened fit only places it
+        ellipse = tightened_fit(ellipse, fitting, first, params, distance if every else distance[precise])
     found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
     return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
 
@@ -689,6 +703,40 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
     )
 
 
+def tightened_fit(
+    ellipse: Ellipse, points: np.ndarray, first: Ellipse, params: PupilParams, distance: np.ndarray | None = None
+) -> Ellipse:
+    """``ellipse`` refitted on the ``points`` within ``refit_sigmas`` robust σ of it (at least ``refit_floor``).
+
+    The inlier distance (``inlier_px``, 1.5 working px) keeps the whole outline through
+    lashes and noise, but also the edges a glint's blurred skirt pushes outward by a pixel or
+    so. On a border a glint crosses they bias the centre by up to a quarter of a working pixel
+    (1.5 px at 4K), more or less as the working grid happens to fall: the tracked region's
+    position, hence the frames before, decided it. A clean outline's robust σ (1.4826 × the
+    median radial distance) is a tenth of the inlier distance; ``refit_rounds`` refits on the
+    points within ``refit_sigmas`` σ leave the skirt's edges out. A refit that is not plausible
+    (:func:`_plausible`) is not taken. ``distance`` is the points' radial distance to
+    ``ellipse``, when known.
+    """
+    kept = None
+    for round_ in range(params.refit_rounds):
+        if round_ or distance is None:
+            distance = ellipse.radial_distance(points)
+        middle = len(distance) // 2
+        median = float(np.partition(distance, middle)[middle])  # the upper median: a sort is not needed
+        keep = distance < max(params.refit_floor, params.refit_sigmas * 1.4826 * median)
+        if keep.sum() < 5 or keep.all() or (kept is not None and np.array_equal(keep, kept)):
+            break  # too few, nothing to leave out, or the last refit's points again
+        try:
+            candidate = Ellipse.fit_direct(points[keep])
+        except cv2.error:  # degenerate points (a line)
+            break
+        if not candidate.is_finite() or not _plausible(candidate, first, params):
+            break
+        ellipse, kept = candidate, keep
+    return ellipse
+
+
 def inlier_threshold(first: Ellipse, params: PupilParams) -> float:
     """Radial distance (working px) within which an edge point supports an ellipse."""
     return max(params.inlier_px, params.inlier_fraction * first.minor)
@@ -747,7 +795,7 @@ def outline_confidence(
     bins = np.floor(np.mod(np.arctan2(v / b, u / a), 2.0 * math.pi) / (2.0 * math.pi) * n).astype(int)
     seen = np.zeros(n, bool)
     seen[np.minimum(bins, n - 1)] = True  # the angle is in [0, 2π]
-    return 0.5 * (contrast + np.count_nonzero(seen) / n)
+    return 0.5 * (contrast + int(np.count_nonzero(seen)) / n)
 
 
 @functools.cache

@@ -151,7 +151,7 @@ def test_outline_sampling_handles_more_points_than_remap_rows():
 
     image = np.arange(200 * 300, dtype=np.float32).reshape(200, 300)
     pts = np.random.default_rng(0).uniform(0, 199, (40000, 2))
-    values = _sample(image, pts)
+    values = _sample(image, pts[:, 0], pts[:, 1])
     # bilinear sampling of a plane is exact: value = 300·y + x
     assert values == pytest.approx(300 * pts[:, 1] + pts[:, 0], rel=1e-4)
 
