@@ -84,9 +84,12 @@ class Ellipse:
 
     def radial_distance(self, xy: Any) -> np.ndarray:
         """Distance (pixels) from each point to the ellipse along the ray from its centre."""
-        u, v, _, _ = self._frame(xy)
-        norm = np.hypot(u, v)  # the rotation keeps the distance to the centre
-        rel = np.hypot(u / (self.width / 2.0), v / (self.height / 2.0))
+        offset = np.asarray(xy, dtype=float).reshape(-1, 2) - (self.cx, self.cy)
+        c, s = math.cos(math.radians(self.angle)), math.sin(math.radians(self.angle))
+        # the offsets in the ellipse's axes divided by its full axes (half the normalised radius), in one product
+        scaled = offset @ np.array([[c / self.width, -s / self.height], [s / self.width, c / self.height]])
+        rel = 2.0 * np.hypot(scaled[:, 0], scaled[:, 1])  # the normalised radius
+        norm = np.hypot(offset[:, 0], offset[:, 1])
         return np.abs(norm - norm / np.maximum(rel, 1e-9))
 
     def normalise(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

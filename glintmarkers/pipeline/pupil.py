@@ -541,7 +541,7 @@ def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float,
 
     Pixels below ``threshold``, opened with an ``opening``-sized disc (lashes cut off).
     """
-    dark = (clean < threshold).astype(np.uint8)
+    dark = cv2.threshold(clean, math.ceil(threshold) - 1, 1, cv2.THRESH_BINARY_INV)[1]  # clean < threshold
     dark = cv2.morphologyEx(dark, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (opening, opening)))
     contours, _ = cv2.findContours(dark, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
@@ -746,12 +746,12 @@ def _consensus_fit(
     points: np.ndarray, threshold: float, consensus: float, accept: Callable[[Ellipse], bool]
 ) -> tuple[Ellipse, np.ndarray] | None:
     """A direct fit of all ``points`` refitted on its inliers, if ``consensus`` of them stay inliers."""
-    inliers = np.ones(len(points), bool)
+    inliers, fitted_on = np.ones(len(points), bool), None
     for _ in range(3):  # fit all; refit without the outliers' pull; refit once more to settle
         if inliers.sum() < 5:
             return None
         try:
-            ellipse = Ellipse.fit_direct(points[inliers])
+            ellipse = Ellipse.fit_direct(points if fitted_on is None else points[inliers])
         except cv2.error:  # degenerate points (a line)
             return None
         if not ellipse.is_finite() or not accept(ellipse):
