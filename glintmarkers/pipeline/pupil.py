@@ -438,15 +438,16 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     every = precise.sum() < 5 or precise.all()  # glints all round: the imprecise rather than none
     fitting = points if every else points[precise]
     fitted = ransac_ellipse(fitting, first, params) if len(fitting) >= 5 else None
-    ellipse = fitted[0] if fitted is not None else first
     if fitted is None:
+        ellipse = first
         confidence = outline_confidence(clean, ellipse, points[:0], pupil_level, iris_level, params)
     else:
-        distance = ellipse.radial_distance(points)
+        ellipse, fit_distance = fitted
+        distance = fit_distance if every else ellipse.radial_distance(points)
         inliers = points[distance < inlier_threshold(first, params)]
         confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
         # the outline is judged as found; the tightened fit only places it
-        ellipse = tightened_fit(ellipse, fitting, first, params, distance if every else distance[precise])
+        ellipse = tightened_fit(ellipse, fitting, first, params, fit_distance)
     found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
     return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
 
@@ -677,7 +678,8 @@ def _subpixel_along(pts: np.ndarray, direction: np.ndarray, samples: np.ndarray)
 
 
 def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> tuple[Ellipse, np.ndarray] | None:
-    """A robust ellipse through ``points``: a direct fit when they agree, else RANSAC.
+    """A robust ellipse through ``points``, and every point's radial distance to it: a direct fit
+    when they agree, else RANSAC.
 
     When a least-squares fit of all the points, refitted on its inliers, keeps at least
     ``consensus`` of them (a clean outline: the usual tracked frame), it is the answer; otherwise
@@ -693,7 +695,7 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
     direct = _consensus_fit(points, threshold, params.consensus, accept)
     if direct is not None:
         return direct
-    return Ellipse.ransac(
+    found = Ellipse.ransac(
         points,
         threshold_px=threshold,
         iterations=params.ransac_iterations,
@@ -701,6 +703,7 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
         max_points=params.ransac_points,
         accept=accept,
     )
+    return None if found is None else (found[0], found[0].radial_distance(points))
 
 
 def tightened_fit(
@@ -745,7 +748,8 @@ def inlier_threshold(first: Ellipse, params: PupilParams) -> float:
 def _consensus_fit(
     points: np.ndarray, threshold: float, consensus: float, accept: Callable[[Ellipse], bool]
 ) -> tuple[Ellipse, np.ndarray] | None:
-    """A direct fit of all ``points`` refitted on its inliers, if ``consensus`` of them stay inliers."""
+    """A direct fit of all ``points`` refitted on its inliers, if ``consensus`` of them stay inliers,
+    and the points' radial distances to it."""
     inliers, fitted_on = np.ones(len(points), bool), None
     for _ in range(3):  # fit all; refit without the outliers' pull; refit once more to settle
         if inliers.sum() < 5:
@@ -756,12 +760,13 @@ def _consensus_fit(
             return None
         if not ellipse.is_finite() or not accept(ellipse):
             return None
-        fitted_on, inliers = inliers, ellipse.radial_distance(points) < threshold
+        distance = ellipse.radial_distance(points)
+        fitted_on, inliers = inliers, distance < threshold
         if inliers.mean() < consensus:
             return None
         if np.array_equal(inliers, fitted_on):  # settled: a refit on the same points is the same ellipse
             break
-    return ellipse, points[inliers]
+    return ellipse, distance
 
 
 def _plausible(candidate: Ellipse, first: Ellipse, params: PupilParams) -> bool:

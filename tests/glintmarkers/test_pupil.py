@@ -184,3 +184,70 @@ def test_the_tracked_region_follows_a_moving_pupil():
         x0, y0, x1, y1 = found[i].roi
         predicted = 2 * np.array(found[i - 1].centre) - found[i - 2].centre
         assert ((x0 + x1) / 2, (y0 + y1) / 2) == pytest.approx(predicted, abs=2.0)
+
+
+def test_tightened_fit_leaves_out_edges_pushed_outward_within_the_inlier_distance():
+    """An arc of edges 1.2 working px outside the outline (a glint's blurred skirt) passes the
+    1.5 px inlier distance and pulls the robust fit; the tightened refit leaves it out."""
+    from glintmarkers.ellipse import Ellipse
+    from glintmarkers.pipeline.pupil import PupilParams, ransac_ellipse, tightened_fit
+
+    true = Ellipse(60.0, 55.0, 64.0, 56.0, 20.0)
+    rng = np.random.default_rng(0)
+    outline = true.points(240) + rng.normal(0.0, 0.05, (240, 2))
+    skirt = true.points(240, 1.2)[:30]  # 45° of the outline
+    points = np.concatenate([outline[30:], skirt])
+    params = PupilParams()
+    robust, _ = ransac_ellipse(points, true, params)
+    tight = tightened_fit(robust, points, true, params)
+    assert math.dist(robust.centre, true.centre) > 0.1
+    assert math.dist(tight.centre, true.centre) < 0.03
+    assert sorted(tight.axes) == pytest.approx(sorted(true.axes), abs=0.05)
+
+
+def test_glint_blocks_are_the_blocks_that_hold_a_bright_pixel():
+    from glintmarkers.pipeline.pupil import _glint_mask
+
+    rng = np.random.default_rng(1)
+    full = rng.integers(0, 200, (70, 84)).astype(np.uint8)
+    full[rng.integers(0, 70, 12), rng.integers(0, 84, 12)] = 250
+    for factor in (1, 7):
+        blocks = full.reshape(70 // factor, factor, 84 // factor, factor).max(axis=(1, 3))
+        assert np.array_equal(_glint_mask(full, 220.5, factor), blocks > 220.5)
+
+
+def test_a_glint_mask_grown_in_its_box_is_the_whole_dilation():
+    from glintmarkers.pipeline.pupil import _disc, _grown
+
+    mask = np.zeros((60, 80), bool)
+    mask[[3, 20, 21, 57], [2, 40, 41, 78]] = True  # near the corners too: the box is clipped
+    for radius in (2, 5.0, 7.4):
+        expected = cv2.dilate(mask.view(np.uint8), _disc(radius)).view(bool)
+        assert np.array_equal(_grown(mask, radius), expected)
+    assert not _grown(np.zeros((5, 5), bool), 2).any()
+
+
+def test_glints_are_filled_with_the_mean_of_their_unmasked_neighbours():
+    """The fill computed on the glints' box equals the definition: each grown glint pixel takes the
+    rounded mean of the unmasked pixels within ``fill_radius`` (the box doubling where none are;
+    mirrored at the region's border, as ``cv2.blur`` reads it)."""
+    from glintmarkers.pipeline.pupil import PupilParams, remove_glints
+
+    rng = np.random.default_rng(2)
+    patch = rng.integers(20, 120, (40, 50)).astype(np.uint8)
+    glints = np.zeros(patch.shape, bool)
+    glints[10:13, 30:33] = glints[0:2, 0:2] = glints[25:37, 5:20] = True  # the last needs a doubled box
+    params = PupilParams()
+    clean, mask = remove_glints(patch, glints, params)
+    assert np.array_equal(clean[~mask], patch[~mask])
+    padded_keep = np.pad(~mask, 20, mode="reflect")
+    padded = np.pad(patch.astype(float), 20, mode="reflect")
+    for y, x in zip(*np.nonzero(mask)):
+        radius = params.fill_radius
+        while True:
+            half = int(round(radius))
+            box = np.s_[y + 20 - half : y + 21 + half, x + 20 - half : x + 21 + half]
+            if padded_keep[box].any():
+                break
+            radius *= 2
+        assert clean[y, x] == np.round(padded[box][padded_keep[box]].mean())

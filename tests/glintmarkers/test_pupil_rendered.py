@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from glintmarkers.pipeline.pupil import PupilDetector, outline_points, working_factor
+from glintmarkers.pipeline.pupil import (
+    PupilDetector,
+    PupilParams,
+    _seed_from,
+    detect_in_region,
+    outline_points,
+    to_grey,
+    working_factor,
+)
 from glintmarkers.sim import render_frame, study2
 from glintmarkers.sim.realism import CONDITIONS, apply_conditions
 
@@ -63,3 +72,27 @@ def test_edge_points_measured_across_a_glint_fill_are_marked_imprecise_and_are_t
     true = truth.pupil.ellipse.shifted(-x0, -y0).scaled(factor)  # in working pixels
     off = true.radial_distance(points)
     assert np.median(off[~precise]) > 2.0 * np.median(off[precise])
+
+
+#: Realistic imaging at 4K: marker glints cross the pupil's right border, and where the working
+#: grid fell decided how far the edges their blurred skirts push outward pulled the fit.
+GLINTS_ACROSS_THE_BORDER_4K = (2, 27, "realistic", (3840, 2160))
+
+
+def test_the_4k_centre_does_not_depend_on_where_the_working_grid_falls():
+    """A tracked region starts wherever the last pupil put it, so the working image's blocks fall
+    anywhere on the pupil. At every phase of that grid the centre stays within 0.3 px of the truth;
+    before the tightened refit it was 0.15–0.64 px off as the phase went (Study 2's frames 290–291
+    were 1.5 px off this way)."""
+    image, truth = _rendered(*GLINTS_ACROSS_THE_BORDER_4K)
+    grey, params = to_grey(image), PupilParams()
+    seed = _seed_from(PupilDetector(params).detect(grey))
+    factor = working_factor(seed.radius, params)
+    errors = []
+    for dx in range(factor):
+        for dy in range(0, factor, 2):
+            found = detect_in_region(grey, replace(seed, cx=seed.cx + dx, cy=seed.cy + dy), params, params.seeded_margin)
+            assert not found.blink
+            errors.append(math.dist(found.centre, truth.pupil.ellipse.centre))
+    print(f"centre error over {len(errors)} grid phases: {min(errors):.3f}–{max(errors):.3f} px")
+    assert max(errors) < 0.3
