@@ -456,13 +456,18 @@ def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
     """Working-scale pixels whose ``factor × factor`` block holds a pixel brighter than ``threshold``.
 
     Thresholded at full resolution: averaged into the working image, a glint of a few pixels
-    would fall below the threshold and stay behind as a bright speck.
+    would fall below the threshold and stay behind as a bright speck. Glints are sparse, so
+    their pixels' blocks are marked one by one; a region mostly bright (skin) is reduced
+    block by block instead, which costs the same whatever it holds.
     """
     bright = cv2.threshold(full, threshold, 255, cv2.THRESH_BINARY)[1]
     if factor == 1:
         return bright > 0
-    mask = np.zeros((full.shape[0] // factor, full.shape[1] // factor), bool)
-    found = cv2.findNonZero(bright)  # glints are sparse: their pixels' blocks, not a pass over every block
+    shape = (full.shape[0] // factor, full.shape[1] // factor)
+    if cv2.countNonZero(bright) > shape[0] * shape[1]:  # one bright pixel of a block averages to 255/factor² ≥ 1 DN
+        return cv2.resize(bright, shape[::-1], interpolation=cv2.INTER_AREA) > 0
+    mask = np.zeros(shape, bool)
+    found = cv2.findNonZero(bright)
     if found is not None:
         blocks = found.reshape(-1, 2) // factor
         mask[blocks[:, 1], blocks[:, 0]] = True

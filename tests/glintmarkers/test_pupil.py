@@ -209,11 +209,13 @@ def test_glint_blocks_are_the_blocks_that_hold_a_bright_pixel():
     from glintmarkers.pipeline.pupil import _glint_mask
 
     rng = np.random.default_rng(1)
-    full = rng.integers(0, 200, (70, 84)).astype(np.uint8)
-    full[rng.integers(0, 70, 12), rng.integers(0, 84, 12)] = 250
-    for factor in (1, 7):
-        blocks = full.reshape(70 // factor, factor, 84 // factor, factor).max(axis=(1, 3))
-        assert np.array_equal(_glint_mask(full, 220.5, factor), blocks > 220.5)
+    sparse = rng.integers(0, 200, (70, 84)).astype(np.uint8)
+    sparse[rng.integers(0, 70, 12), rng.integers(0, 84, 12)] = 250
+    skin = np.where(rng.random((70, 84)) < 0.7, 240, 100).astype(np.uint8)  # mostly bright: reduced block by block
+    for full in (sparse, skin):
+        for factor in (1, 7):
+            blocks = full.reshape(70 // factor, factor, 84 // factor, factor).max(axis=(1, 3))
+            assert np.array_equal(_glint_mask(full, 220.5, factor), blocks > 220.5)
 
 
 def test_a_glint_mask_grown_in_its_box_is_the_whole_dilation():
