@@ -464,7 +464,8 @@ def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
     if factor == 1:
         return bright > 0
     shape = (full.shape[0] // factor, full.shape[1] // factor)
-    if cv2.countNonZero(bright) > shape[0] * shape[1]:  # one bright pixel of a block averages to 255/factor² ≥ 1 DN
+    if cv2.countNonZero(bright) > shape[0] * shape[1]:
+        # one bright pixel of a block averages to 255/factor² ≥ 1 DN: the block is marked
         return cv2.resize(bright, shape[::-1], interpolation=cv2.INTER_AREA) > 0
     mask = np.zeros(shape, bool)
     found = cv2.findNonZero(bright)
