@@ -84,10 +84,13 @@ class Ellipse:
 
     def radial_distance(self, xy: Any) -> np.ndarray:
         """Distance (pixels) from each point to the ellipse along the ray from its centre."""
-        pts = np.asarray(xy, dtype=float).reshape(-1, 2)
-        rel = self.normalised_radius(pts)
-        norm = np.linalg.norm(pts - self.centre, axis=1)
-        return np.abs(norm * (1.0 - 1.0 / np.maximum(rel, 1e-9)))
+        offset = np.asarray(xy, dtype=float).reshape(-1, 2) - (self.cx, self.cy)
+        c, s = math.cos(math.radians(self.angle)), math.sin(math.radians(self.angle))
+        # the offsets in the ellipse's axes divided by its full axes (half the normalised radius), in one product
+        scaled = offset @ np.array([[c / self.width, -s / self.height], [s / self.width, c / self.height]])
+        rel = 2.0 * np.hypot(scaled[:, 0], scaled[:, 1])  # the normalised radius
+        norm = np.hypot(offset[:, 0], offset[:, 1])
+        return np.abs(norm - norm / np.maximum(rel, 1e-9))
 
     def normalise(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Image coordinates mapped so the ellipse becomes the unit circle, keeping the image's
@@ -217,15 +220,16 @@ class Ellipse:
                 needed = _ransac_trials(count / len(scored), confidence)
         if best is None or best_count < 5:
             return None
-        ellipse = best
+        ellipse, fitted_on = best, None
+        inliers = ellipse.radial_distance(pts) < threshold_px
         for _ in range(refits):
+            if inliers.sum() < 5 or (fitted_on is not None and np.array_equal(inliers, fitted_on)):
+                break  # too few to refit, or the same inliers again: the same fit
+            ellipse, fitted_on = cls.fit_direct(pts[inliers]), inliers
             inliers = ellipse.radial_distance(pts) < threshold_px
-            if inliers.sum() < 5:
-                break
-            ellipse = cls.fit_direct(pts[inliers])
         if not ellipse.is_finite() or not accept(ellipse):
             return None
-        return ellipse, pts[ellipse.radial_distance(pts) < threshold_px]
+        return ellipse, pts[inliers]
 
 
 def _ransac_trials(inlier_ratio: float, confidence: float) -> int:

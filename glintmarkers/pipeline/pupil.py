@@ -26,6 +26,9 @@
    inside (outline contrast), averaged with the fraction of the outline covered by edge points
    (precise or not) within the inlier distance of the fit. Below ``blink_threshold`` (less
    than about 60 % of the outline seen) the frame is a blink.
+8. **Tightened fit**: the fit is refitted on the points within ``refit_sigmas`` robust σ of
+   it, which leaves out the edges a glint's skirt pushes outward; it places the pupil, the
+   confidence above judges it.
 
 Every number the steps use is a field of :class:`PupilParams` (``docs/parameters.md``).
 
@@ -42,6 +45,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -193,6 +197,16 @@ class PupilParams(Params):
         "",
         "A RANSAC ellipse whose major axis differs from the blob's by more than this factor is a lid line or a lash arc, not the pupil.",
     )
+    refit_sigmas: float = setting(
+        2.5,
+        "robust σ",
+        "The found ellipse is refitted on the points within this many robust σ (1.4826 × their median radial distance) of it: "
+        "edges a glint's skirt pushes out by a pixel pass the inlier distance but not this, so they no longer bias the centre.",
+    )
+    refit_floor: float = setting(
+        0.2, "working px", "Least distance of that refit (a noise-free outline's σ is near zero: sub-pixel steps still count)."
+    )
+    refit_rounds: int = setting(2, "", "Refits of that kind (fewer when the kept points stop changing); 0 turns them off.")
     min_aspect: float = setting(0.3, "", "Least minor/major axis ratio of a pupil ellipse (a pupil seen 72° off axis).")
     max_centre_shift: float = setting(0.5, "major axes", "A RANSAC ellipse centred farther than this from the blob's is refused.")
     confidence_directions: int = setting(72, "", "Outline directions the confidence samples (every 5°).")
@@ -421,11 +435,19 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     if first is None:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
     points, precise = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
-    fitting = points[precise] if precise.sum() >= 5 else points  # glints all round: the imprecise rather than none
+    every = precise.sum() < 5 or precise.all()  # glints all round: the imprecise rather than none
+    fitting = points if every else points[precise]
     fitted = ransac_ellipse(fitting, first, params) if len(fitting) >= 5 else None
-    ellipse = fitted[0] if fitted is not None else first
-    inliers = points[ellipse.radial_distance(points) < inlier_threshold(first, params)] if fitted is not None else points[:0]
-    confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
+    if fitted is None:
+        ellipse = first
+        confidence = outline_confidence(clean, ellipse, points[:0], pupil_level, iris_level, params)
+    else:
+        ellipse, fit_distance = fitted
+        distance = fit_distance if every else ellipse.radial_distance(points)
+        inliers = points[distance < inlier_threshold(first, params)]
+        confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
+        # the outline is judged as found; the tightened fit only places it
+        ellipse = tightened_fit(ellipse, fitting, first, params, fit_distance)
     found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
     return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
 
@@ -434,12 +456,23 @@ def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
     """Working-scale pixels whose ``factor × factor`` block holds a pixel brighter than ``threshold``.
 
     Thresholded at full resolution: averaged into the working image, a glint of a few pixels
-    would fall below the threshold and stay behind as a bright speck.
+    would fall below the threshold and stay behind as a bright speck. Glints are sparse, so
+    their pixels' blocks are marked one by one; a region mostly bright (skin) is reduced
+    block by block instead, which costs the same whatever it holds.
     """
     bright = cv2.threshold(full, threshold, 255, cv2.THRESH_BINARY)[1]
-    if factor > 1:  # one bright pixel of a block averages to 255/factor² ≥ 1 DN: the block is marked
-        bright = cv2.resize(bright, (full.shape[1] // factor, full.shape[0] // factor), interpolation=cv2.INTER_AREA)
-    return bright > 0
+    if factor == 1:
+        return bright > 0
+    shape = (full.shape[0] // factor, full.shape[1] // factor)
+    if cv2.countNonZero(bright) > shape[0] * shape[1]:
+        # one bright pixel of a block averages to 255/factor² ≥ 1 DN: the block is marked
+        return cv2.resize(bright, shape[::-1], interpolation=cv2.INTER_AREA) > 0
+    mask = np.zeros(shape, bool)
+    found = cv2.findNonZero(bright)
+    if found is not None:
+        blocks = found.reshape(-1, 2) // factor
+        mask[blocks[:, 1], blocks[:, 0]] = True
+    return mask
 
 
 def _refine_levels(patch: np.ndarray, seed: _Seed, params: PupilParams) -> tuple[float, float] | None:
@@ -462,6 +495,22 @@ def _disc(radius: float) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
+def _grown(mask: np.ndarray, radius: float) -> np.ndarray:
+    """A boolean ``mask`` dilated by a disc of ``radius`` (:func:`_disc`).
+
+    Only the box around the mask's pixels that the disc can reach is dilated: glints cover a
+    small part of a region, and outside that box the dilation is empty anyway.
+    """
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    grown = np.zeros_like(mask)
+    if w == 0:
+        return grown
+    reach = int(round(radius))
+    box = np.s_[max(0, y - reach) : y + h + reach, max(0, x - reach) : x + w + reach]
+    grown[box] = cv2.dilate(mask[box].view(np.uint8), _disc(radius)).view(bool)
+    return grown
+
+
 def remove_glints(patch: np.ndarray, glints: np.ndarray, params: PupilParams) -> tuple[np.ndarray, np.ndarray]:
     """Fill the ``glints`` (a boolean mask) of a region from their surroundings; returns the
     cleaned region and the grown mask.
@@ -473,18 +522,23 @@ def remove_glints(patch: np.ndarray, glints: np.ndarray, params: PupilParams) ->
     """
     if not glints.any():
         return patch, glints
-    mask = cv2.dilate(glints.view(np.uint8), _disc(params.glint_margin)).view(bool)
-    keep = (~mask).astype(np.float32)
-    values = patch.astype(np.float32) * keep
+    mask = _grown(glints, params.glint_margin)
     clean = patch.copy()
-    todo = mask
+    todo = mask.copy()
     radius = params.fill_radius
-    while todo.any() and radius < max(patch.shape):
-        size = (2 * int(round(radius)) + 1,) * 2
-        weight = cv2.blur(keep, size)
-        done = todo & (weight > 0)
-        clean[done] = np.round(cv2.blur(values, size)[done] / weight[done]).astype(np.uint8)
-        todo = todo & ~done
+    h, w = patch.shape
+    while todo.any() and radius < max(h, w):
+        half = int(round(radius))
+        # only the glints' bounding box grown by the box's reach: the sums there are the whole region's
+        x, y, bw, bh = cv2.boundingRect(todo.view(np.uint8))
+        box = np.s_[max(0, y - half) : min(h, y + bh + half), max(0, x - half) : min(w, x + bw + half)]
+        keep = (~mask[box]).astype(np.float32)
+        weight = cv2.blur(keep, (2 * half + 1,) * 2)
+        done = todo[box] & (weight > 0)
+        clean[box][done] = np.round(
+            cv2.blur(patch[box].astype(np.float32) * keep, (2 * half + 1,) * 2)[done] / weight[done]
+        ).astype(np.uint8)
+        todo[box] &= ~done
         radius *= 2
     return clean, mask
 
@@ -494,7 +548,7 @@ def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float,
 
     Pixels below ``threshold``, opened with an ``opening``-sized disc (lashes cut off).
     """
-    dark = (clean < threshold).astype(np.uint8)
+    dark = cv2.threshold(clean, math.ceil(threshold) - 1, 1, cv2.THRESH_BINARY_INV)[1]  # clean < threshold
     dark = cv2.morphologyEx(dark, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (opening, opening)))
     contours, _ = cv2.findContours(dark, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
@@ -547,50 +601,62 @@ def outline_points(
     if found is None:
         return np.empty((0, 2)), np.empty(0, bool)
     found = found.reshape(-1, 2)
+    keep = np.abs(first.normalised_radius(found) - 1.0) < params.edge_band
+    glinted = glint_mask.any()
+    if glinted:
+        near_glint = _grown(glint_mask, params.glint_clearance)
+        keep &= ~near_glint[found[:, 1], found[:, 0]]
+    found = found[keep]
     xs, ys = found[:, 0], found[:, 1]
-    pts = found.astype(float)
-    rel = first.normalised_radius(pts)
-    keep = np.abs(rel - 1.0) < params.edge_band
-    if glint_mask.any():
-        near_glint = cv2.dilate(glint_mask.view(np.uint8), _disc(params.glint_clearance))
-        keep &= ~near_glint.view(bool)[ys, xs]
-    pts, xs, ys = pts[keep], xs[keep], ys[keep]
-    precise = np.ones(len(pts), bool)
-    if glint_mask.any():
-        reach = _EDGE_SUPPORT_SIGMAS * sigma + max(_STENCIL) + params.fit_clearance
-        precise = ~cv2.dilate(glint_mask.view(np.uint8), _disc(reach)).view(bool)[ys, xs]
     smooth_f = smooth.astype(np.float32)
     h, w = smooth_f.shape
     gx = smooth_f[ys, np.minimum(xs + 1, w - 1)] - smooth_f[ys, np.maximum(xs - 1, 0)]
     gy = smooth_f[np.minimum(ys + 1, h - 1), xs] - smooth_f[np.maximum(ys - 1, 0), xs]
+    pts = found.astype(float)
     radial = pts - first.centre
-    radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
+    radial /= np.maximum(np.sqrt(radial[:, 0] ** 2 + radial[:, 1] ** 2), 1e-9)[:, None]
     gnorm = np.hypot(gx, gy) + 1e-9
     outward = (gx * radial[:, 0] + gy * radial[:, 1]) / gnorm > params.min_outward
-    direction = np.column_stack([gx, gy]) / gnorm[:, None]
+    pts, radial, xs, ys = pts[outward], radial[outward], xs[outward], ys[outward]
+    direction = np.column_stack([gx[outward], gy[outward]]) / gnorm[outward, None]
+    if glinted:
+        reach = _EDGE_SUPPORT_SIGMAS * sigma + max(_STENCIL) + params.fit_clearance
+        precise = ~_grown(glint_mask, reach)[ys, xs]
+    else:
+        precise = np.ones(len(pts), bool)
     # one bilinear pass for the lid probe and the five samples of the sub-pixel step
-    probes = np.concatenate([pts + radial * params.lid_probe * sigma, *(pts + k * direction for k in _STENCIL)])
-    samples = _sample(smooth_f, probes).reshape(1 + len(_STENCIL), -1)
+    stencil = np.array(_STENCIL)[:, None]
+    probe = radial * params.lid_probe * sigma
+    samples = _sample(
+        smooth_f,
+        np.vstack([pts[:, 0] + probe[:, 0], pts[:, 0] + stencil * direction[:, 0]]),
+        np.vstack([pts[:, 1] + probe[:, 1], pts[:, 1] + stencil * direction[:, 1]]),
+    )
     not_lid = samples[0] < iris_level + params.lid_margin * contrast
     precise |= np.abs(samples[0] - iris_level) < params.fill_margin * contrast  # the outside is iris: no fill, no halo
-    keep = outward & not_lid
-    return _subpixel_along(pts[keep], direction[keep], samples[1:, keep].T), precise[keep]
+    return _subpixel_along(pts[not_lid], direction[not_lid], samples[1:, not_lid].T), precise[not_lid]
 
 
-def _sample(image: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``image`` at ``(n, 2)`` points (clamped at the border).
+def _sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``image`` at the points ``(x, y)`` (arrays of one shape; clamped at the border).
 
-    The points are laid out as rows of 1024 for ``cv2.remap``, whose maps must stay below
-    32767 rows.
+    ``cv2.remap`` reads them as one row of maps, or, beyond the :data:`_REMAP_LIMIT` columns
+    its maps allow, as rows of 1024.
     """
-    n = len(pts)
+    shape = np.shape(x)
+    xs, ys = np.asarray(x, np.float32).reshape(1, -1), np.asarray(y, np.float32).reshape(1, -1)
+    n = xs.shape[1]
     if n == 0:
-        return np.empty(0, np.float32)
-    width = 1024
-    padded = np.zeros((-(-n // width) * width, 2), np.float32)
-    padded[:n] = pts
-    maps = padded.reshape(-1, width, 2)
-    return cv2.remap(image, maps[..., 0], maps[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()[:n]
+        return np.empty(shape, np.float32)
+    if n >= _REMAP_LIMIT:
+        pad = ((0, 0), (0, -n % 1024))
+        xs, ys = np.pad(xs, pad).reshape(-1, 1024), np.pad(ys, pad).reshape(-1, 1024)
+    samples = cv2.remap(image, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return samples.ravel()[:n].reshape(shape)
+
+
+#: Columns ``cv2.remap``'s maps must stay below.
+_REMAP_LIMIT = 32767
 
 
 #: Offsets (px, along the gradient) of the five samples the sub-pixel edge step reads.
@@ -618,7 +684,8 @@ def _subpixel_along(pts: np.ndarray, direction: np.ndarray, samples: np.ndarray)
 
 
 def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> tuple[Ellipse, np.ndarray] | None:
-    """A robust ellipse through ``points``: a direct fit when they agree, else RANSAC.
+    """A robust ellipse through ``points``, and every point's radial distance to it: a direct fit
+    when they agree, else RANSAC.
 
     When a least-squares fit of all the points, refitted on its inliers, keeps at least
     ``consensus`` of them (a clean outline: the usual tracked frame), it is the answer; otherwise
@@ -634,7 +701,7 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
     direct = _consensus_fit(points, threshold, params.consensus, accept)
     if direct is not None:
         return direct
-    return Ellipse.ransac(
+    found = Ellipse.ransac(
         points,
         threshold_px=threshold,
         iterations=params.ransac_iterations,
@@ -642,6 +709,41 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
         max_points=params.ransac_points,
         accept=accept,
     )
+    return None if found is None else (found[0], found[0].radial_distance(points))
+
+
+def tightened_fit(
+    ellipse: Ellipse, points: np.ndarray, first: Ellipse, params: PupilParams, distance: np.ndarray | None = None
+) -> Ellipse:
+    """``ellipse`` refitted on the ``points`` within ``refit_sigmas`` robust σ of it (at least ``refit_floor``).
+
+    The inlier distance (``inlier_px``, 1.5 working px) keeps the whole outline through
+    lashes and noise, but also the edges a glint's blurred skirt pushes outward by a pixel or
+    so. On a border a glint crosses they bias the centre by up to a quarter of a working pixel
+    (1.5 px at 4K), more or less as the working grid happens to fall: the tracked region's
+    position, hence the frames before, decided it. A clean outline's robust σ (1.4826 × the
+    median radial distance) is a tenth of the inlier distance; ``refit_rounds`` refits on the
+    points within ``refit_sigmas`` σ leave the skirt's edges out. A refit that is not plausible
+    (:func:`_plausible`) is not taken. ``distance`` is the points' radial distance to
+    ``ellipse``, when known.
+    """
+    kept = None
+    for round_ in range(params.refit_rounds):
+        if round_ or distance is None:
+            distance = ellipse.radial_distance(points)
+        middle = len(distance) // 2
+        median = float(np.partition(distance, middle)[middle])  # the upper median: a sort is not needed
+        keep = distance < max(params.refit_floor, params.refit_sigmas * 1.4826 * median)
+        if keep.sum() < 5 or keep.all() or (kept is not None and np.array_equal(keep, kept)):
+            break  # too few, nothing to leave out, or the last refit's points again
+        try:
+            candidate = Ellipse.fit_direct(points[keep])
+        except cv2.error:  # degenerate points (a line)
+            break
+        if not candidate.is_finite() or not _plausible(candidate, first, params):
+            break
+        ellipse, kept = candidate, keep
+    return ellipse
 
 
 def inlier_threshold(first: Ellipse, params: PupilParams) -> float:
@@ -652,21 +754,25 @@ def inlier_threshold(first: Ellipse, params: PupilParams) -> float:
 def _consensus_fit(
     points: np.ndarray, threshold: float, consensus: float, accept: Callable[[Ellipse], bool]
 ) -> tuple[Ellipse, np.ndarray] | None:
-    """A direct fit of all ``points`` refitted on its inliers, if ``consensus`` of them stay inliers."""
-    inliers = np.ones(len(points), bool)
+    """A direct fit of all ``points`` refitted on its inliers, if ``consensus`` of them stay inliers,
+    and the points' radial distances to it."""
+    inliers, fitted_on = np.ones(len(points), bool), None
     for _ in range(3):  # fit all; refit without the outliers' pull; refit once more to settle
         if inliers.sum() < 5:
             return None
         try:
-            ellipse = Ellipse.fit_direct(points[inliers])
+            ellipse = Ellipse.fit_direct(points if fitted_on is None else points[inliers])
         except cv2.error:  # degenerate points (a line)
             return None
         if not ellipse.is_finite() or not accept(ellipse):
             return None
-        inliers = ellipse.radial_distance(points) < threshold
+        distance = ellipse.radial_distance(points)
+        fitted_on, inliers = inliers, distance < threshold
         if inliers.mean() < consensus:
             return None
-    return ellipse, points[inliers]
+        if np.array_equal(inliers, fitted_on):  # settled: a refit on the same points is the same ellipse
+            break
+    return ellipse, distance
 
 
 def _plausible(candidate: Ellipse, first: Ellipse, params: PupilParams) -> bool:
@@ -688,8 +794,7 @@ def outline_confidence(
     """
     n = params.confidence_directions
     d = max(params.min_confidence_offset, params.confidence_offset * ellipse.minor)
-    img = clean.astype(np.float32)
-    inside, outside = _sample(img, ellipse.points(n, -d)), _sample(img, ellipse.points(n, d))
+    inside, outside = _sample(clean.astype(np.float32), *_rings(ellipse, n, (-d, d)))
     contrast = float(np.mean(outside - inside > params.confidence_contrast * (iris_level - pupil_level)))
     if len(inliers) == 0:
         return 0.5 * contrast
@@ -699,5 +804,21 @@ def outline_confidence(
     u = rel[:, 0] * c + rel[:, 1] * s
     v = -rel[:, 0] * s + rel[:, 1] * c
     bins = np.floor(np.mod(np.arctan2(v / b, u / a), 2.0 * math.pi) / (2.0 * math.pi) * n).astype(int)
-    coverage = len(np.unique(np.clip(bins, 0, n - 1))) / n
-    return 0.5 * (contrast + coverage)
+    seen = np.zeros(n, bool)
+    seen[np.minimum(bins, n - 1)] = True  # the angle is in [0, 2π]
+    return 0.5 * (contrast + int(np.count_nonzero(seen)) / n)
+
+
+@functools.cache
+def _unit_circle(n: int) -> tuple[np.ndarray, np.ndarray]:
+    theta = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    return np.cos(theta), np.sin(theta)
+
+
+def _rings(ellipse: Ellipse, n: int, offsets: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """x and y ``(len(offsets), n)`` of ``ellipse.points(n, offset)`` for each offset: the cosines computed once."""
+    cos_t, sin_t = _unit_circle(n)
+    c, s = math.cos(math.radians(ellipse.angle)), math.sin(math.radians(ellipse.angle))
+    u = np.array([(ellipse.width / 2.0 + k) * cos_t for k in offsets])
+    v = np.array([(ellipse.height / 2.0 + k) * sin_t for k in offsets])
+    return ellipse.cx + u * c - v * s, ellipse.cy + u * s + v * c
