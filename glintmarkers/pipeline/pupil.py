@@ -20,8 +20,9 @@
    brighter than the iris (eyelid skin); move each to the gradient peak along its gradient.
    Points whose measurement reads a filled glint and whose outside is not iris (a fill's rim,
    a glint's halo) are marked imprecise.
-6. **Fit**: RANSAC over the precise edge points (5-point ellipses, radial distance), then a
-   least-squares refit on the inliers.
+6. **Fit**: a direct fit when the precise edge points agree; else RANSAC over them (5-point
+   ellipses, radial distance) and the first ellipse, each refitted on its inliers, the larger
+   consensus kept.
 7. **Confidence**: the fraction of the outline where the outside is clearly brighter than the
    inside (outline contrast), averaged with the fraction of the outline covered by edge points
    (precise or not) within the inlier distance of the fit. Below ``blink_threshold`` (less
@@ -685,13 +686,17 @@ def _subpixel_along(pts: np.ndarray, direction: np.ndarray, samples: np.ndarray)
 
 def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> tuple[Ellipse, np.ndarray] | None:
     """A robust ellipse through ``points``, and every point's radial distance to it: a direct fit
-    when they agree, else RANSAC.
+    when they agree, else the larger consensus of RANSAC and of the first estimate.
 
     When a least-squares fit of all the points, refitted on its inliers, keeps at least
-    ``consensus`` of them (a clean outline: the usual tracked frame), it is the answer; otherwise
-    RANSAC over 5-point fits, then a refit on the inliers. Either way the ellipse must be
-    plausible next to the first estimate (``max_size_ratio``, ``min_aspect``,
-    ``max_centre_shift``), so a lid line or lash arc cannot win.
+    ``consensus`` of them (a clean outline: the usual tracked frame), it is the answer. Otherwise
+    RANSAC over 5-point fits, then a refit on the inliers; and ``first`` (the dark blob's
+    ellipse) refitted on its own inliers. The one with more inliers wins. RANSAC alone is not
+    enough on real eye video: five edge points of a short arc make a poor ellipse, and its early
+    stop trusts the best sample so far, so with lashes and glints in the outline it can settle on
+    a consensus of 270 of 402 edge points where 330 fit one ellipse (DeepVOG's demo video, frame
+    240), several pixels off. Either way the ellipse must be plausible next to the first estimate
+    (``max_size_ratio``, ``min_aspect``, ``max_centre_shift``), so a lid line or lash arc cannot win.
     """
     threshold = inlier_threshold(first, params)
 
@@ -701,7 +706,7 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
     direct = _consensus_fit(points, threshold, params.consensus, accept)
     if direct is not None:
         return direct
-    found = Ellipse.ransac(
+    sampled = Ellipse.ransac(
         points,
         threshold_px=threshold,
         iterations=params.ransac_iterations,
@@ -709,7 +714,15 @@ def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> t
         max_points=params.ransac_points,
         accept=accept,
     )
-    return None if found is None else (found[0], found[0].radial_distance(points))
+    candidates = [
+        None if sampled is None else (sampled[0], sampled[0].radial_distance(points)),
+        _consensus_fit(points, threshold, 0.0, accept, start=first),
+    ]
+    return max(
+        (found for found in candidates if found is not None),
+        key=lambda found: int(np.count_nonzero(found[1] < threshold)),  # a tie keeps RANSAC's
+        default=None,
+    )
 
 
 def tightened_fit(
@@ -752,22 +765,27 @@ def inlier_threshold(first: Ellipse, params: PupilParams) -> float:
 
 
 def _consensus_fit(
-    points: np.ndarray, threshold: float, consensus: float, accept: Callable[[Ellipse], bool]
+    points: np.ndarray,
+    threshold: float,
+    consensus: float,
+    accept: Callable[[Ellipse], bool],
+    start: Ellipse | None = None,
 ) -> tuple[Ellipse, np.ndarray] | None:
-    """A direct fit of all ``points`` refitted on its inliers, if ``consensus`` of them stay inliers,
-    and the points' radial distances to it."""
-    inliers, fitted_on = np.ones(len(points), bool), None
-    for _ in range(3):  # fit all; refit without the outliers' pull; refit once more to settle
+    """A direct fit of all ``points`` (or of ``start``'s inliers) refitted on its inliers, if
+    ``consensus`` of them stay inliers, and the points' radial distances to it."""
+    every = start is None
+    inliers = np.ones(len(points), bool) if every else start.radial_distance(points) < threshold
+    for _ in range(3):  # fit; refit without the outliers' pull; refit once more to settle
         if inliers.sum() < 5:
             return None
         try:
-            ellipse = Ellipse.fit_direct(points if fitted_on is None else points[inliers])
+            ellipse = Ellipse.fit_direct(points if every else points[inliers])
         except cv2.error:  # degenerate points (a line)
             return None
         if not ellipse.is_finite() or not accept(ellipse):
             return None
         distance = ellipse.radial_distance(points)
-        fitted_on, inliers = inliers, distance < threshold
+        fitted_on, inliers, every = inliers, distance < threshold, False
         if inliers.mean() < consensus:
             return None
         if np.array_equal(inliers, fitted_on):  # settled: a refit on the same points is the same ellipse
