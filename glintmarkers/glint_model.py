@@ -263,6 +263,24 @@ def geometries(library) -> dict[tuple, list[MarkerLayout]]:
     return groups
 
 
+def line_triples(grid: int) -> list[tuple[tuple[int, int], tuple[int, int], tuple[int, int]]]:
+    """Every three consecutive (row, col) cells along a row or a column of a ``grid``×``grid`` marker."""
+    rows = [((r, c), (r, c + 1), (r, c + 2)) for r in range(grid) for c in range(grid - 2)]
+    return rows + [((r, c), (r + 1, c), (r + 2, c)) for c in range(grid) for r in range(grid - 2)]
+
+
+def line_unevenness(points: np.ndarray) -> np.ndarray:
+    """For ``(..., 3, 2)`` glints on three consecutive cells of a line: ``|p₀ − 2p₁ + p₂|`` over the product of the two gaps (1/px).
+
+    0 for evenly spaced glints; perspective gives about the gaps' change over their product,
+    which the glints' spreading (a nearer marker) grows in step with its depth over its distance.
+    """
+    first, second = points[..., 1, :] - points[..., 0, :], points[..., 2, :] - points[..., 1, :]
+    product = np.linalg.norm(first, axis=-1) * np.linalg.norm(second, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.linalg.norm(second - first, axis=-1) / product
+
+
 # ---- what a detector must expect -----------------------------------------------------------------
 @dataclass(frozen=True)
 class GlintScales:
@@ -285,6 +303,12 @@ class GlintScales:
         Largest ratio of a marker's two adjacent edge lengths (foreshortening).
     corner_angle_deg : (float, float)
         Smallest and largest image angle at a marker corner.
+    unevenness_per_px : float
+        Largest unevenness of a marker's rows and columns, per pixel of their spacing: for
+        three glints on consecutive cells of a row or column, the length of their second
+        difference (``p₀ − 2p₁ + p₂``, 0 for evenly spaced cells) over the product of their two
+        gaps. Perspective makes it: the marker's depth over its distance, which grows as its
+        glints spread (about 0.004 per px on the 4K prototype at 1–5 m).
     threshold_px : float
         Separation two point-sized glints need to be resolved (:data:`RESOLUTION_FACTOR` · σ).
     margin_near, margin_far : float
@@ -309,6 +333,7 @@ class GlintScales:
     span_px: tuple[float, float]
     edge_ratio: float
     corner_angle_deg: tuple[float, float]
+    unevenness_per_px: float
     threshold_px: float
     margin_near: float
     margin_far: float
@@ -375,6 +400,7 @@ def expected_glints(library, imaging: GlintImaging, near_m: float, far_m: float)
     model = GlintModel(imaging)
     orientations = np.vstack([np.zeros((1, 3)), imaging.orientations()])
     sigma, cell, span, ratio, angles, margins = [], [], [], [], [], {near_m: [], far_m: []}
+    unevenness = []
     worst, facing = (np.inf, np.nan, np.nan), np.inf
     for layouts in groups.values():
         grid_layout = full_grid(layouts[0])
@@ -388,6 +414,7 @@ def expected_glints(library, imaging: GlintImaging, near_m: float, far_m: float)
             if (r + dr, c + dc) in index
         ]
         corners = [index[cell] for cell in ((0, 0), (0, g - 1), (g - 1, g - 1), (g - 1, 0))]
+        lines = np.array([[index[cell] for cell in triple] for triple in line_triples(g)], dtype=int).reshape(-1, 3)
         for distance in dict.fromkeys((near_m, far_m)):
             images = model.images(patches, orientations, distance)
             seen = images.visible.all(axis=1)
@@ -404,6 +431,7 @@ def expected_glints(library, imaging: GlintImaging, near_m: float, far_m: float)
             ratio.append(np.maximum(lengths, np.roll(lengths, 1, axis=1)) / np.minimum(lengths, np.roll(lengths, 1, axis=1)))
             cosine = -np.sum(edges * np.roll(edges, 1, axis=1), axis=-1) / (lengths * np.roll(lengths, 1, axis=1))
             angles.append(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))).ravel())
+            unevenness.append(line_unevenness(pixels[:, lines]).ravel())
             separation, needed = images.separations_px[seen], images.pair_thresholds_px[seen]
             margin = separation / needed
             at = np.unravel_index(np.nanargmin(margin), margin.shape)
@@ -425,6 +453,7 @@ def expected_glints(library, imaging: GlintImaging, near_m: float, far_m: float)
         span_px=(float(span_all.min()), float(span_all.max())),
         edge_ratio=float(np.concatenate([r.ravel() for r in ratio]).max()),
         corner_angle_deg=(float(angle_all.min()), float(angle_all.max())),
+        unevenness_per_px=float(np.concatenate(unevenness).max(initial=0.0)),
         threshold_px=RESOLUTION_FACTOR * float(imaging.psf_sigma_px),
         margin_near=min(margins[near_m], default=0.0),
         margin_far=min(margins[far_m], default=0.0),

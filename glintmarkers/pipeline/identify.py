@@ -54,8 +54,11 @@ with the number of glints, never with the number of their subsets:
    ``ambiguity_ratio`` (plus a slack), or when one reading fits two IDs (one code at two
    pitches). A rival whose own glints read as another ID as well (a lattice without
    orientation: its corners alike, each tried as the anchor) names no ID and is no credible
-   rival; kept, such a reading is ambiguous itself. What no reading explains is regrouped and
-   reported as rejected, with the furthest stage any hypothesis on it reached.
+   rival; kept, such a reading is ambiguous itself. So is a kept reading whose rows or columns
+   are spaced more unevenly than a marker's perspective allows (``unevenness_margin``) when
+   another ID reads evenly and markedly better on part of its glints: a lattice stretched over
+   one marker's rows and the next marker's across the gap. What no reading explains is
+   regrouped and reported as rejected, with the furthest stage any hypothesis on it reached.
 
 ``mirrored=False`` reads patterns as printed (a camera looking at markers directly).
 """
@@ -73,7 +76,7 @@ from scipy.spatial import cKDTree
 
 from glintmarkers.dictionary import MarkerDictionary
 from glintmarkers.ellipse import Ellipse
-from glintmarkers.glint_model import GlintScales, point_blur_sigma_px
+from glintmarkers.glint_model import GlintScales, line_triples, point_blur_sigma_px
 from glintmarkers.layout import Corner, MarkerLayout, bit_cells, cell_centre
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.params import Params, setting
@@ -193,6 +196,16 @@ class IdentifyParams(Params):
     max_error_fraction: float = setting(
         0.04, "cell spacings", "... or this fraction of the cell spacing, if larger (close markers, whose glints are large)."
     )
+    unevenness_margin: float = setting(
+        1.25,
+        "",
+        "A reading whose rows or columns are spaced more unevenly than this times the optics' perspective over the sweep ...",
+    )
+    unevenness_noise_blur: float = setting(
+        0.1,
+        "blur σ",
+        "... plus this many of the camera's point blur is uneven: ambiguous if another ID reads evenly and better on part of its glints (a lattice across two markers).",
+    )
     max_bit_errors: int = setting(
         1, "bits", "Most ID bits a reading may differ from its code (and only while 2·errors + erasures < d)."
     )
@@ -258,7 +271,9 @@ class Family:
 
     Geometry is in *cell units* (marker-frame coordinates divided by the pitch), so layouts of
     one grid but different pitches read the same way; the pitch only matters for the pose.
-    ``lattice`` holds each cell's (col, row), the coordinates the reading's homography maps.
+    ``lattice`` holds each cell's (col, row), the coordinates the reading's homography maps;
+    ``lines`` every three consecutive cells of a row or column (indices into ``cells``), whose
+    glints a reading's evenness is judged by.
     """
 
     grid: int
@@ -270,6 +285,7 @@ class Family:
     corner_cells: np.ndarray
     bit_cells: np.ndarray
     lattice: np.ndarray = field(repr=False)
+    lines: np.ndarray = field(repr=False)
 
 
 class LayoutIndex:
@@ -318,7 +334,8 @@ def _family(grid: int, anchor_corner: Corner, layouts: list[MarkerLayout], dista
     words = np.array([layout.code for layout in layouts], dtype=np.int64)
     codes = ((words[:, None] >> np.arange(len(bits))) & 1).astype(bool)
     lattice = np.column_stack([cols.ravel(), rows.ravel()]).astype(float)
-    return Family(grid, anchor_corner, tuple(l.id for l in layouts), codes, distance, cells, corner_cells, bits, lattice)
+    lines = np.array([[r * grid + c for r, c in triple] for triple in line_triples(grid)], dtype=int).reshape(-1, 3)
+    return Family(grid, anchor_corner, tuple(l.id for l in layouts), codes, distance, cells, corner_cells, bits, lattice, lines)
 
 
 # ---- readings --------------------------------------------------------------------------------------
@@ -328,7 +345,9 @@ class Reading:
 
     Indices (``glints``, ``outliers``) index the frame's glints; ``cells`` the (row, col)
     of each of ``glints``; ``homography`` maps the family's (col, row) lattice to pixels.
-    ``layout_ids`` is empty when the lattice fits but its cells decode to no code.
+    ``layout_ids`` is empty when the lattice fits but its cells decode to no code. ``lines``
+    counts its rows and columns with glints on three consecutive cells, and ``uneven`` says one
+    of them is spaced more unevenly than perspective makes a marker's (:func:`_unevenly_spaced`).
     """
 
     family: Family
@@ -342,6 +361,8 @@ class Reading:
     homography: np.ndarray
     error_px: float
     spacing_px: float
+    lines: int = 0
+    uneven: bool = False
 
     @property
     def score(self) -> int:
@@ -411,11 +432,12 @@ def identify_clusters(
         points, tree, brightness, label, scales, params, Budget(params.frame_budget(index)), grids
     )
     blur = point_blur_sigma_px() if scales is None else scales.point_sigma_px
+    unevenness = (scales or GlintScales.prototype()).unevenness_per_px  # per px of spacing: the prototype's without the optics
     reached = np.zeros(n, int)  # per glint, the furthest REASONS stage a hypothesis on it reached
     readings = []
     if len(quads):
         for family in index.families:
-            readings += _verify(points, tree, quads, family, index, readable, blur, params, reached)
+            readings += _verify(points, tree, quads, family, index, readable, blur, params, reached, unevenness)
     kept, ambiguous = _decide(_distinct(readings, _flux_order(glints, brightness), blur, params), blur, params)
     for reading in ambiguous:
         reached[list(reading.glints)] = np.maximum(reached[list(reading.glints)], REASONS.index("ambiguous"))
@@ -704,6 +726,7 @@ def _verify(
     blur: float,
     params: IdentifyParams,
     reached: np.ndarray,
+    unevenness_per_px: float,
 ) -> list[Reading]:
     """The readings of ``family`` that the corner hypotheses ``quads`` verify (vectorised over hypotheses).
 
@@ -720,7 +743,7 @@ def _verify(
     reached[quads.ravel()] = np.maximum(reached[quads.ravel()], REASONS.index("residual"))  # corners with a quiet zone
     H = _four_point_homographies(lattice[family.corner_cells], points[quads])
     local = _local_glints(points, tree, quads, g, params)
-    judge = _Judge(family, index, readable, blur, params, reached)
+    judge = _Judge(family, index, readable, blur, params, reached, unevenness_per_px)
     found, covered = [], np.zeros(len(quads), bool)
     if local is not None:
         members, cover = local
@@ -730,6 +753,33 @@ def _verify(
         _, more = _verify_hypotheses(points, None, None, quads[rows], H[rows], judge)
         found += [(rows[q], reading) for q, reading in more]
     return [reading for _, reading in sorted(found, key=lambda item: item[0])]
+
+
+def _unevenly_spaced(
+    positions: np.ndarray, matched: np.ndarray, lines: np.ndarray, judge: _Judge
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(q,)`` each: how many rows and columns of a reading show three glints on consecutive cells, and
+    whether one of them is more unevenly spaced than a marker's perspective can make it.
+
+    ``positions`` ``(q, g², 2)`` are the glints on each cell (where ``matched``). For three
+    glints on consecutive cells of a line, the second difference ``p₀ − 2p₁ + p₂`` vanishes on
+    an evenly spaced line; perspective (the marker's depth over its distance) makes it grow
+    with the product of the two gaps, by at most the optics' ``unevenness_per_px``
+    (:class:`GlintScales`) over the sweep, here widened by ``unevenness_margin`` and by
+    ``unevenness_noise_blur`` blur σ for the glints' localisation. A lattice spanning the gap
+    between two markers has one step inside a marker and the next across the gap, which the
+    markers' spacing sets, not their cells; its least-squares homography can absorb that as
+    perspective within the residual limit.
+    """
+    if not len(lines):  # a 2×2 grid has no three cells in a line
+        return np.zeros(len(positions), int), np.zeros(len(positions), bool)
+    full = matched[:, lines].all(axis=-1)  # (q, lines)
+    triples = positions[:, lines]  # (q, lines, 3, 2)
+    first, second = triples[..., 1, :] - triples[..., 0, :], triples[..., 2, :] - triples[..., 1, :]
+    product = np.linalg.norm(first, axis=-1) * np.linalg.norm(second, axis=-1)
+    params = judge.params
+    allowed = params.unevenness_margin * judge.unevenness_per_px * product + params.unevenness_noise_blur * judge.blur
+    return full.sum(axis=1), (full & (np.linalg.norm(second - first, axis=-1) > allowed)).any(axis=1)
 
 
 def _region_margin(params: IdentifyParams) -> float:
@@ -777,6 +827,7 @@ class _Judge:
     blur: float
     params: IdentifyParams
     reached: np.ndarray
+    unevenness_per_px: float
 
 
 def _verify_hypotheses(
@@ -858,6 +909,7 @@ def _verify_hypotheses(
     inliers = (assign >= 0).sum(axis=1)
     outliers = inside.sum(axis=1) - inliers
     fits = (error <= limit) & (border <= params.max_border) & (outliers <= params.max_outlier_fraction * inliers)
+    lines, uneven = _unevenly_spaced(_gather(pts, assign), matched, family.lines, judge)
     reached[quads[fits]] = np.maximum(reached[quads[fits]], REASONS.index("undecodable"))
     reached[quads[fits & decodable]] = np.maximum(reached[quads[fits & decodable]], REASONS.index("ambiguous"))
     # An undecodable fit competes (it may be the best explanation of its glints), but one of only
@@ -883,6 +935,8 @@ def _verify_hypotheses(
             homography=H[q],
             error_px=float(error[q]),
             spacing_px=float(spacing[q]),
+            lines=int(lines[q]),
+            uneven=bool(uneven[q]),
         )
         out.append((int(keep[q]), reading))
     return covered, out
@@ -1090,8 +1144,39 @@ def _decide(readings: list[Reading], blur: float, params: IdentifyParams) -> tup
             and readings[j].error_px <= limit
             for j in np.flatnonzero(credible)
         )
-        (ambiguous if rival or unoriented[i] or len(reading.layout_ids) > 1 else accepted).append(reading)
+        doubtful = (
+            rival or unoriented[i] or len(reading.layout_ids) > 1 or _read_evenly_within(i, readings, overlap[i], blur, params)
+        )
+        (ambiguous if doubtful else accepted).append(reading)
     return accepted, ambiguous
+
+
+def _read_evenly_within(i: int, readings: list[Reading], overlapping: np.ndarray, blur: float, params: IdentifyParams) -> bool:
+    """Whether reading ``i`` is unevenly spaced and another ID reads better on part of its glints, evenly spaced.
+
+    The other reading must show a line of three glints (four corners fit any lattice exactly)
+    and fit markedly better: ``i``'s error beyond its ambiguity limit (:func:`_ambiguity_limit`).
+
+    An uneven lattice (:func:`_unevenly_spaced`) that explains more glints than an even one
+    inside it is what a lattice spanning two markers looks like: three glints of one marker's
+    row, the row after the gap, and the lattice stretched over both. Its perspective is no
+    marker's, yet the glints' localisation on rendered frames leaves a few true markers as
+    uneven (a glint pulled by its neighbour), so unevenness alone rejects nothing: with an
+    even reading of another ID inside it, neither ID is credible, and the marker is ambiguous.
+    """
+    reading = readings[i]
+    if not reading.uneven or not reading.decoded:
+        return False
+    glints = set(reading.glints)
+    return any(
+        readings[j].decoded
+        and readings[j].lines
+        and not readings[j].uneven
+        and set(readings[j].layout_ids) - set(reading.layout_ids)
+        and set(readings[j].glints) < glints
+        and reading.error_px > _ambiguity_limit(readings[j], blur, params)
+        for j in np.flatnonzero(overlapping)
+    )
 
 
 def _ambiguity_limit(reading: Reading, blur: float, params: IdentifyParams) -> float:

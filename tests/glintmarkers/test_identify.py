@@ -11,6 +11,7 @@ from scipy.spatial import cKDTree
 
 from glintmarkers.bundled import open_library
 from glintmarkers.frames import rotation_angle_deg
+from glintmarkers.glint_model import GlintScales, point_blur_sigma_px
 from glintmarkers.layout import MarkerLayout
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.optics import Camera
@@ -565,3 +566,54 @@ def test_a_kept_reading_that_reads_as_several_ids_stays_ambiguous():
     it names no ID itself, so it is ambiguous (never 14 or 21), whatever its rivals."""
     found = _marker_and_the_top_row_of_the_next(28.0, keystone=0.0, alike=False)
     assert found.identifications == () and [r.reason for r in found.rejected] == ["ambiguous"]
+
+
+@pytest.mark.parametrize("keystone", [0.0, -0.0004])
+def test_a_lattice_across_a_gap_with_unevenly_spaced_rows_reads_no_wrong_id(keystone):
+    """Marker 16 and, 28 px below its centre, the top row of marker 22 (3.7 cells: no multiple of the
+    pitch): a lattice over 16's two rows and that row has rows 15 and 13 px apart, its columns 7.5 px,
+    and its anchor is 16's. Its homography absorbs the uneven rows as perspective within the
+    residual limit, and it read as ID 14; 16 reads evenly inside it, so it is ambiguous instead."""
+    found = _marker_and_the_top_row_of_the_next(28.0, keystone=keystone, alike=True)
+    assert all(f.layout_id == 16 for f in found.identifications)
+    assert found.identifications or [r.reason for r in found.rejected] == ["ambiguous"]
+
+
+def test_an_unevenly_spaced_marker_with_no_better_reading_inside_is_still_read():
+    """One glint of a full marker moved 1.3 px along its row (a glint pulled by a neighbour's tail)
+    makes that row uneven beyond perspective; the even reading of another ID inside it (two columns
+    at half the pitch) fits no better, so the marker is still read."""
+    layout = PAPER.lookup(0b11111)[0]
+    glints, cluster = pattern(layout, px_per_mm=0.2, angle=0.0, keystone=0.0)
+    i = next(k for k, p in enumerate(layout.patches()) if (p.row, p.col) == (0, 1))
+    glints[i] = Glint(glints[i].x + 1.3, glints[i].y, glints[i].brightness, glints[i].area, glints[i].peak, glints[i].scale)
+    row = np.array([glints[k].xy for k, p in enumerate(layout.patches()) if p.row == 0])
+    row = row[np.argsort(-row[:, 0])]  # cells (0, 0), (0, 1), (0, 2) run right to left in the mirrored view
+    scales = GlintScales.prototype()
+    params = IdentifyParams()
+    gaps = np.linalg.norm(np.diff(row, axis=0), axis=1)
+    allowed = (
+        params.unevenness_margin * scales.unevenness_per_px * gaps.prod() + params.unevenness_noise_blur * point_blur_sigma_px()
+    )
+    assert np.linalg.norm(row[0] - 2 * row[1] + row[2]) > allowed  # the row is uneven
+    found = identify(glints, cluster, LayoutIndex(PAPER))
+    assert found is not None and found.layout_id == layout.id
+
+
+@pytest.mark.parametrize("distance", [1.0, 2.0, 5.0])
+def test_the_optics_unevenness_is_per_pixel_of_spacing_and_covers_the_sweep(distance):
+    """Full 3×3 and 4×4 grids over the sweep: no line of three glints is more uneven than the scales say,
+    and at the sweep's worst turn the unevenness per px of spacing hardly changes with distance."""
+    from glintmarkers.glint_model import GlintImaging, GlintModel, expected_glints, full_grid, line_triples, line_unevenness
+
+    imaging = GlintImaging()
+    for library in (PAPER, BOARD):
+        scales = expected_glints(library, imaging, 1.0, 5.0)
+        grid_layout = full_grid(library.layouts[0])
+        patches = grid_layout.patches()
+        index = {(p.row, p.col): i for i, p in enumerate(patches)}
+        lines = np.array([[index[cell] for cell in triple] for triple in line_triples(grid_layout.grid)])
+        images = GlintModel(imaging).images(patches, imaging.orientations(), distance)
+        unevenness = line_unevenness(images.pixels[images.visible.all(axis=1)][:, lines])
+        assert unevenness.max() <= scales.unevenness_per_px + 1e-12
+        assert unevenness.max() >= 0.8 * scales.unevenness_per_px  # perspective per px: about the same at 1, 2 and 5 m
