@@ -20,6 +20,11 @@ the same run as the baseline it is compared with):
 - ``resolution``: the six-marker scene at 1080p, 4K and 8K (same scene, intrinsics scaled, no
   parameter changed): identification rate at each over the 4K rate.
 - ``unresolvable``: 640×480 at 2 m: what ``glint-design check`` says and what the detector does.
+- ``gaps``: glint level, no rendering: a 3×3 marker and the image-top row of the next one below
+  it, over a sweep of gaps between their centres (3.2–4.5 cells), slight keystones, the row's
+  anchor as bright as a corner or not, without and with glint position noise: how often the
+  marker is read, how often the group is ambiguous, and how often a wrong ID is read (a lattice
+  across the gap).
 
 Every detector here detects every frame (tracking off, :data:`DETECT`): these benchmarks
 measure identification, which tracking would skip on most frames (``bench_pipeline.py`` times
@@ -32,6 +37,7 @@ Run::
     python benchmarks/bench_identify.py crowd --frames 300
     python benchmarks/bench_identify.py resolution --frames 150
     python benchmarks/bench_identify.py unresolvable
+    python benchmarks/bench_identify.py gaps
 """
 
 from __future__ import annotations
@@ -56,7 +62,8 @@ from glintmarkers.errors import GlintError
 from glintmarkers.evaluation.scoring import is_open
 from glintmarkers.library import LayoutLibrary
 from glintmarkers.pipeline.detector import Detector, DetectorParams
-from glintmarkers.pipeline.results import FrameResult
+from glintmarkers.pipeline.identify import LayoutIndex, identify_clusters
+from glintmarkers.pipeline.results import Cluster, FrameResult, Glint
 from glintmarkers.pipeline.track import TrackParams
 from glintmarkers.sim import MarkerTrack, RenderSettings, study1, study2
 from glintmarkers.sim.mechanisms import MECHANISMS, Scenario, fully_visible, marker_grid, spot_over_pupil
@@ -471,6 +478,66 @@ def bench_unresolvable(args) -> int:
     return 0
 
 
+def _gap_glints(upper, lower, gap_px: float, keystone: float, alike: bool, noise_px: float, rng) -> list[Glint]:
+    """``upper``'s glints at 0.1 px/mm, mirrored as the cornea shows them, and ``gap_px`` below its
+    centre the image-top row of ``lower`` (its anchor a corner's brightness when ``alike``)."""
+
+    def glints_of(layout, dy: float) -> list[Glint]:
+        out = []
+        for p in layout.patches():
+            w = 1.0 + keystone * p.y
+            x, y = 200.0 - 0.1 * p.x / w, 200.0 + dy - 0.1 * p.y / w
+            out.append(Glint(x, y, 10.0 * p.diameter**2, 4.0, 200.0, 1.0))
+        return out
+
+    row = glints_of(lower, gap_px)
+    top = min(g.y for g in row)
+    row = [replace(g, brightness=10.0 * lower.patch_diameter**2) if alike else g for g in row if g.y < top + 1.0]
+    glints = glints_of(upper, 0.0) + row
+    if noise_px:
+        glints = [replace(g, x=g.x + dx, y=g.y + dy) for g, (dx, dy) in zip(glints, rng.normal(0.0, noise_px, (len(glints), 2)))]
+    return glints
+
+
+def bench_gaps(args) -> int:
+    library = open_library("paper-3x3")
+    index = LayoutIndex(library)
+    rng = np.random.default_rng(args.seed)
+    pairs = [(library.get(a), library.get(b)) for a, b in ((16, 22), (9, 30), (3, 12), (31, 31))]
+    pitch_px = 0.1 * pairs[0][0].pitch
+    bins = (
+        (3.2, 3.5, "3.2–3.5 cells (the next row on the quiet zone's ring)"),
+        (3.5, 4.0, "3.5–4 cells"),
+        (4.0, 4.55, "4–4.5 cells"),
+    )
+    for noise in (0.0, args.noise):
+        for low, high, label in bins:
+            counts = {"read": 0, "ambiguous": 0, "wrong": 0, "other": 0}
+            cases = 0
+            for upper, lower in pairs:
+                for gap in np.arange(low, high - 1e-9, 0.05) * pitch_px:
+                    for keystone in (-0.0004, 0.0, 0.0004):
+                        for alike in (False, True):
+                            for _ in range(args.trials if noise else 1):
+                                glints = _gap_glints(upper, lower, float(gap), keystone, alike, noise, rng)
+                                cluster = Cluster(tuple(range(len(glints))), (200.0, 210.0))
+                                result = identify_clusters(glints, [cluster], index)
+                                upper_glints = set(range(len(upper.patches())))
+                                ids = [(f.layout_id, set(f.glint_indices)) for f in result.identifications]
+                                cases += 1
+                                if any(i != upper.id or not g <= upper_glints for i, g in ids):
+                                    counts["wrong"] += 1
+                                elif ids:
+                                    counts["read"] += 1
+                                elif any(r.reason == "ambiguous" for r in result.rejected):
+                                    counts["ambiguous"] += 1
+                                else:
+                                    counts["other"] += 1
+            shares = ", ".join(f"{name} {rate(count, cases)}" for name, count in counts.items())
+            print(f"glint noise {noise:.2f} px, centres {label}: {cases} cases: upper marker {shares}", flush=True)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="bench", required=True)
@@ -484,8 +551,12 @@ def main(argv: list[str] | None = None) -> int:
     crowd.add_argument("--passes", type=int, default=5, help="passes per re-timed frame (the quietest counts)")
     sub.add_parser("resolution", help="the six-marker scene at 1080p, 4K and 8K")
     sub.add_parser("unresolvable", help="640×480 at 2 m: check and detector")
+    gaps = sub.add_parser("gaps", help="glint level: a marker and the next one's first row across a gap")
+    gaps.add_argument("--noise", type=float, default=0.05, help="glint position noise, px σ (default 0.05)")
+    gaps.add_argument("--trials", type=int, default=3, help="noisy trials per case (default 3)")
+    gaps.add_argument("--seed", type=int, default=0)
     for name, p in sub.choices.items():
-        if name != "unresolvable":
+        if name not in ("unresolvable", "gaps"):
             p.add_argument("--frames", type=int, default=300, help="frames per scenario (15 fps)")
             p.add_argument("--participant", type=int, default=0, help="simulated participant")
     args = parser.parse_args(argv)
@@ -495,6 +566,7 @@ def main(argv: list[str] | None = None) -> int:
         "crowd": bench_crowd,
         "resolution": bench_resolution,
         "unresolvable": bench_unresolvable,
+        "gaps": bench_gaps,
     }[args.bench](args)
 
 
