@@ -1152,17 +1152,18 @@ def _decide(readings: list[Reading], blur: float, params: IdentifyParams) -> tup
 
 
 def _read_evenly_within(i: int, readings: list[Reading], overlapping: np.ndarray, blur: float, params: IdentifyParams) -> bool:
-    """Whether reading ``i`` is unevenly spaced and another ID reads better on part of its glints, evenly spaced.
+    """Whether reading ``i`` is unevenly spaced and another ID reads better, evenly spaced, mostly on its glints.
 
-    The other reading must show a line of three glints (four corners fit any lattice exactly)
-    and fit markedly better: ``i``'s error beyond its ambiguity limit (:func:`_ambiguity_limit`).
+    The other reading must have most of its glints among ``i``'s, show a line of three glints
+    (four corners fit any lattice exactly) and fit markedly better: ``i``'s error beyond the
+    other's ambiguity limit (:func:`_ambiguity_limit`).
 
     An uneven lattice (:func:`_unevenly_spaced`) that explains more glints than an even one
-    inside it is what a lattice spanning two markers looks like: three glints of one marker's
-    row, the row after the gap, and the lattice stretched over both. Its perspective is no
-    marker's, yet the glints' localisation on rendered frames leaves a few true markers as
-    uneven (a glint pulled by its neighbour), so unevenness alone rejects nothing: with an
-    even reading of another ID inside it, neither ID is credible, and the marker is ambiguous.
+    inside it is what a lattice spanning two markers looks like: one marker's rows, the row
+    after the gap, and the lattice stretched over both. Its perspective is no marker's, yet
+    the glints' localisation on rendered frames leaves a few true markers uneven (a glint
+    pulled by its neighbour), so unevenness alone rejects nothing: with an even reading of
+    another ID on its glints, neither ID is credible, and the marker is ambiguous.
     """
     reading = readings[i]
     if not reading.uneven or not reading.decoded:
@@ -1173,7 +1174,7 @@ def _read_evenly_within(i: int, readings: list[Reading], overlapping: np.ndarray
         and readings[j].lines
         and not readings[j].uneven
         and set(readings[j].layout_ids) - set(reading.layout_ids)
-        and set(readings[j].glints) < glints
+        and 2 * len(glints.intersection(readings[j].glints)) > readings[j].score
         and reading.error_px > _ambiguity_limit(readings[j], blur, params)
         for j in np.flatnonzero(overlapping)
     )
