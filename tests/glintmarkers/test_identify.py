@@ -542,12 +542,12 @@ def test_a_blend_of_two_unresolved_glints_never_decides_the_anchor():
     assert found is not None and found.layout_id == layout.id
 
 
-def _marker_and_the_top_row_of_the_next(dy, *, keystone, alike):
+def _marker_and_the_top_row_of_the_next(dy, *, keystone, alike, upper=16, lower=22):
     """Marker 16, and below it (``dy`` px between centres: 4 cells is 30 cm at 15 cm markers) only the
     image-top row of marker 22; ``alike`` gives those two glints a corner's brightness, so a lattice
     across the gap (16's bottom row and them) has no corner that stands out as its anchor."""
-    a, _ = pattern(PAPER.get(16), angle=0.0, keystone=keystone)
-    b, _ = pattern(PAPER.get(22), centre=(200.0, 200.0 + dy), angle=0.0, keystone=keystone)
+    a, _ = pattern(PAPER.get(upper), angle=0.0, keystone=keystone)
+    b, _ = pattern(PAPER.get(lower), centre=(200.0, 200.0 + dy), angle=0.0, keystone=keystone)
     top = min(g.y for g in b)
     b = [Glint(g.x, g.y, 10.0 * 12.0**2 if alike else g.brightness, g.area, g.peak, g.scale) for g in b if g.y < top + 1.0]
     glints = a + b
@@ -568,14 +568,18 @@ def test_a_kept_reading_that_reads_as_several_ids_stays_ambiguous():
     assert found.identifications == () and [r.reason for r in found.rejected] == ["ambiguous"]
 
 
-@pytest.mark.parametrize("keystone", [0.0, -0.0004])
-def test_a_lattice_across_a_gap_with_unevenly_spaced_rows_reads_no_wrong_id(keystone):
+@pytest.mark.parametrize(
+    ("upper", "lower", "dy", "keystone"), [(16, 22, 28.0, 0.0), (16, 22, 28.0, -0.0004), (9, 30, 27.375, 0.0), (9, 30, 27.0, 0.0)]
+)
+def test_a_lattice_across_a_gap_with_unevenly_spaced_rows_reads_no_wrong_id(upper, lower, dy, keystone):
     """Marker 16 and, 28 px below its centre, the top row of marker 22 (3.7 cells: no multiple of the
     pitch): a lattice over 16's two rows and that row has rows 15 and 13 px apart, its columns 7.5 px,
     and its anchor is 16's. Its homography absorbs the uneven rows as perspective within the
-    residual limit, and it read as ID 14; 16 reads evenly inside it, so it is ambiguous instead."""
-    found = _marker_and_the_top_row_of_the_next(28.0, keystone=keystone, alike=True)
-    assert all(f.layout_id == 16 for f in found.identifications)
+    residual limit, and it read as ID 14; 16 reads evenly inside it, so it is ambiguous instead.
+    Marker 9 over 30's top row read as ID 11 the same way (9's even reading holds a glint the
+    lattice does not: it shares most of its glints, not all)."""
+    found = _marker_and_the_top_row_of_the_next(dy, keystone=keystone, alike=True, upper=upper, lower=lower)
+    assert all(f.layout_id == upper for f in found.identifications)
     assert found.identifications or [r.reason for r in found.rejected] == ["ambiguous"]
 
 
