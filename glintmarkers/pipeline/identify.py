@@ -361,8 +361,8 @@ class Reading:
     homography: np.ndarray
     error_px: float
     spacing_px: float
-    lines: int = 0
-    uneven: bool = False
+    lines: int
+    uneven: bool
 
     @property
     def score(self) -> int:
