@@ -909,14 +909,15 @@ def _verify_hypotheses(
     inliers = (assign >= 0).sum(axis=1)
     outliers = inside.sum(axis=1) - inliers
     fits = (error <= limit) & (border <= params.max_border) & (outliers <= params.max_outlier_fraction * inliers)
-    lines, uneven = _unevenly_spaced(_gather(pts, assign), matched, family.lines, judge)
     reached[quads[fits]] = np.maximum(reached[quads[fits]], REASONS.index("undecodable"))
     reached[quads[fits & decodable]] = np.maximum(reached[quads[fits & decodable]], REASONS.index("ambiguous"))
     # An undecodable fit competes (it may be the best explanation of its glints), but one of only
     # its four corners can never outscore a decodable reading on them: it explains nothing more.
     competes = fits & (decodable | (matched.sum(axis=1) > 4))
+    rows = np.flatnonzero(competes)
+    lines, uneven = _unevenly_spaced(_gather(_rows(pts, rows), assign[rows]), matched[rows], family.lines, judge)
     out = []
-    for q in np.flatnonzero(competes):
+    for k, q in enumerate(rows):
         ids = tuple(family.layout_ids[i] for i in np.flatnonzero(distance[q] == best[q])) if decodable[q] else ()
         on_cells = [(int(glint_assign[q, c]), (int(c) // g, int(c) % g)) for c in np.flatnonzero(matched[q])]
         filled = {(p.row, p.col) for p in index.layout(ids[0]).patches()} if ids else {cell for _, cell in on_cells}
@@ -935,8 +936,8 @@ def _verify_hypotheses(
             homography=H[q],
             error_px=float(error[q]),
             spacing_px=float(spacing[q]),
-            lines=int(lines[q]),
-            uneven=bool(uneven[q]),
+            lines=int(lines[k]),
+            uneven=bool(uneven[k]),
         )
         out.append((int(keep[q]), reading))
     return covered, out
