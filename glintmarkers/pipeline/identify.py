@@ -771,7 +771,7 @@ def _unevenly_spaced(
     markers' spacing sets, not their cells; its least-squares homography can absorb that as
     perspective within the residual limit.
     """
-    if not len(lines):  # a 2×2 grid has no three cells in a line
+    if not len(lines) or not len(positions):  # a 2×2 grid has no three cells in a line
         return np.zeros(len(positions), int), np.zeros(len(positions), bool)
     full = matched[:, lines].all(axis=-1)  # (q, lines)
     triples = positions[:, lines]  # (q, lines, 3, 2)
@@ -1145,9 +1145,8 @@ def _decide(readings: list[Reading], blur: float, params: IdentifyParams) -> tup
             and readings[j].error_px <= limit
             for j in np.flatnonzero(credible)
         )
-        doubtful = (
-            rival or unoriented[i] or len(reading.layout_ids) > 1 or _read_evenly_within(i, readings, overlap[i], blur, params)
-        )
+        doubtful = rival or unoriented[i] or len(reading.layout_ids) > 1
+        doubtful = doubtful or (reading.uneven and _read_evenly_within(i, readings, overlap[i], blur, params))
         (ambiguous if doubtful else accepted).append(reading)
     return accepted, ambiguous
 
