@@ -157,6 +157,7 @@ class Tracker:
         self.identify_params = identify_params or IdentifyParams()
         self._tracks: tuple[Track, ...] = ()
         self._followed: _Followed | None = None
+        self._last_follow: _Follow | None = None
         self._previous: tuple[np.ndarray, tuple[int, int, int, int]] | None = None
         self._pupil: Pupil | None = None
         self._shape: tuple[int, ...] = ()
@@ -172,6 +173,7 @@ class Tracker:
     def reset(self, reason: str = "no markers") -> None:
         """Forget every track (a blink, a new stream): the next frame is detected."""
         self._tracks, self._followed, self._previous, self._pupil = (), None, None, None
+        self._last_follow = None
         self.outcome = reason
 
     @property
@@ -180,6 +182,7 @@ class Tracker:
 
     def follow(self, grey: np.ndarray, pupil: Pupil, frame: int) -> Tracked | None:
         """The tracked markers in this frame, or ``None`` when the frame must be detected (see :attr:`outcome`)."""
+        self._last_follow = None
         self.outcome = self._why_not(pupil, frame)
         if not self.outcome and grey.shape != self._shape:
             self.outcome = "new frame size"
@@ -195,7 +198,9 @@ class Tracker:
             return None
         self.outcome = "tracked"
         self._unread = self._unread + np.mean(predicted - self._followed.points, axis=0)  # moved as the glints moved
-        return replace(measured, unread=tuple((float(x), float(y)) for x, y in self._unread))
+        tracked = Tracked(measured.tracked.glints, measured.tracked.identifications, tuple(map(tuple, self._unread.tolist())))
+        self._last_follow = replace(measured, tracked=tracked)
+        return tracked
 
     def _why_not(self, pupil: Pupil, frame: int) -> str:
         if not self._tracks or self._previous is None or self._pupil is None:
@@ -235,6 +240,48 @@ class Tracker:
         if pupil.blink or pupil.ellipse is None:
             self.reset("blink")
             return
+        follow = self._last_follow
+        if not detected and follow is not None and _same_readings(kept, follow.tracked.identifications):
+            self._move_tracks(follow)  # every track followed and reported: moved from the follow's own arrays
+        else:
+            self._start_tracks(frame, glints, kept, layouts, detected)
+        self._last_follow = None
+        self._previous = self._keep(grey) if self._tracks else None
+        self._pupil, self._shape = pupil, grey.shape
+        if detected:
+            self._detected_frame = frame
+            self._unread = np.array(unread, float).reshape(-1, 2)
+        self._refresh = lost and not detected
+
+    def _move_tracks(self, follow: _Follow) -> None:
+        """Every track moved to where the last :meth:`follow` re-measured it (the same glints in the same order)."""
+        f, glints = self._followed, follow.tracked.glints
+        cells_px = _apply_owned(follow.homographies * f.cell_scale, f.cell_units, f.cell_owner)  # erased, then empty
+        erased, empty = cells_px[: f.erased_count], cells_px[f.erased_count :]
+        starts, empty_starts, erased_starts = f.starts.tolist(), f.empty_starts.tolist(), f.erased_starts.tolist()
+        self._tracks = tuple(
+            _replaced(
+                track,
+                glints=glints[starts[i] : starts[i + 1]],
+                spacing_px=ident.spacing_px,
+                homography=ident.homography,
+                empty_px=empty[empty_starts[i] : empty_starts[i + 1]],
+                erased_px=erased[erased_starts[i] : erased_starts[i + 1]],
+            )
+            for i, (track, ident) in enumerate(zip(self._tracks, follow.tracked.identifications))
+        )
+        window = _windows(glints, f.sigma, self.blur_sigma_px)
+        self._followed = _replaced(f, points=follow.pixels, spacing=follow.spacing, window=window, cells_px=cells_px)
+
+    def _start_tracks(
+        self,
+        frame: int,
+        glints: Sequence[Glint],
+        kept: Sequence[Identification],
+        layouts: dict[int, MarkerLayout],
+        detected: bool,
+    ) -> None:
+        """The tracks of ``kept``: new ones from a detection, or the followed ones that were reported."""
         previous = {t.layout_id: t for t in self._tracks}
         tracks = []
         for ident in kept:
@@ -242,18 +289,8 @@ class Tracker:
             tracks.append(
                 _track(ident, glints, layouts[ident.layout_id], frame) if before is None else _moved(before, ident, glints)
             )
-        continued = not detected and self._followed is not None and [t.layout_id for t in tracks] == list(previous)
         self._tracks = tuple(tracks)
-        if continued:  # every track followed and reported: the same glints in the same order, moved
-            self._followed = self._followed.moved(self._tracks, self.blur_sigma_px)
-        else:
-            self._followed = _Followed.of(self._tracks, self.blur_sigma_px) if tracks else None
-        self._previous = self._keep(grey) if tracks else None
-        self._pupil, self._shape = pupil, grey.shape
-        if detected:
-            self._detected_frame = frame
-            self._unread = np.array(unread, float).reshape(-1, 2)
-        self._refresh = lost and not detected
+        self._followed = _Followed.of(self._tracks, self.blur_sigma_px) if tracks else None
 
     def _window(self) -> int:
         """The Lucas–Kanade window (odd, px) for the tracks' smallest cell spacing."""
@@ -303,7 +340,7 @@ class Tracker:
         return after.reshape(-1, 2) + moved
 
     # ---- 2–4. re-measure, re-associate, verify ----------------------------------------------
-    def _remeasure(self, grey: np.ndarray, pupil: Pupil, predicted: np.ndarray) -> Tracked | str:
+    def _remeasure(self, grey: np.ndarray, pupil: Pupil, predicted: np.ndarray) -> _Follow | str:
         """Steps 2–4 for every track at once: one refinement, one check, one batch of grid fits."""
         params, f = self.params, self._followed
         shift = np.add.reduceat(predicted - f.points, f.starts[:-1], axis=0) / f.counts[:, None]  # each marker's mean flow
@@ -345,11 +382,13 @@ class Tracker:
         fits = self._on_grid(pixels)
         if fits is None:
             return "glint off the grid"
+        homographies = np.stack([H for H, _, _ in fits]) * f.mm_scale  # columns scaled: H @ diag(1/pitch, 1/pitch, 1)
         identifications = tuple(
             _identification(t, H, error, spacing, range(f.starts[i], f.starts[i + 1]))
-            for i, (t, (H, error, spacing)) in enumerate(zip(self._tracks, fits))
+            for i, (t, H, (_, error, spacing)) in enumerate(zip(self._tracks, homographies.tolist(), fits))
         )
-        return Tracked(tuple(glints), identifications)
+        spacing = np.array([spacing for _, _, spacing in fits])
+        return _Follow(Tracked(tuple(glints), identifications), np.ascontiguousarray(pixels), homographies, spacing)
 
     def _on_grid(self, pixels: np.ndarray) -> list[tuple[np.ndarray, float, float]] | None:
         """Each track's least-squares homography, RMS residual and spacing, if every residual is
@@ -377,8 +416,12 @@ class _Followed:
     (``erased_count`` of them) then every track's empty ones, and ``cell_owner`` their tracks.
     The grid fits of all tracks run as one batch padded to the most glints:
     ``fit_cells`` (cell units), ``fit_glints`` (indices) and ``fit_mask`` (which are real) per
-    track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``; ``fit_source`` is
-    the fits' source side, the same every frame.
+    track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``; ``fit_source``
+    is the fits' source side, the same every frame. ``cell_units`` are the checked cells in cell
+    units, as ``(x, y, 1)`` columns in ``cells_px``' order; ``erased_starts`` and ``empty_starts`` delimit each track's
+    erased and empty cells among them; ``mm_scale`` and ``cell_scale`` take each track's
+    homography from cell units to millimetres and back (``(m, 1, 3)`` column scales). A followed
+    frame moves every track with them in one pass.
     """
 
     points: np.ndarray
@@ -401,6 +444,11 @@ class _Followed:
     fit_corners: np.ndarray
     grids: np.ndarray
     fit_source: _DltSource
+    cell_units: np.ndarray
+    erased_starts: np.ndarray
+    empty_starts: np.ndarray
+    mm_scale: np.ndarray
+    cell_scale: np.ndarray
 
     @classmethod
     def of(cls, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
@@ -437,18 +485,55 @@ class _Followed:
             fit_corners=np.stack([_unit_cells(g, [(0, 0), (0, g - 1), (g - 1, g - 1), (g - 1, 0)]) for g in grids]),
             grids=grids,
             fit_source=_DltSource.of(fit_cells, fit_mask.astype(float)),
+            cell_units=_homogeneous(np.vstack([t.erased_units for t in tracks] + [t.empty_units for t in tracks])),
+            erased_starts=_starts([len(t.erased_units) for t in tracks]),
+            empty_starts=_starts([len(t.empty_units) for t in tracks]),
+            mm_scale=np.array([[[1.0 / t.pitch_mm, 1.0 / t.pitch_mm, 1.0]] for t in tracks]),
+            cell_scale=np.array([[[t.pitch_mm, t.pitch_mm, 1.0]] for t in tracks]),
         )
 
-    def moved(self, tracks: Sequence[Track], blur_sigma_px: float) -> _Followed:
-        """The same tracks after a followed frame: only their glints, spacings and cells changed."""
-        glints = [g for t in tracks for g in t.glints]
-        return replace(
-            self,
-            points=np.array([g.xy for g in glints], float),
-            spacing=np.array([t.spacing_px for t in tracks]),
-            window=_windows(glints, self.sigma, blur_sigma_px),
-            cells_px=_cells_of(tracks)[0],
-        )
+
+@dataclass(frozen=True, eq=False)
+class _Follow:
+    """One successful :meth:`Tracker.follow`: what it reported, and the arrays it measured them
+    with, which move the tracks if every marker is reported (``pixels``, ``(n, 2)``; each track's
+    ``homographies`` from millimetres, ``(m, 3, 3)``, and ``spacing``, ``(m,)``)."""
+
+    tracked: Tracked
+    pixels: np.ndarray
+    homographies: np.ndarray
+    spacing: np.ndarray
+
+
+def _starts(counts: Sequence[int]) -> np.ndarray:
+    """Where each of consecutive runs of ``counts`` items starts, and the end: ``(len(counts) + 1,)``."""
+    return np.concatenate([[0], np.cumsum(counts)]).astype(int)
+
+
+def _same_readings(kept: Sequence[Identification], followed: Sequence[Identification]) -> bool:
+    """Whether ``kept`` are ``followed`` themselves, all of them in order (every followed marker reported)."""
+    return len(kept) == len(followed) and all(a is b for a, b in zip(kept, followed))
+
+
+def _replaced(record, **changes):
+    """:func:`dataclasses.replace` for the tracker's frozen records, which have no ``__post_init__``:
+    a copy of ``record`` with ``changes``, without re-running ``__init__`` over every field."""
+    copy = object.__new__(type(record))
+    copy.__dict__.update(record.__dict__)
+    copy.__dict__.update(changes)
+    return copy
+
+
+def _homogeneous(points: np.ndarray) -> np.ndarray:
+    """``(n, 2)`` points as ``(n, 3, 1)`` columns ``(x, y, 1)``."""
+    points = np.asarray(points, float).reshape(-1, 2)
+    return np.concatenate([points, np.ones((len(points), 1))], axis=1)[:, :, None]
+
+
+def _apply_owned(H: np.ndarray, points: np.ndarray, owner: np.ndarray) -> np.ndarray:
+    """``points`` (``(n, 3, 1)`` columns, :func:`_homogeneous`) each through its owner's homography among ``H`` (m, 3, 3)."""
+    p = (H[owner] @ points)[:, :, 0]
+    return p[:, :2] / p[:, 2:]
 
 
 def _cells_of(tracks: Sequence[Track]) -> tuple[np.ndarray, np.ndarray]:
@@ -458,9 +543,8 @@ def _cells_of(tracks: Sequence[Track]) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack(parts).reshape(-1, 2), owner
 
 
-def _identification(track: Track, H: np.ndarray, error: float, spacing: float, indices: range) -> Identification:
-    """The reading of a followed marker: the track's cells and code, ``H`` (cell units) in millimetres."""
-    H = H * [1.0 / track.pitch_mm, 1.0 / track.pitch_mm, 1.0]  # columns scaled: H @ diag(1/pitch, 1/pitch, 1)
+def _identification(track: Track, H: list[list[float]], error: float, spacing: float, indices: range) -> Identification:
+    """The reading of a followed marker: the track's cells and code, ``H`` its homography from millimetres."""
     return Identification(
         layout_id=track.layout_id,
         layout_name=track.layout_name,
@@ -468,7 +552,7 @@ def _identification(track: Track, H: np.ndarray, error: float, spacing: float, i
         patch_indices=track.patch_indices,
         outliers=(),
         erasures=track.erasures,
-        homography=tuple(map(tuple, H.tolist())),
+        homography=tuple(map(tuple, H)),
         error_px=error,
         spacing_px=spacing,
     )
