@@ -199,7 +199,7 @@ class Tracker:
         self.outcome = "tracked"
         self._unread = self._unread + np.mean(predicted - self._followed.points, axis=0)  # moved as the glints moved
         tracked = Tracked(measured.tracked.glints, measured.tracked.identifications, tuple(map(tuple, self._unread.tolist())))
-        self._last_follow = replace(measured, tracked=tracked)
+        self._last_follow = _Follow(tracked, measured.pixels, measured.homographies, measured.spacing)
         return tracked
 
     def _why_not(self, pupil: Pupil, frame: int) -> str:
@@ -418,10 +418,10 @@ class _Followed:
     ``fit_cells`` (cell units), ``fit_glints`` (indices) and ``fit_mask`` (which are real) per
     track, with each track's grid corners ``fit_corners`` (cell units) and ``grids``; ``fit_source``
     is the fits' source side, the same every frame. ``cell_units`` are the checked cells in cell
-    units, as ``(x, y, 1)`` columns in ``cells_px``' order; ``erased_starts`` and ``empty_starts`` delimit each track's
-    erased and empty cells among them; ``mm_scale`` and ``cell_scale`` take each track's
-    homography from cell units to millimetres and back (``(m, 1, 3)`` column scales). A followed
-    frame moves every track with them in one pass.
+    units, as ``(x, y, 1)`` columns in ``cells_px``' order; ``erased_starts`` and
+    ``empty_starts`` delimit each track's erased and empty cells among them; ``mm_scale`` and
+    ``cell_scale`` take each track's homography from cell units to millimetres and back
+    (``(m, 1, 3)`` column scales). A followed frame moves every track with them in one pass.
     """
 
     points: np.ndarray
@@ -612,12 +612,15 @@ def _dlt(src: np.ndarray, dst: np.ndarray, mask: np.ndarray | None = None) -> tu
 class _DltSource:
     """The source side of a batch of DLT systems, which a tracked marker's cells fix: the
     similarities ``T`` that normalise each set, its normalised points as ``(x, y, 1)`` rows
-    (zero where padded), the real points' ``weight`` (1 or 0), ``(m, n)``, and their ``count``."""
+    (zero where padded), the real points' ``weight`` (1 or 0), ``(m, n)``, and their ``count``;
+    ``rows`` are the systems' ``(m, 2n, 9)`` rows with the source's columns filled (the last three,
+    which the destination sets, are zero)."""
 
     T: np.ndarray
     xy1: np.ndarray
     weight: np.ndarray
     count: np.ndarray
+    rows: np.ndarray
 
     @classmethod
     def of(cls, src: np.ndarray, weight: np.ndarray) -> _DltSource:
@@ -625,7 +628,10 @@ class _DltSource:
         T = _normalisers(src, weight, count)
         a = _apply_many(T, src)
         m, n, _ = a.shape
-        return cls(T, np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None], weight, count)
+        xy1 = np.concatenate([a, np.ones((m, n, 1))], axis=2) * weight[..., None]
+        rows = np.zeros((m, 2 * n, 9))
+        rows[:, :n, :3] = rows[:, n:, 3:6] = xy1
+        return cls(T, xy1, weight, count, rows)
 
 
 def _dlt_to(source: _DltSource, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -633,10 +639,10 @@ def _dlt_to(source: _DltSource, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray
     xy1, weight = source.xy1, source.weight
     Td = _normalisers(dst, weight, source.count)
     b = _apply_many(Td, dst)
-    zero = np.zeros(xy1.shape)
-    rows = np.concatenate(
-        [np.concatenate([xy1, zero, -b[..., :1] * xy1], axis=2), np.concatenate([zero, xy1, -b[..., 1:] * xy1], axis=2)], axis=1
-    )
+    n = xy1.shape[1]
+    rows = source.rows.copy()
+    np.multiply(-b[..., :1], xy1, out=rows[:, :n, 6:])
+    np.multiply(-b[..., 1:], xy1, out=rows[:, n:, 6:])
     _, singular, vt = np.linalg.svd(rows)
     H = _similarity_inverse(Td) @ vt[:, -1].reshape(len(xy1), 3, 3) @ source.T
     scale = H[:, 2, 2]

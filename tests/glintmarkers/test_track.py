@@ -16,7 +16,7 @@ from glintmarkers.pipeline import track
 from glintmarkers.pipeline.detector import Detector, DetectorParams
 from glintmarkers.pipeline.track import TrackParams, fit_homography
 from glintmarkers.sim import render_frame, study2
-from tests.glintmarkers.test_pipeline import DRAWN, PAPER, A, eye_frame, marker_spots
+from tests.glintmarkers.test_pipeline import DRAWN, PAPER, A, B, eye_frame, marker_spots
 
 DETECT_ONLY = DetectorParams(track=TrackParams(enabled=False))
 
@@ -119,6 +119,30 @@ def test_a_reused_frame_buffer_and_a_new_frame_size_do_not_fool_the_tracker():
     wider = np.pad(frames[2], ((0, 0), (0, 40)), mode="edge")
     tracking.process(wider, 3 / 90)
     assert tracking.tracker.outcome == "new frame size"
+
+
+def test_a_followed_frame_moves_the_tracks_as_building_them_afresh_would():
+    """After a followed frame the tracker moves its tracks from the follow's own arrays: each
+    track's checked cells are where its new homography puts them, and the flat arrays are those
+    built from scratch from the moved tracks."""
+    frames = _drawn([_spots(A, (280.0, 244.0), 0.4 * i) + _spots(B, (352.0, 236.0), 0.4 * i) for i in range(6)])
+    tracking = Detector(PAPER, DRAWN)
+    moved = 0
+    for i, frame in enumerate(frames):
+        result = tracking.process(frame, i / 90)
+        assert sorted(m.id for m in result.markers) == sorted([A.id, B.id])
+        tracker = tracking.tracker
+        if tracker.outcome != "tracked":
+            continue
+        moved += 1
+        for t in tracker.tracks:
+            H = track._cell_units(t.homography, t.pitch_mm)
+            assert np.allclose(t.empty_px, track._apply(H, t.empty_units), rtol=0, atol=1e-9)
+            assert np.allclose(t.erased_px, track._apply(H, t.erased_units), rtol=0, atol=1e-9)
+        afresh = track._Followed.of(tracker.tracks, tracker.blur_sigma_px)
+        for name in ("points", "spacing", "window", "cells_px", "cell_owner", "reference", "starts"):
+            assert np.allclose(getattr(tracker._followed, name), getattr(afresh, name), rtol=0, atol=1e-9), name
+    assert moved >= 4
 
 
 def test_fit_homography_matches_opencv_on_a_marker_grid():
