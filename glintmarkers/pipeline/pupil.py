@@ -21,15 +21,15 @@
    Points whose measurement reads a filled glint and whose outside is not iris (a fill's rim,
    a glint's halo) are marked imprecise.
 6. **Fit**: a direct fit when the precise edge points agree; else RANSAC over them (5-point
-   ellipses, radial distance) and the first ellipse, each refitted on its inliers, the larger
-   consensus kept.
+   ellipses, radial distance), then a least-squares refit on the inliers.
 7. **Confidence**: the fraction of the outline where the outside is clearly brighter than the
    inside (outline contrast), averaged with the fraction of the outline covered by edge points
    (precise or not) within the inlier distance of the fit. Below ``blink_threshold`` (less
    than about 60 % of the outline seen) the frame is a blink.
-8. **Tightened fit**: the fit is refitted on the points within ``refit_sigmas`` robust σ of
-   it, which leaves out the edges a glint's skirt pushes outward; it places the pupil, the
-   confidence above judges it.
+8. **Placement**: when RANSAC's consensus is partial, the first ellipse refitted on its inliers
+   replaces it if more points support that; then the fit is refitted on the points within
+   ``refit_sigmas`` robust σ of it, which leaves out the edges a glint's skirt pushes outward.
+   These place the pupil; the confidence above judges it.
 
 Every number the steps use is a field of :class:`PupilParams` (``docs/parameters.md``).
 
@@ -447,7 +447,8 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
         distance = fit_distance if every else ellipse.radial_distance(points)
         inliers = points[distance < inlier_threshold(first, params)]
         confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
-        # the outline is judged as found; the tightened fit only places it
+        # the outline is judged as found; the larger consensus and the tightened fit only place it
+        ellipse, fit_distance = larger_consensus(ellipse, fit_distance, fitting, first, params)
         ellipse = tightened_fit(ellipse, fitting, first, params, fit_distance)
     found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
     return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
@@ -686,43 +687,52 @@ def _subpixel_along(pts: np.ndarray, direction: np.ndarray, samples: np.ndarray)
 
 def ransac_ellipse(points: np.ndarray, first: Ellipse, params: PupilParams) -> tuple[Ellipse, np.ndarray] | None:
     """A robust ellipse through ``points``, and every point's radial distance to it: a direct fit
-    when they agree, else the larger consensus of RANSAC and of the first estimate.
+    when they agree, else RANSAC.
 
     When a least-squares fit of all the points, refitted on its inliers, keeps at least
-    ``consensus`` of them (a clean outline: the usual tracked frame), it is the answer. Otherwise
-    RANSAC over 5-point fits, then a refit on the inliers; and ``first`` (the dark blob's
-    ellipse) refitted on its own inliers. The one with more inliers wins. RANSAC alone is not
-    enough on real eye video: five edge points of a short arc make a poor ellipse, and its early
-    stop trusts the best sample so far, so with lashes and glints in the outline it can settle on
-    a consensus of 270 of 402 edge points where 330 fit one ellipse (DeepVOG's demo video, frame
-    240), several pixels off. Either way the ellipse must be plausible next to the first estimate
-    (``max_size_ratio``, ``min_aspect``, ``max_centre_shift``), so a lid line or lash arc cannot win.
+    ``consensus`` of them (a clean outline: the usual tracked frame), it is the answer; otherwise
+    RANSAC over 5-point fits, then a refit on the inliers. Either way the ellipse must be
+    plausible next to the first estimate (``max_size_ratio``, ``min_aspect``,
+    ``max_centre_shift``), so a lid line or lash arc cannot win.
     """
     threshold = inlier_threshold(first, params)
-
-    def accept(candidate: Ellipse) -> bool:
-        return _plausible(candidate, first, params)
-
-    direct = _consensus_fit(points, threshold, params.consensus, accept)
+    direct = _consensus_fit(points, threshold, params.consensus, _plausible_next_to(first, params))
     if direct is not None:
         return direct
-    sampled = Ellipse.ransac(
+    found = Ellipse.ransac(
         points,
         threshold_px=threshold,
         iterations=params.ransac_iterations,
         rng=np.random.default_rng(params.ransac_seed),
         max_points=params.ransac_points,
-        accept=accept,
+        accept=_plausible_next_to(first, params),
     )
-    candidates = [
-        None if sampled is None else (sampled[0], sampled[0].radial_distance(points)),
-        _consensus_fit(points, threshold, 0.0, accept, start=first),
-    ]
-    return max(
-        (found for found in candidates if found is not None),
-        key=lambda found: int(np.count_nonzero(found[1] < threshold)),  # a tie keeps RANSAC's
-        default=None,
-    )
+    return None if found is None else (found[0], found[0].radial_distance(points))
+
+
+def larger_consensus(
+    ellipse: Ellipse, distance: np.ndarray, points: np.ndarray, first: Ellipse, params: PupilParams
+) -> tuple[Ellipse, np.ndarray]:
+    """``ellipse`` (the robust fit, with the ``points``' radial ``distance`` to it), or ``first``
+    refitted on its inliers if more of the points support that.
+
+    RANSAC alone does not place the pupil well on real eye video: five edge points of a short
+    arc make a poor ellipse, and its early stop trusts the best sample so far, so with lashes
+    and glints in the outline it can settle on 270 of 402 edge points where 330 fit one ellipse
+    (DeepVOG's demo video, frame 240), several pixels off. The first estimate (the dark blob's
+    ellipse) refitted on its inliers is the other candidate. A robust fit that already holds
+    ``consensus`` of the points is kept as it is. This only places the pupil: whether an outline
+    was found is judged on the robust fit (on a mostly hidden pupil the blob's ellipse can
+    gather a lid's edges too).
+    """
+    threshold = inlier_threshold(first, params)
+    support = np.count_nonzero(distance < threshold)
+    if support >= params.consensus * len(points):
+        return ellipse, distance
+    seeded = _consensus_fit(points, threshold, 0.0, _plausible_next_to(first, params), start=first)
+    if seeded is None or np.count_nonzero(seeded[1] < threshold) <= support:
+        return ellipse, distance
+    return seeded
 
 
 def tightened_fit(
@@ -791,6 +801,10 @@ def _consensus_fit(
         if np.array_equal(inliers, fitted_on):  # settled: a refit on the same points is the same ellipse
             break
     return ellipse, distance
+
+
+def _plausible_next_to(first: Ellipse, params: PupilParams) -> Callable[[Ellipse], bool]:
+    return lambda candidate: _plausible(candidate, first, params)
 
 
 def _plausible(candidate: Ellipse, first: Ellipse, params: PupilParams) -> bool:

@@ -258,9 +258,10 @@ def test_glints_are_filled_with_the_mean_of_their_unmasked_neighbours():
 def test_a_poor_ransac_sample_loses_to_the_first_estimate_refitted_on_its_inliers():
     """With lashes and glint rims among the edges, RANSAC's best 5-point sample can hold a
     fraction of the outline; the first estimate (the dark blob's ellipse), refitted on its
-    inliers, is a candidate too, and the larger consensus wins."""
+    inliers, places the pupil when more points support it. A robust fit holding the consensus
+    stays as it is."""
     from glintmarkers.ellipse import Ellipse
-    from glintmarkers.pipeline.pupil import PupilParams, ransac_ellipse
+    from glintmarkers.pipeline.pupil import PupilParams, larger_consensus, ransac_ellipse
 
     true = Ellipse(60.0, 55.0, 64.0, 56.0, 20.0)
     rng = np.random.default_rng(3)
@@ -268,7 +269,12 @@ def test_a_poor_ransac_sample_loses_to_the_first_estimate_refitted_on_its_inlier
     clutter = true.centre + rng.uniform(-45.0, 45.0, (200, 2))  # lash and lid edges around the outline
     points = np.concatenate([outline, clutter])
     first = Ellipse(61.5, 54.0, 60.0, 58.0, 0.0)  # the blob's ellipse: a few px off
-    params = PupilParams(ransac_iterations=1)  # one sample: a poor consensus
-    ellipse, distance = ransac_ellipse(points, first, params)
+    params = PupilParams(ransac_iterations=1, ransac_seed=1)  # one sample: a poor consensus
+    sampled, sampled_distance = ransac_ellipse(points, first, params)
+    assert math.dist(sampled.centre, true.centre) > 0.2
+    ellipse, distance = larger_consensus(sampled, sampled_distance, points, first, params)
     assert math.dist(ellipse.centre, true.centre) < 0.05
     assert np.count_nonzero(distance < 1.5) >= 300
+    clean = true.points(300) + rng.normal(0.0, 0.1, (300, 2))
+    fitted, fitted_distance = ransac_ellipse(clean, first, params)  # the direct fit holds the consensus
+    assert larger_consensus(fitted, fitted_distance, clean, Ellipse(80.0, 40.0, 30.0, 30.0, 0.0), params)[0] is fitted
