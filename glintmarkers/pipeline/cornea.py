@@ -578,8 +578,8 @@ def _reflection_points(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np
     """Where the camera rays through ``pixels`` (k, 2) meet the anterior cornea, in the lateral frame
     (k, 3) (:func:`_back_project`'s first part, all a tracked frame needs; ``v``: the rays in the
     lateral frame when known); ``None`` when a ray misses."""
-    if v is None:
-        v = camera_rays(camera, pixels) @ cornea.lateral_frame.T
+    if v is None:  # the rays (x, y, 1) through the normalised pixels, unnormalised: their scale cancels in the point
+        v = camera.undistort_points(pixels) @ cornea.lateral_frame[:, :2].T + cornea.lateral_frame[:, 2]
     R, Q = eye.cornea_radius_mm, eye.asphericity
     ox, oy, oz = (-(cornea.lateral_frame @ cornea.pose.apex_head_mm)).tolist()  # the camera centre
     a = (v * v) @ np.array([1.0, 1.0, 1.0 + Q])
@@ -628,15 +628,20 @@ class _Glints:
         det = (j11 * j22 - j12 * j21) / _NEWTON_STEP
         sx = x - (j22 * f1 - j12 * f2) / det
         sy = y - (j11 * f2 - j21 * f1) / det
-        lateral = np.stack([sx, sy, -_conic_depth(sx * sx + sy * sy, self.R, self.Q)], axis=-1)  # (m, n, 3)
+        lateral = np.empty((m, n, 3))  # filled in place: np.stack's dispatch costs more than its arithmetic here
+        lateral[..., 0], lateral[..., 1] = sx, sy
+        lateral[..., 2] = -_conic_depth(sx * sx + sy * sy, self.R, self.Q)
         reflection = lateral @ self.basis + self.apex
         if self.camera.has_distortion:
-            pixels = self.camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2)
-        else:
-            (fx, skew, cx), (_, fy, cy), _ = self.camera.K
-            u, v = reflection[..., 0] / reflection[..., 2], reflection[..., 1] / reflection[..., 2]
-            pixels = np.stack([fx * u + skew * v + cx, fy * v + cy], axis=-1)
-        return pixels - self.pixels
+            return self.camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2) - self.pixels
+        (fx, skew, cx), (_, fy, cy), _ = self.camera.K
+        z = reflection[..., 2]
+        u, v = reflection[..., 0] / z, reflection[..., 1] / z
+        pixels = np.empty((m, n, 2))
+        pixels[..., 0] = fx * u + skew * v + cx
+        pixels[..., 1] = fy * v + cy
+        pixels -= self.pixels
+        return pixels
 
 
 #: Forward-difference step (mm) of the Newton step on the surface, and the offsets of its three evaluations.
