@@ -528,22 +528,26 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
                 settled[j], found[j] = True, (Rs[j], ts[j], cost[j])  # views: Rs and ts are replaced, not written
         if all(settled) or k == params.follow_steps:
             break  # the rest: the last frame's linearisation no longer reaches the optimum, pose from scratch
-        go = np.array(moving)
-        Rs = np.where(go[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
-        ts = ts + np.where(go[..., None], step[..., 3:], 0.0)
+        if all(all(row) for row in moving):  # every hypothesis steps (no mask to apply)
+            Rs, ts = so3_exp_many(step[..., :3]) @ Rs, ts + step[..., 3:]
+        else:
+            go = np.array(moving)
+            Rs = np.where(go[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
+            ts = ts + np.where(go[..., None], step[..., 3:], 0.0)
     done = [j for j in range(K) if settled[j]]
     if not done:
         return [None] * K
+    kept = slice(None) if len(done) == K else done  # a view, not a gather, when every marker converged
     R_done = np.array([found[j][0] for j in done])
     t_done = np.array([found[j][1] for j in done])
-    motion = np.concatenate([so3_log_many(R_done @ last_R[done].transpose(0, 1, 3, 2)), t_done - last_t[done]], axis=-1)
+    motion = np.concatenate([so3_log_many(R_done @ last_R[kept].transpose(0, 1, 3, 2)), t_done - last_t[kept]], axis=-1)
     solutions = _solutions(
         R_done.reshape(-1, 3, 3),
         t_done.reshape(-1, 3),
-        np.concatenate([found[j][2] for j in done]),
-        np.repeat(np.array(sizes)[done], m),
+        np.concatenate([found[j][2] for j in done]) if len(done) > 1 else found[done[0]][2],
+        n if not padded else np.repeat(np.array(sizes)[done], m),
         [s.jacobian for j in done for s in group[j][2]],
-        N[done].reshape(-1, 6, 6),
+        N[kept].reshape(-1, 6, 6),
         model,
         params,
         list(motion.reshape(-1, 6)),
@@ -578,8 +582,10 @@ def _reflection_points(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np
     """Where the camera rays through ``pixels`` (k, 2) meet the anterior cornea, in the lateral frame
     (k, 3) (:func:`_back_project`'s first part, all a tracked frame needs; ``v``: the rays in the
     lateral frame when known); ``None`` when a ray misses."""
-    if v is None:  # the rays (x, y, 1) through the normalised pixels, unnormalised: their scale cancels in the point
-        v = camera.undistort_points(pixels) @ cornea.lateral_frame[:, :2].T + cornea.lateral_frame[:, 2]
+    if v is None:  # ``camera_rays``' arithmetic (the residuals' Newton start must be bit-identical), without its guards
+        v = np.ones((len(pixels), 3))
+        v[:, :2] = camera.undistort_points(pixels)
+        v = (v / np.sqrt((v * v).sum(axis=-1, keepdims=True))) @ cornea.lateral_frame.T
     R, Q = eye.cornea_radius_mm, eye.asphericity
     ox, oy, oz = (-(cornea.lateral_frame @ cornea.pose.apex_head_mm)).tolist()  # the camera centre
     a = (v * v) @ np.array([1.0, 1.0, 1.0 + Q])
@@ -601,7 +607,7 @@ class _Glints:
     """
 
     def __init__(self, pixels: np.ndarray, lateral: np.ndarray, cornea: Cornea, eye: EyeModel, camera: Camera):
-        self.pixels, self.camera = pixels, camera
+        self.pixels, self.camera, self.distorted = pixels, camera, camera.has_distortion
         self.apex, self.basis = cornea.pose.apex_head_mm, cornea.lateral_frame
         R, Q = self.R, self.Q = eye.cornea_radius_mm, eye.asphericity
         # What does not depend on the posed patches, once per marker: the observed reflection points'
@@ -632,7 +638,7 @@ class _Glints:
         lateral[..., 0], lateral[..., 1] = sx, sy
         lateral[..., 2] = -_conic_depth(sx * sx + sy * sy, self.R, self.Q)
         reflection = lateral @ self.basis + self.apex
-        if self.camera.has_distortion:
+        if self.distorted:
             return self.camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2) - self.pixels
         (fx, skew, cx), (_, fy, cy), _ = self.camera.K
         z = reflection[..., 2]
