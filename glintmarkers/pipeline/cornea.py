@@ -398,7 +398,7 @@ def solve_cornea_pose(
         J = _jacobian(RX, depth, res, w, P)
         Jt = J.transpose(0, 2, 1)
         step = -np.linalg.solve(Jt @ J + _DAMPING, Jt @ res.reshape(len(Rs), 2 * n, 1))[:, :, 0]
-        Rs = np.array([so3_exp(s[:3]) @ R for s, R in zip(step, Rs)])
+        Rs = so3_exp_many(step[:, :3]) @ Rs
         ts = ts + step[:, 3:]
         RX, depth, res = _linearised(Rs, ts, X, S, w, P)
     worse = (res * res).sum(axis=(1, 2)) > start_cost
@@ -692,7 +692,9 @@ def _angle_to_pixel_maps(w: np.ndarray, w_dx: np.ndarray, w_dy: np.ndarray) -> n
     axes = np.zeros((len(w), 2, 3))
     axes[:, 0, 1], axes[:, 0, 2] = a1, a2
     axes[:, 1, 0], axes[:, 1, 1], axes[:, 1, 2] = wy * a2 - wz * a1, -(wx * a2), wx * a1  # b = w × a
-    d = axes @ np.stack([w_dx, w_dy], axis=2)  # (n, 2, 2): d angle_i / d pixel_j × step
+    moved = np.empty((len(w), 3, 2))  # the moved rays as columns (filled in place: np.stack costs more)
+    moved[..., 0], moved[..., 1] = w_dx, w_dy
+    d = axes @ moved  # (n, 2, 2): d angle_i / d pixel_j × step
     det = (d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]) / _PIXEL_STEP
     inverse = np.empty_like(d)
     inverse[:, 0, 0], inverse[:, 0, 1] = d[:, 1, 1] / det, -d[:, 0, 1] / det
