@@ -372,43 +372,101 @@ def solve_cornea_pose(
     z = 0); ``pixels`` their glints (n, 2). Returns one or two :class:`CorneaSolution`, or an
     empty tuple with fewer than four glints, rays that miss the cornea, or an IPPE failure.
     """
-    obj = np.asarray(object_points_mm, dtype=float)[:, :2]
-    px = np.asarray(pixels, dtype=float).reshape(-1, 2)
-    n = len(obj)
-    if n < 4:
-        return ()
-    eye = model.eye
-    back = _back_project(model.camera, cornea, eye, (px + _PIXEL_OFFSETS).reshape(-1, 2))
-    if back is None:  # a ray missed the cornea
-        return ()
-    lateral, S_all, w_all = back
-    S, w = S_all[:n], w_all[:n]
-    starts = _ippe_on_bearings(obj, S, w)
-    if not starts:
-        return ()
-    P = _angle_to_pixel_maps(w, w_all[n : 2 * n], w_all[2 * n :])
-    X = np.zeros((n, 3))
-    X[:, :2] = obj
-    Rs = np.array([R for R, _ in starts])
-    ts = np.array([t for _, t in starts])
+    return solve_cornea_poses([(object_points_mm, pixels)], model, cornea, params)[0]
+
+
+def solve_cornea_poses(
+    markers: Sequence[tuple[np.ndarray, np.ndarray]],
+    model: EyeRig,
+    cornea: Cornea,
+    params: CorneaParams = CorneaParams(),
+) -> list[tuple[CorneaSolution, ...]]:
+    """:func:`solve_cornea_pose` of each of one frame's markers, given as (object points, pixels):
+    the markers with the same number of glints back-projected and refined together (IPPE per
+    marker), with the same results (numpy's per-call cost, not the arithmetic, is what a few
+    markers of 4–9 glints spend)."""
+    out: list[tuple[CorneaSolution, ...]] = [()] * len(markers)
+    groups: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
+    for i, (obj, pixels) in enumerate(markers):
+        obj = np.asarray(obj, dtype=float)[:, :2]
+        if len(obj) >= 4:
+            groups.setdefault(len(obj), []).append((i, obj, np.asarray(pixels, dtype=float).reshape(-1, 2)))
+    for group in groups.values():
+        back = _back_project(model.camera, cornea, model.eye, _offset_pixels([px for _, _, px in group]))
+        if back is None and len(group) > 1:  # a ray missed: only its own marker gives way
+            for i, obj, px in group:
+                out[i] = solve_cornea_poses([(obj, px)], model, cornea, params)[0]
+        elif back is not None:
+            for i, solved in _solve_group(group, back, model, cornea, params):
+                out[i] = solved
+    return out
+
+
+def _offset_pixels(pixels: list[np.ndarray]) -> np.ndarray:
+    """The glints of K markers of n glints, then moved by ``_PIXEL_STEP`` along x and y: (3 K n, 2)."""
+    if len(pixels) == 1:
+        return (pixels[0] + _PIXEL_OFFSETS).reshape(-1, 2)
+    return (np.array(pixels)[None] + _PIXEL_OFFSETS[:, None]).reshape(-1, 2)
+
+
+def _solve_group(group, back, model: EyeRig, cornea: Cornea, params: CorneaParams):
+    """The poses from scratch of K markers of n glints each (``group``: (index, patches, glints)),
+    back-projected together (``back``: :func:`_back_project` of their offset glints); yields
+    (index, solutions) of each marker IPPE solved."""
+    K, n = len(group), len(group[0][1])
+    lateral, S_all, w_all = (a.reshape(3, K, n, 3) for a in back)
+    starts = [_ippe_on_bearings(obj, S_all[0, k], w_all[0, k]) for k, (_, obj, _) in enumerate(group)]
+    P = _angle_to_pixel_maps(w_all[0].reshape(-1, 3), w_all[1].reshape(-1, 3), w_all[2].reshape(-1, 3)).reshape(K, n, 2, 3)
+    by_count: dict[int, list[int]] = {}
+    for k, found in enumerate(starts):
+        if found:
+            by_count.setdefault(len(found), []).append(k)
+    for members in by_count.values():  # markers with the same number of IPPE solutions (two, but for a degenerate IPPE)
+        pick = slice(None) if len(members) == K else members  # a view, not a gather, when every marker is solved
+        X = np.zeros((len(members), 1, n, 3))
+        X[:, 0, :, :2] = np.array([group[k][1] for k in members])
+        pixels = np.concatenate([group[k][2] for k in members]) if len(members) > 1 else group[members[0]][2]
+        Rs = np.array([[R for R, _ in starts[k]] for k in members])
+        ts = np.array([[t for _, t in starts[k]] for k in members])
+        Rs, ts, J = _refine(Rs, ts, X, S_all[0, pick][:, None], w_all[0, pick][:, None], P[pick][:, None], params)
+        m = Rs.shape[1]
+        # The exact forward check of the refined poses: the error, the residual variance.
+        glints = _Glints(pixels, lateral[0, pick].reshape(-1, 3), cornea, model.eye, model.camera)
+        points = (Rs @ X.transpose(0, 1, 3, 2) + ts[..., None]).transpose(1, 2, 0, 3).reshape(m, 3, -1)
+        d = glints.residuals(points).reshape(m, len(members), n, 2).transpose(1, 0, 2, 3)
+        sq = (d * d).reshape(len(members), m, 2 * n).sum(axis=-1)
+        normal = J.transpose(0, 1, 3, 2) @ J
+        try:
+            N = np.linalg.inv(normal)
+        except np.linalg.LinAlgError:  # one marker degenerate: each inverted on its own, as when posed alone
+            N = np.array([_inverse(M) for M in normal])
+        solutions = _solutions(
+            Rs.reshape(-1, 3, 3), ts.reshape(-1, 3), sq.ravel(), n, J.reshape(-1, 2 * n, 6), N.reshape(-1, 6, 6), model, params
+        )
+        for r, k in enumerate(members):
+            yield group[k][0], solutions[r * m : (r + 1) * m]
+
+
+def _refine(Rs, ts, X, S, w, P, params: CorneaParams):
+    """IPPE's starts (K, m, 3, 3) and (K, m, 3) of K markers refined by ``refine_steps`` Gauss–Newton
+    steps on the linearised residuals (patches X (K, 1, n, 3), ray origins S and directions w
+    (K, 1, n, 3), angle-to-pixel maps P (K, 1, n, 2, 3)); a start whose cost rose is kept. Returns
+    the poses and their Jacobians (K, m, 2n, 6)."""
     start_R, start_t = Rs, ts
     RX, depth, res = _linearised(Rs, ts, X, S, w, P)
-    start_cost = (res * res).sum(axis=(1, 2))
+    start_cost = (res * res).sum(axis=(-2, -1))
     for _ in range(params.refine_steps):
         J = _jacobian(RX, depth, res, w, P)
-        Jt = J.transpose(0, 2, 1)
-        step = -np.linalg.solve(Jt @ J + _DAMPING, Jt @ res.reshape(len(Rs), 2 * n, 1))[:, :, 0]
-        Rs = so3_exp_many(step[:, :3]) @ Rs
-        ts = ts + step[:, 3:]
+        Jt = J.swapaxes(-1, -2)
+        step = -np.linalg.solve(Jt @ J + _DAMPING, Jt @ res.reshape(J.shape[:-1] + (1,)))[..., 0]
+        Rs = so3_exp_many(step[..., :3]) @ Rs
+        ts = ts + step[..., 3:]
         RX, depth, res = _linearised(Rs, ts, X, S, w, P)
-    worse = (res * res).sum(axis=(1, 2)) > start_cost
+    worse = (res * res).sum(axis=(-2, -1)) > start_cost
     if worse.any():  # IPPE's starts lie in the basin of convergence; one whose cost rose keeps its start
-        Rs, ts = np.where(worse[:, None, None], start_R, Rs), np.where(worse[:, None], start_t, ts)
+        Rs, ts = np.where(worse[..., None, None], start_R, Rs), np.where(worse[..., None], start_t, ts)
         RX, depth, res = _linearised(Rs, ts, X, S, w, P)
-    J = _jacobian(RX, depth, res, w, P)  # at the refined poses: the covariance's, and the next frame's warm step
-    # The exact forward check of the refined poses: the error, the residual variance.
-    d = _Glints(px, lateral[:n], cornea, eye, model.camera).residuals(Rs @ X.T + ts[:, :, None])
-    return _solutions(Rs, ts, (d * d).sum(axis=(1, 2)), n, J, _inverse(J.transpose(0, 2, 1) @ J), model, params)
+    return Rs, ts, _jacobian(RX, depth, res, w, P)  # at the refined poses: the covariance's, and the next frame's warm step
 
 
 def follow_cornea_pose(
@@ -738,24 +796,23 @@ def _linearised(Rs, ts, X, S, w, P):
     the exact forward projection. Returns the patches turned by each pose (m, n, 3), the depths
     w·u (m, n, 1) and the residuals (m, n, 2).
     """
-    RX = X @ Rs.transpose(0, 2, 1)  # (m, n, 3)
-    u = RX + (ts[:, None, :] - S)
-    depth = (u * w).sum(axis=2)[:, :, None]
+    RX = X @ Rs.swapaxes(-1, -2)  # (..., m, n, 3)
+    u = RX + (ts[..., None, :] - S)
+    depth = (u * w).sum(axis=-1)[..., None]
     return RX, depth, (P @ u[..., None])[..., 0] / depth
 
 
 def _jacobian(RX, depth, res, w, P):
     """The residuals' Jacobian (m, 2n, 6) by (δω, δt): rotations perturbed on the left
     (R ← exp([δω]×)·R), translations additively (mm)."""
-    m, n = RX.shape[:2]
-    d_u = (P - res[..., None] * w[:, None, :]) / depth[..., None]  # (m, n, 2, 3)
-    p = RX[:, :, None, :]  # du/dω = −[R X]×, so each row g of d_u gives (R X) × g
-    J = np.empty((m, n, 2, 6))
+    d_u = (P - res[..., None] * w[..., None, :]) / depth[..., None]  # (..., m, n, 2, 3)
+    p = RX[..., None, :]  # du/dω = −[R X]×, so each row g of d_u gives (R X) × g
+    J = np.empty(RX.shape[:-1] + (2, 6))
     J[..., 0] = p[..., 1] * d_u[..., 2] - p[..., 2] * d_u[..., 1]
     J[..., 1] = p[..., 2] * d_u[..., 0] - p[..., 0] * d_u[..., 2]
     J[..., 2] = p[..., 0] * d_u[..., 1] - p[..., 1] * d_u[..., 0]
     J[..., 3:] = d_u
-    return J.reshape(m, 2 * n, 6)
+    return J.reshape(RX.shape[:-2] + (2 * RX.shape[-2], 6))
 
 
 def _covariance_to_head(covariance_cam: np.ndarray, model: EyeRig) -> np.ndarray:
@@ -773,4 +830,5 @@ __all__ = [
     "follow_cornea_pose",
     "follow_cornea_poses",
     "solve_cornea_pose",
+    "solve_cornea_poses",
 ]

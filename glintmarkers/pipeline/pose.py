@@ -68,6 +68,7 @@ from glintmarkers.pipeline.cornea import (
     follow_cornea_pose,
     follow_cornea_poses,
     solve_cornea_pose,
+    solve_cornea_poses,
 )
 from glintmarkers.pipeline.results import RawPose
 
@@ -480,10 +481,23 @@ class PoseStage:
         pixels = [np.asarray(px, dtype=float) for _, px, _ in markers]
         keys = [None if marker is None else (int(marker[0]), tuple(int(i) for i in marker[1])) for _, _, marker in markers]
         followed = self._follow(objects, pixels, keys) if tracked and self._cornea is not None else {}
+        solved = self._from_scratch(objects, pixels, keys, followed) if self._cornea is not None else {}
         return [
-            self._measure(obj, px, key, tracked, followed.get(i, _UNSET))
+            self._measure(obj, px, key, tracked, followed.get(i, _UNSET), solved.get(i, _UNSET))
             for i, (obj, px, key) in enumerate(zip(objects, pixels, keys))
         ]
+
+    def _from_scratch(
+        self, objects: list[np.ndarray], pixels: list[np.ndarray], keys: list, followed: dict
+    ) -> dict[int, tuple[CorneaSolution, ...]]:
+        """The model-based poses from scratch of the markers that certainly need one, all at once
+        (:func:`~glintmarkers.pipeline.cornea.solve_cornea_poses`): those not followed from the last
+        frame, or whose warm start did not converge. A repeated ID's readings are left to
+        :meth:`_model_based` (each changes the other's warm start)."""
+        ids = Counter(key[0] for key in keys if key is not None)
+        chosen = [i for i, key in enumerate(keys) if (key is None or ids[key[0]] == 1) and followed.get(i) is None]
+        solved = solve_cornea_poses([(objects[i], pixels[i]) for i in chosen], self.model, self._cornea, self.params.cornea)
+        return dict(zip(chosen, solved))
 
     def _follow(
         self, objects: list[np.ndarray], pixels: list[np.ndarray], keys: list
@@ -500,12 +514,13 @@ class PoseStage:
         solved = follow_cornea_poses([item for _, item in chosen], self.model, self._cornea, self.params.cornea)
         return {i: s for (i, _), s in zip(chosen, solved)}
 
-    def _measure(self, obj: np.ndarray, pixels: np.ndarray, key, tracked: bool, followed) -> Measurement | None:
-        """One marker's measurement (:meth:`measure`); ``followed``: its warm start if already stepped."""
+    def _measure(self, obj: np.ndarray, pixels: np.ndarray, key, tracked: bool, followed, scratch) -> Measurement | None:
+        """One marker's measurement (:meth:`measure`); ``followed``: its warm start if already stepped,
+        ``scratch``: its pose from scratch if already solved (else ``_UNSET``)."""
         method = self.params.method
         model_based: tuple[Solution, ...] = ()
         if self._cornea is not None:
-            model_based = self._model_based(obj, pixels, key, tracked, followed)
+            model_based = self._model_based(obj, pixels, key, tracked, followed, scratch)
         if method == "cornea":
             return Measurement(method, model_based) if model_based else None
         planar = planar_solutions(np.column_stack([obj / 1000.0, np.zeros(len(obj))]), pixels, self.camera)
@@ -516,9 +531,10 @@ class PoseStage:
             planar = _through_cornea(planar, model_based, self.model, normal, self.params.association_margin_deg)
         return Measurement(method, planar)
 
-    def _model_based(self, obj: np.ndarray, pixels: np.ndarray, key, tracked: bool, followed) -> tuple[Solution, ...]:
+    def _model_based(self, obj: np.ndarray, pixels: np.ndarray, key, tracked: bool, followed, scratch) -> tuple[Solution, ...]:
         """The model-based solutions, warm-started on a tracked frame when the marker's last ones allow
-        (``followed``: that warm start already stepped, or ``_UNSET``)."""
+        (``followed``: that warm start already stepped, ``scratch``: the pose from scratch already
+        solved; each else ``_UNSET``)."""
         params, solved, solutions = self.params.cornea, None, None
         if tracked and key is not None:
             last = self._last.get(key[0])
@@ -538,7 +554,7 @@ class PoseStage:
             else:
                 self.follow_outcomes["from scratch"] += 1
         if solved is None:
-            solved = solve_cornea_pose(obj, pixels, self.model, self._cornea, params)
+            solved = solve_cornea_pose(obj, pixels, self.model, self._cornea, params) if scratch is _UNSET else scratch
             solutions = _as_solutions(solved, len(obj))
         if key is not None:
             last = self._last.get(key[0])
