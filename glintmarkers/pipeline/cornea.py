@@ -25,6 +25,9 @@ the reflection instead, with the same optics the renderer uses (:mod:`glintmarke
    refined solution is then scored by the exact forward projection (the reflection point of
    each predicted patch, Newton from the observed one, projected with the camera model), and
    its covariance is s²(JᵀJ)⁻¹ with s² the residual variance (floored at the glint noise).
+   A frame's markers posed from scratch are posed together (:func:`solve_cornea_poses`): those
+   with the same number of glints share one back-projection, one refinement and one forward
+   check (IPPE still per marker), with the same results as one at a time.
 3. **Tracked frames** (:func:`follow_cornea_pose`). A marker followed from the last frame, with
    the same patches, keeps both hypotheses: each starts where its constant velocity takes it and
    takes Gauss–Newton steps with the last frame's Jacobian on the exact forward residuals (no

@@ -18,6 +18,7 @@ from glintmarkers.pipeline.cornea import (
     follow_cornea_pose,
     follow_cornea_poses,
     solve_cornea_pose,
+    solve_cornea_poses,
 )
 from glintmarkers.pipeline.pose import PoseParams, PoseStage
 from glintmarkers.sim import study1
@@ -171,6 +172,27 @@ def test_a_frames_markers_followed_together_are_each_followed_alone():
             assert np.allclose(s.R_cam, t.R_cam, rtol=0, atol=1e-9) and np.allclose(s.t_cam_mm, t.t_cam_mm, rtol=0, atol=1e-9)
             assert s.error_px == pytest.approx(t.error_px, abs=1e-9)
             assert np.allclose(s.covariance, t.covariance, rtol=1e-9, atol=0) and np.allclose(s.motion, t.motion, atol=1e-9)
+
+
+def test_a_frames_markers_posed_from_scratch_together_are_each_posed_alone():
+    """The batch of poses from scratch (markers with the same number of glints back-projected and
+    refined together) gives each marker its own result, bit for bit: two markers of 16 glints, two
+    of 12, one of 7, one too small, one whose rays miss the cornea and one IPPE cannot solve."""
+    cornea = estimate_cornea(MODEL, pupil_ellipse(ASPHERIC, GAZE))
+    rng = np.random.default_rng(5)
+    full = [glints(20.0 + 10.0 * k, -8.0, 4.0, (0.2 - 0.4 * k, -0.1, 3.0)) + rng.normal(0, 0.02, (16, 2)) for k in range(2)]
+    some = np.array([0, 3, 5, 6, 9, 12, 15])
+    row = np.arange(4)  # one row of glints: collinear, no IPPE solution
+    markers = [(SQUARE, full[0]), (SQUARE[:12], full[1][:12]), (SQUARE[some], full[0][some]), (SQUARE, full[1])]
+    markers += [(SQUARE[:12], full[0][:12]), (SQUARE[:3], full[0][:3]), (SQUARE, full[0] + 3000.0), (SQUARE[row], full[0][row])]
+    together = solve_cornea_poses(markers, MODEL, cornea)
+    alone = [solve_cornea_pose(obj, px, MODEL, cornea) for obj, px in markers]
+    assert [len(a) for a in alone] == [len(t) for t in together] == [2, 2, 2, 2, 2, 0, 0, 0]
+    for a, b in zip(alone, together):
+        for s, t in zip(a, b):
+            assert s.error_px == t.error_px and np.array_equal(s.R_cam, t.R_cam) and np.array_equal(s.t_cam_mm, t.t_cam_mm)
+            assert np.array_equal(s.covariance, t.covariance) and np.array_equal(s.jacobian, t.jacobian)
+            assert np.array_equal(s.normal_inverse, t.normal_inverse) and np.array_equal(s.position_m, t.position_m)
 
 
 def test_measure_frame_gives_what_one_marker_at_a_time_gives():
