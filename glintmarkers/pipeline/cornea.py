@@ -425,24 +425,39 @@ def _solve_group(group, back, model: EyeRig, cornea: Cornea, params: CorneaParam
         if found:
             by_count.setdefault(len(found), []).append(k)
     for members in by_count.values():  # markers with the same number of IPPE solutions (two, but for a degenerate IPPE)
-        pick = slice(None) if len(members) == K else members  # a view, not a gather, when every marker is solved
-        X = np.zeros((len(members), 1, n, 3))
-        X[:, 0, :, :2] = np.array([group[k][1] for k in members])
-        pixels = np.concatenate([group[k][2] for k in members]) if len(members) > 1 else group[members[0]][2]
-        Rs = np.array([[R for R, _ in starts[k]] for k in members])
-        ts = np.array([[t for _, t in starts[k]] for k in members])
-        Rs, ts, J = _refine(Rs, ts, X, S_all[0, pick][:, None], w_all[0, pick][:, None], P[pick][:, None], params)
-        m = Rs.shape[1]
+        if len(members) == 1:  # one marker: its arrays without the markers' axis (no transposes, no gathers)
+            k = members[0]
+            X, pixels, S, w, P_k, lat = np.zeros((n, 3)), group[k][2], S_all[0, k], w_all[0, k], P[k], lateral[0, k]
+            X[:, :2] = group[k][1]
+            Rs, ts = np.array([R for R, _ in starts[k]]), np.array([t for _, t in starts[k]])
+        else:
+            X = np.zeros((len(members), 1, n, 3))
+            X[:, 0, :, :2] = np.array([group[k][1] for k in members])
+            pixels = np.concatenate([group[k][2] for k in members])
+            pick = slice(None) if len(members) == K else members  # a view, not a gather, when every marker is solved
+            S, w, P_k, lat = S_all[0, pick][:, None], w_all[0, pick][:, None], P[pick][:, None], lateral[0, pick]
+            Rs = np.array([[R for R, _ in starts[k]] for k in members])
+            ts = np.array([[t for _, t in starts[k]] for k in members])
+        Rs, ts, J = _refine(Rs, ts, X, S, w, P_k, params)
+        m = Rs.shape[-3]
         # The exact forward check of the refined poses: the error, the residual variance.
-        glints = _Glints(pixels, lateral[0, pick].reshape(-1, 3), cornea, model.eye, model.camera)
-        points = (Rs @ X.transpose(0, 1, 3, 2) + ts[..., None]).transpose(1, 2, 0, 3).reshape(m, 3, -1)
-        d = glints.residuals(points).reshape(m, len(members), n, 2).transpose(1, 0, 2, 3)
+        glints = _Glints(pixels, lat.reshape(-1, 3), cornea, model.eye, model.camera)
+        points = Rs @ X.swapaxes(-1, -2) + ts[..., None]  # ((K,) m, 3, n)
+        if len(members) == 1:
+            d = glints.residuals(points)
+            N = _inverse(J.swapaxes(-1, -2) @ J)
+        else:
+            d = (
+                glints.residuals(points.transpose(1, 2, 0, 3).reshape(m, 3, -1))
+                .reshape(m, len(members), n, 2)
+                .transpose(1, 0, 2, 3)
+            )
+            normal = J.swapaxes(-1, -2) @ J
+            try:
+                N = np.linalg.inv(normal)
+            except np.linalg.LinAlgError:  # one marker degenerate: each inverted on its own, as when posed alone
+                N = np.array([_inverse(M) for M in normal])
         sq = (d * d).reshape(len(members), m, 2 * n).sum(axis=-1)
-        normal = J.transpose(0, 1, 3, 2) @ J
-        try:
-            N = np.linalg.inv(normal)
-        except np.linalg.LinAlgError:  # one marker degenerate: each inverted on its own, as when posed alone
-            N = np.array([_inverse(M) for M in normal])
         solutions = _solutions(
             Rs.reshape(-1, 3, 3), ts.reshape(-1, 3), sq.ravel(), n, J.reshape(-1, 2 * n, 6), N.reshape(-1, 6, 6), model, params
         )
@@ -451,10 +466,10 @@ def _solve_group(group, back, model: EyeRig, cornea: Cornea, params: CorneaParam
 
 
 def _refine(Rs, ts, X, S, w, P, params: CorneaParams):
-    """IPPE's starts (K, m, 3, 3) and (K, m, 3) of K markers refined by ``refine_steps`` Gauss–Newton
-    steps on the linearised residuals (patches X (K, 1, n, 3), ray origins S and directions w
-    (K, 1, n, 3), angle-to-pixel maps P (K, 1, n, 2, 3)); a start whose cost rose is kept. Returns
-    the poses and their Jacobians (K, m, 2n, 6)."""
+    """IPPE's starts ((K,) m, 3, 3) and ((K,) m, 3) of one marker or K refined by ``refine_steps``
+    Gauss–Newton steps on the linearised residuals (patches X (n, 3) or (K, 1, n, 3); ray origins
+    S and directions w, (n, 3) or (K, 1, n, 3); angle-to-pixel maps P, (n, 2, 3) or (K, 1, n, 2, 3));
+    a start whose cost rose is kept. Returns the poses and their Jacobians ((K,) m, 2n, 6)."""
     start_R, start_t = Rs, ts
     RX, depth, res = _linearised(Rs, ts, X, S, w, P)
     start_cost = (res * res).sum(axis=(-2, -1))
