@@ -25,6 +25,9 @@ the reflection instead, with the same optics the renderer uses (:mod:`glintmarke
    refined solution is then scored by the exact forward projection (the reflection point of
    each predicted patch, Newton from the observed one, projected with the camera model), and
    its covariance is s²(JᵀJ)⁻¹ with s² the residual variance (floored at the glint noise).
+   A frame's markers posed from scratch are posed together (:func:`solve_cornea_poses`): those
+   with the same number of glints share one back-projection, one refinement and one forward
+   check (IPPE still per marker), with the same results as one at a time.
 3. **Tracked frames** (:func:`follow_cornea_pose`). A marker followed from the last frame, with
    the same patches, keeps both hypotheses: each starts where its constant velocity takes it and
    takes Gauss–Newton steps with the last frame's Jacobian on the exact forward residuals (no
@@ -372,43 +375,116 @@ def solve_cornea_pose(
     z = 0); ``pixels`` their glints (n, 2). Returns one or two :class:`CorneaSolution`, or an
     empty tuple with fewer than four glints, rays that miss the cornea, or an IPPE failure.
     """
-    obj = np.asarray(object_points_mm, dtype=float)[:, :2]
-    px = np.asarray(pixels, dtype=float).reshape(-1, 2)
-    n = len(obj)
-    if n < 4:
-        return ()
-    eye = model.eye
-    back = _back_project(model.camera, cornea, eye, (px + _PIXEL_OFFSETS).reshape(-1, 2))
-    if back is None:  # a ray missed the cornea
-        return ()
-    lateral, S_all, w_all = back
-    S, w = S_all[:n], w_all[:n]
-    starts = _ippe_on_bearings(obj, S, w)
-    if not starts:
-        return ()
-    P = _angle_to_pixel_maps(w, w_all[n : 2 * n], w_all[2 * n :])
-    X = np.zeros((n, 3))
-    X[:, :2] = obj
-    Rs = np.array([R for R, _ in starts])
-    ts = np.array([t for _, t in starts])
+    return solve_cornea_poses([(object_points_mm, pixels)], model, cornea, params)[0]
+
+
+def solve_cornea_poses(
+    markers: Sequence[tuple[np.ndarray, np.ndarray]],
+    model: EyeRig,
+    cornea: Cornea,
+    params: CorneaParams = CorneaParams(),
+) -> list[tuple[CorneaSolution, ...]]:
+    """:func:`solve_cornea_pose` of each of one frame's markers, given as (object points, pixels):
+    the markers with the same number of glints back-projected and refined together (IPPE per
+    marker), with the same results (numpy's per-call cost, not the arithmetic, is what a few
+    markers of 4–9 glints spend)."""
+    out: list[tuple[CorneaSolution, ...]] = [()] * len(markers)
+    groups: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
+    for i, (obj, pixels) in enumerate(markers):
+        obj = np.asarray(obj, dtype=float)[:, :2]
+        if len(obj) >= 4:
+            groups.setdefault(len(obj), []).append((i, obj, np.asarray(pixels, dtype=float).reshape(-1, 2)))
+    for group in groups.values():
+        back = _back_project(model.camera, cornea, model.eye, _offset_pixels([px for _, _, px in group]))
+        if back is None and len(group) > 1:  # a ray missed: only its own marker gives way
+            for i, obj, px in group:
+                out[i] = solve_cornea_poses([(obj, px)], model, cornea, params)[0]
+        elif back is not None:
+            for i, solved in _solve_group(group, back, model, cornea, params):
+                out[i] = solved
+    return out
+
+
+def _offset_pixels(pixels: list[np.ndarray]) -> np.ndarray:
+    """The glints of K markers of n glints, then moved by ``_PIXEL_STEP`` along x and y: (3 K n, 2)."""
+    if len(pixels) == 1:
+        return (pixels[0] + _PIXEL_OFFSETS).reshape(-1, 2)
+    return (np.array(pixels)[None] + _PIXEL_OFFSETS[:, None]).reshape(-1, 2)
+
+
+def _solve_group(group, back, model: EyeRig, cornea: Cornea, params: CorneaParams):
+    """The poses from scratch of K markers of n glints each (``group``: (index, patches, glints)),
+    back-projected together (``back``: :func:`_back_project` of their offset glints); yields
+    (index, solutions) of each marker IPPE solved."""
+    K, n = len(group), len(group[0][1])
+    lateral, S_all, w_all = (a.reshape(3, K, n, 3) for a in back)
+    starts = [_ippe_on_bearings(obj, S_all[0, k], w_all[0, k]) for k, (_, obj, _) in enumerate(group)]
+    P = _angle_to_pixel_maps(w_all[0].reshape(-1, 3), w_all[1].reshape(-1, 3), w_all[2].reshape(-1, 3)).reshape(K, n, 2, 3)
+    by_count: dict[int, list[int]] = {}
+    for k, found in enumerate(starts):
+        if found:
+            by_count.setdefault(len(found), []).append(k)
+    for members in by_count.values():  # markers with the same number of IPPE solutions (two, but for a degenerate IPPE)
+        if len(members) == 1:  # one marker: its arrays without the markers' axis (no transposes, no gathers)
+            k = members[0]
+            X, pixels, S, w, P_k, lat = np.zeros((n, 3)), group[k][2], S_all[0, k], w_all[0, k], P[k], lateral[0, k]
+            X[:, :2] = group[k][1]
+            Rs, ts = np.array([R for R, _ in starts[k]]), np.array([t for _, t in starts[k]])
+        else:
+            X = np.zeros((len(members), 1, n, 3))
+            X[:, 0, :, :2] = np.array([group[k][1] for k in members])
+            pixels = np.concatenate([group[k][2] for k in members])
+            pick = slice(None) if len(members) == K else members  # a view, not a gather, when every marker is solved
+            S, w, P_k, lat = S_all[0, pick][:, None], w_all[0, pick][:, None], P[pick][:, None], lateral[0, pick]
+            Rs = np.array([[R for R, _ in starts[k]] for k in members])
+            ts = np.array([[t for _, t in starts[k]] for k in members])
+        Rs, ts, J = _refine(Rs, ts, X, S, w, P_k, params)
+        m = Rs.shape[-3]
+        # The exact forward check of the refined poses: the error, the residual variance.
+        glints = _Glints(pixels, lat.reshape(-1, 3), cornea, model.eye, model.camera)
+        points = Rs @ X.swapaxes(-1, -2) + ts[..., None]  # ((K,) m, 3, n)
+        if len(members) == 1:
+            d = glints.residuals(points)
+            N = _inverse(J.swapaxes(-1, -2) @ J)
+        else:
+            d = (
+                glints.residuals(points.transpose(1, 2, 0, 3).reshape(m, 3, -1))
+                .reshape(m, len(members), n, 2)
+                .transpose(1, 0, 2, 3)
+            )
+            normal = J.swapaxes(-1, -2) @ J
+            try:
+                N = np.linalg.inv(normal)
+            except np.linalg.LinAlgError:  # one marker degenerate: each inverted on its own, as when posed alone
+                N = np.array([_inverse(M) for M in normal])
+        sq = (d * d).reshape(len(members), m, 2 * n).sum(axis=-1)
+        solutions = _solutions(
+            Rs.reshape(-1, 3, 3), ts.reshape(-1, 3), sq.ravel(), n, J.reshape(-1, 2 * n, 6), N.reshape(-1, 6, 6), model, params
+        )
+        for r, k in enumerate(members):
+            yield group[k][0], solutions[r * m : (r + 1) * m]
+
+
+def _refine(Rs, ts, X, S, w, P, params: CorneaParams):
+    """IPPE's starts ((K,) m, 3, 3) and ((K,) m, 3) of one marker or K refined by ``refine_steps``
+    Gauss–Newton steps on the linearised residuals (patches X (n, 3) or (K, 1, n, 3); ray origins
+    S and directions w, (n, 3) or (K, 1, n, 3); angle-to-pixel maps P, (n, 2, 3) or (K, 1, n, 2, 3));
+    a start whose cost rose is kept. Returns the poses and their Jacobians ((K,) m, 2n, 6)."""
     start_R, start_t = Rs, ts
     RX, depth, res = _linearised(Rs, ts, X, S, w, P)
-    start_cost = (res * res).sum(axis=(1, 2))
+    start_cost = (res * res).sum(axis=(-2, -1))
     for _ in range(params.refine_steps):
         J = _jacobian(RX, depth, res, w, P)
-        Jt = J.transpose(0, 2, 1)
-        step = -np.linalg.solve(Jt @ J + _DAMPING, Jt @ res.reshape(len(Rs), 2 * n, 1))[:, :, 0]
-        Rs = np.array([so3_exp(s[:3]) @ R for s, R in zip(step, Rs)])
-        ts = ts + step[:, 3:]
+        Jt = J.swapaxes(-1, -2)
+        step = -np.linalg.solve(Jt @ J + _DAMPING, Jt @ res.reshape(J.shape[:-1] + (1,)))[..., 0]
+        Rs = so3_exp_many(step[..., :3]) @ Rs
+        ts = ts + step[..., 3:]
         RX, depth, res = _linearised(Rs, ts, X, S, w, P)
-    worse = (res * res).sum(axis=(1, 2)) > start_cost
+    worse = (res * res).sum(axis=(-2, -1)) > start_cost
     if worse.any():  # IPPE's starts lie in the basin of convergence; one whose cost rose keeps its start
-        Rs, ts = np.where(worse[:, None, None], start_R, Rs), np.where(worse[:, None], start_t, ts)
+        Rs, ts = np.where(worse[..., None, None], start_R, Rs), np.where(worse[..., None], start_t, ts)
         RX, depth, res = _linearised(Rs, ts, X, S, w, P)
-    J = _jacobian(RX, depth, res, w, P)  # at the refined poses: the covariance's, and the next frame's warm step
-    # The exact forward check of the refined poses: the error, the residual variance.
-    d = _Glints(px, lateral[:n], cornea, eye, model.camera).residuals(Rs @ X.T + ts[:, :, None])
-    return _solutions(Rs, ts, (d * d).sum(axis=(1, 2)), n, J, _inverse(J.transpose(0, 2, 1) @ J), model, params)
+    return Rs, ts, _jacobian(RX, depth, res, w, P)  # at the refined poses: the covariance's, and the next frame's warm step
 
 
 def follow_cornea_pose(
@@ -528,22 +604,26 @@ def _follow_group(group, lateral: np.ndarray, model: EyeRig, cornea: Cornea, par
                 settled[j], found[j] = True, (Rs[j], ts[j], cost[j])  # views: Rs and ts are replaced, not written
         if all(settled) or k == params.follow_steps:
             break  # the rest: the last frame's linearisation no longer reaches the optimum, pose from scratch
-        go = np.array(moving)
-        Rs = np.where(go[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
-        ts = ts + np.where(go[..., None], step[..., 3:], 0.0)
+        if all(all(row) for row in moving):  # every hypothesis steps (no mask to apply)
+            Rs, ts = so3_exp_many(step[..., :3]) @ Rs, ts + step[..., 3:]
+        else:
+            go = np.array(moving)
+            Rs = np.where(go[..., None, None], so3_exp_many(step[..., :3]) @ Rs, Rs)
+            ts = ts + np.where(go[..., None], step[..., 3:], 0.0)
     done = [j for j in range(K) if settled[j]]
     if not done:
         return [None] * K
+    kept = slice(None) if len(done) == K else done  # a view, not a gather, when every marker converged
     R_done = np.array([found[j][0] for j in done])
     t_done = np.array([found[j][1] for j in done])
-    motion = np.concatenate([so3_log_many(R_done @ last_R[done].transpose(0, 1, 3, 2)), t_done - last_t[done]], axis=-1)
+    motion = np.concatenate([so3_log_many(R_done @ last_R[kept].transpose(0, 1, 3, 2)), t_done - last_t[kept]], axis=-1)
     solutions = _solutions(
         R_done.reshape(-1, 3, 3),
         t_done.reshape(-1, 3),
-        np.concatenate([found[j][2] for j in done]),
-        np.repeat(np.array(sizes)[done], m),
+        np.concatenate([found[j][2] for j in done]) if len(done) > 1 else found[done[0]][2],
+        n if not padded else np.repeat(np.array(sizes)[done], m),
         [s.jacobian for j in done for s in group[j][2]],
-        N[done].reshape(-1, 6, 6),
+        N[kept].reshape(-1, 6, 6),
         model,
         params,
         list(motion.reshape(-1, 6)),
@@ -578,8 +658,10 @@ def _reflection_points(camera: Camera, cornea: Cornea, eye: EyeModel, pixels: np
     """Where the camera rays through ``pixels`` (k, 2) meet the anterior cornea, in the lateral frame
     (k, 3) (:func:`_back_project`'s first part, all a tracked frame needs; ``v``: the rays in the
     lateral frame when known); ``None`` when a ray misses."""
-    if v is None:
-        v = camera_rays(camera, pixels) @ cornea.lateral_frame.T
+    if v is None:  # ``camera_rays``' arithmetic (the residuals' Newton start must be bit-identical), without its guards
+        v = np.ones((len(pixels), 3))
+        v[:, :2] = camera.undistort_points(pixels)
+        v = (v / np.sqrt((v * v).sum(axis=-1, keepdims=True))) @ cornea.lateral_frame.T
     R, Q = eye.cornea_radius_mm, eye.asphericity
     ox, oy, oz = (-(cornea.lateral_frame @ cornea.pose.apex_head_mm)).tolist()  # the camera centre
     a = (v * v) @ np.array([1.0, 1.0, 1.0 + Q])
@@ -601,7 +683,7 @@ class _Glints:
     """
 
     def __init__(self, pixels: np.ndarray, lateral: np.ndarray, cornea: Cornea, eye: EyeModel, camera: Camera):
-        self.pixels, self.camera = pixels, camera
+        self.pixels, self.camera, self.distorted = pixels, camera, camera.has_distortion
         self.apex, self.basis = cornea.pose.apex_head_mm, cornea.lateral_frame
         R, Q = self.R, self.Q = eye.cornea_radius_mm, eye.asphericity
         # What does not depend on the posed patches, once per marker: the observed reflection points'
@@ -628,15 +710,20 @@ class _Glints:
         det = (j11 * j22 - j12 * j21) / _NEWTON_STEP
         sx = x - (j22 * f1 - j12 * f2) / det
         sy = y - (j11 * f2 - j21 * f1) / det
-        lateral = np.stack([sx, sy, -_conic_depth(sx * sx + sy * sy, self.R, self.Q)], axis=-1)  # (m, n, 3)
+        lateral = np.empty((m, n, 3))  # filled in place: np.stack's dispatch costs more than its arithmetic here
+        lateral[..., 0], lateral[..., 1] = sx, sy
+        lateral[..., 2] = -_conic_depth(sx * sx + sy * sy, self.R, self.Q)
         reflection = lateral @ self.basis + self.apex
-        if self.camera.has_distortion:
-            pixels = self.camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2)
-        else:
-            (fx, skew, cx), (_, fy, cy), _ = self.camera.K
-            u, v = reflection[..., 0] / reflection[..., 2], reflection[..., 1] / reflection[..., 2]
-            pixels = np.stack([fx * u + skew * v + cx, fy * v + cy], axis=-1)
-        return pixels - self.pixels
+        if self.distorted:
+            return self.camera.project(reflection.reshape(-1, 3)).reshape(m, n, 2) - self.pixels
+        (fx, skew, cx), (_, fy, cy), _ = self.camera.K
+        z = reflection[..., 2]
+        u, v = reflection[..., 0] / z, reflection[..., 1] / z
+        pixels = np.empty((m, n, 2))
+        pixels[..., 0] = fx * u + skew * v + cx
+        pixels[..., 1] = fy * v + cy
+        pixels -= self.pixels
+        return pixels
 
 
 #: Forward-difference step (mm) of the Newton step on the surface, and the offsets of its three evaluations.
@@ -681,7 +768,9 @@ def _angle_to_pixel_maps(w: np.ndarray, w_dx: np.ndarray, w_dy: np.ndarray) -> n
     axes = np.zeros((len(w), 2, 3))
     axes[:, 0, 1], axes[:, 0, 2] = a1, a2
     axes[:, 1, 0], axes[:, 1, 1], axes[:, 1, 2] = wy * a2 - wz * a1, -(wx * a2), wx * a1  # b = w × a
-    d = axes @ np.stack([w_dx, w_dy], axis=2)  # (n, 2, 2): d angle_i / d pixel_j × step
+    moved = np.empty((len(w), 3, 2))  # the moved rays as columns (filled in place: np.stack costs more)
+    moved[..., 0], moved[..., 1] = w_dx, w_dy
+    d = axes @ moved  # (n, 2, 2): d angle_i / d pixel_j × step
     det = (d[:, 0, 0] * d[:, 1, 1] - d[:, 0, 1] * d[:, 1, 0]) / _PIXEL_STEP
     inverse = np.empty_like(d)
     inverse[:, 0, 0], inverse[:, 0, 1] = d[:, 1, 1] / det, -d[:, 0, 1] / det
@@ -725,24 +814,23 @@ def _linearised(Rs, ts, X, S, w, P):
     the exact forward projection. Returns the patches turned by each pose (m, n, 3), the depths
     w·u (m, n, 1) and the residuals (m, n, 2).
     """
-    RX = X @ Rs.transpose(0, 2, 1)  # (m, n, 3)
-    u = RX + (ts[:, None, :] - S)
-    depth = (u * w).sum(axis=2)[:, :, None]
+    RX = X @ Rs.swapaxes(-1, -2)  # (..., m, n, 3)
+    u = RX + (ts[..., None, :] - S)
+    depth = (u * w).sum(axis=-1)[..., None]
     return RX, depth, (P @ u[..., None])[..., 0] / depth
 
 
 def _jacobian(RX, depth, res, w, P):
     """The residuals' Jacobian (m, 2n, 6) by (δω, δt): rotations perturbed on the left
     (R ← exp([δω]×)·R), translations additively (mm)."""
-    m, n = RX.shape[:2]
-    d_u = (P - res[..., None] * w[:, None, :]) / depth[..., None]  # (m, n, 2, 3)
-    p = RX[:, :, None, :]  # du/dω = −[R X]×, so each row g of d_u gives (R X) × g
-    J = np.empty((m, n, 2, 6))
+    d_u = (P - res[..., None] * w[..., None, :]) / depth[..., None]  # (..., m, n, 2, 3)
+    p = RX[..., None, :]  # du/dω = −[R X]×, so each row g of d_u gives (R X) × g
+    J = np.empty(RX.shape[:-1] + (2, 6))
     J[..., 0] = p[..., 1] * d_u[..., 2] - p[..., 2] * d_u[..., 1]
     J[..., 1] = p[..., 2] * d_u[..., 0] - p[..., 0] * d_u[..., 2]
     J[..., 2] = p[..., 0] * d_u[..., 1] - p[..., 1] * d_u[..., 0]
     J[..., 3:] = d_u
-    return J.reshape(m, 2 * n, 6)
+    return J.reshape(RX.shape[:-2] + (2 * RX.shape[-2], 6))
 
 
 def _covariance_to_head(covariance_cam: np.ndarray, model: EyeRig) -> np.ndarray:
@@ -760,4 +848,5 @@ __all__ = [
     "follow_cornea_pose",
     "follow_cornea_poses",
     "solve_cornea_pose",
+    "solve_cornea_poses",
 ]
