@@ -141,6 +141,24 @@ class PupilParams(Params):
     blob_opening: int = setting(
         3, "working px", "Size of the morphological opening that cuts thin dark links (lashes) from the blob."
     )
+    min_solidity: float = setting(
+        0.9,
+        "",
+        "A dark blob filling less of its convex hull than this has a dark spur (a lid's shadow, lashes) joined to the pupil: "
+        "it is opened again, wider (below). Pupils, whole or cut by a lid, fill 0.95 or more.",
+    )
+    spur_opening: float = setting(
+        0.2,
+        "minor axes",
+        "Size of that wider opening, relative to the minor axis of the spurred blob's ellipse: it cuts spurs narrower than "
+        "this and leaves a pupil, whose curvature radius is larger, whole.",
+    )
+    max_glint_area: float = setting(
+        0.5,
+        "pupil discs",
+        "A bright region larger than this fraction of the pupil's disc (the seed's radius) is overexposed skin or sclera, "
+        "not a glint: it is left as it is, not filled (filled from the pupil's border it would darken into a false blob).",
+    )
     min_axis: float = setting(2.0, "working px", "Smallest minor axis of an ellipse that can be a pupil.")
     edge_smoothing: float = setting(
         1.0 / 120.0, "minor axes", "Gaussian σ of the smoothing before Canny, relative to the blob's minor axis."
@@ -425,14 +443,14 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     full = grey[y0:y1, x0:x1]
     patch = full if factor == 1 else cv2.resize(full, None, fx=1 / factor, fy=1 / factor, interpolation=cv2.INTER_AREA)
     glints = _glint_mask(full, seed.iris_level + params.glint_level * (255.0 - seed.iris_level), factor)
+    glints = _without_large(glints, params.max_glint_area * math.pi * (seed.radius / factor) ** 2)
     levels = _refine_levels(patch, seed, params)
     if levels is None:
         return Pupil(None, 0.0, True, roi)
     pupil_level, iris_level = levels
     clean, glint_mask = remove_glints(patch, glints, params)
     local_seed = ((seed.cx - x0 + 0.5) / factor - 0.5, (seed.cy - y0 + 0.5) / factor - 0.5)
-    blob = dark_blob(clean, local_seed, pupil_level + params.blob_level * (iris_level - pupil_level), params.blob_opening)
-    first = None if blob is None else _ellipse_from_contour(blob, params)
+    first = first_ellipse(clean, local_seed, pupil_level + params.blob_level * (iris_level - pupil_level), params)
     if first is None:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
     points, precise = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
@@ -475,6 +493,23 @@ def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
         blocks = found.reshape(-1, 2) // factor
         mask[blocks[:, 1], blocks[:, 0]] = True
     return mask
+
+
+def _without_large(mask: np.ndarray, max_area: float) -> np.ndarray:
+    """``mask`` without its connected components larger than ``max_area`` pixels.
+
+    In an overexposed frame (DeepVOG's demo video, frame 20: the iris level 232 DN, the skin
+    saturated) everything but the pupil passes the glint threshold; filled from the pupil's
+    border, that region turns a dark grey joined to the pupil. Glints are a small fraction of
+    the pupil; a larger bright region is left bright, which is what it is.
+    """
+    if not mask.any():
+        return mask
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+    large = stats[1:, cv2.CC_STAT_AREA] > max_area
+    if not large.any():
+        return mask
+    return mask & ~np.isin(labels, 1 + np.flatnonzero(large))
 
 
 def _refine_levels(patch: np.ndarray, seed: _Seed, params: PupilParams) -> tuple[float, float] | None:
@@ -563,6 +598,33 @@ def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float,
 
     contour = max(contours, key=rank)
     return contour.reshape(-1, 2) if len(contour) >= 5 else None
+
+
+def first_ellipse(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float, params: PupilParams) -> Ellipse | None:
+    """The ellipse of the dark blob at the seed (:func:`dark_blob`), its dark spurs cut.
+
+    A lid's shadow or a row of lashes joined to the pupil survives the ``blob_opening`` and
+    pulls the blob's hull, hence the first ellipse, out by a third of the pupil (DeepVOG's
+    demo video, frames 445–470: edges on the pupil's real border then fall outside
+    ``edge_band`` and the fit follows the shadow). Such a blob fills less than
+    ``min_solidity`` of its hull; it is opened again with a disc ``spur_opening`` × its
+    ellipse's minor axis wide, which cuts the spur and leaves the pupil whole.
+    """
+    blob = dark_blob(clean, seed_xy, threshold, params.blob_opening)
+    first = None if blob is None else _ellipse_from_contour(blob, params)
+    if first is None or _solidity(blob) >= params.min_solidity:
+        return first
+    opening = max(params.blob_opening, 2 * round(0.5 * params.spur_opening * first.minor) + 1)
+    cut = dark_blob(clean, seed_xy, threshold, opening)
+    cut_first = None if cut is None else _ellipse_from_contour(cut, params)
+    return first if cut_first is None else cut_first
+
+
+def _solidity(contour: np.ndarray) -> float:
+    """The area of a contour over that of its convex hull."""
+    points = contour.astype(np.float32)
+    hull = cv2.contourArea(cv2.convexHull(points))
+    return 1.0 if hull <= 0 else cv2.contourArea(points) / hull
 
 
 def _ellipse_from_contour(points: np.ndarray, params: PupilParams) -> Ellipse | None:
