@@ -153,6 +153,12 @@ class PupilParams(Params):
         "Size of that wider opening, relative to the minor axis of the spurred blob's ellipse: it cuts spurs narrower than "
         "this and leaves a pupil, whose curvature radius is larger, whole.",
     )
+    spur_max_area: float = setting(
+        0.25,
+        "",
+        "Most of the blob's area that cut may remove, and the cut blob must then fill ``min_solidity`` of its hull: "
+        "otherwise the blob was no pupil with a spur but a closed eye's lash line or crease, and it stays as it was.",
+    )
     max_glint_area: float = setting(
         0.5,
         "pupil discs",
@@ -505,7 +511,7 @@ def _without_large(mask: np.ndarray, max_area: float) -> np.ndarray:
     """
     if not mask.any():
         return mask
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
     large = stats[1:, cv2.CC_STAT_AREA] > max_area
     if not large.any():
         return mask
@@ -608,7 +614,10 @@ def first_ellipse(clean: np.ndarray, seed_xy: tuple[float, float], threshold: fl
     demo video, frames 445–470: edges on the pupil's real border then fall outside
     ``edge_band`` and the fit follows the shadow). Such a blob fills less than
     ``min_solidity`` of its hull; it is opened again with a disc ``spur_opening`` × its
-    ellipse's minor axis wide, which cuts the spur and leaves the pupil whole.
+    ellipse's minor axis wide, which cuts the spur and leaves the pupil whole. The cut is
+    kept only when what is left is solid and most of the blob (``spur_max_area``): a closed
+    eye's dark crease or lash line, cut so, falls apart into pieces or a fragment (rendered
+    blinks: a fifth to two thirds of the area left, or a still ragged outline).
     """
     blob = dark_blob(clean, seed_xy, threshold, params.blob_opening)
     first = None if blob is None else _ellipse_from_contour(blob, params)
@@ -616,15 +625,22 @@ def first_ellipse(clean: np.ndarray, seed_xy: tuple[float, float], threshold: fl
         return first
     opening = max(params.blob_opening, 2 * round(0.5 * params.spur_opening * first.minor) + 1)
     cut = dark_blob(clean, seed_xy, threshold, opening)
-    cut_first = None if cut is None else _ellipse_from_contour(cut, params)
+    if cut is None or _solidity(cut) < params.min_solidity:
+        return first
+    if _area(cut) < (1.0 - params.spur_max_area) * _area(blob):
+        return first
+    cut_first = _ellipse_from_contour(cut, params)
     return first if cut_first is None else cut_first
+
+
+def _area(contour: np.ndarray) -> float:
+    return cv2.contourArea(contour.astype(np.float32))
 
 
 def _solidity(contour: np.ndarray) -> float:
     """The area of a contour over that of its convex hull."""
-    points = contour.astype(np.float32)
-    hull = cv2.contourArea(cv2.convexHull(points))
-    return 1.0 if hull <= 0 else cv2.contourArea(points) / hull
+    hull = cv2.contourArea(cv2.convexHull(contour.astype(np.float32)))
+    return 1.0 if hull <= 0 else _area(contour) / hull
 
 
 def _ellipse_from_contour(points: np.ndarray, params: PupilParams) -> Ellipse | None:
