@@ -456,26 +456,35 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     pupil_level, iris_level = levels
     clean, glint_mask = remove_glints(patch, glints, params)
     local_seed = ((seed.cx - x0 + 0.5) / factor - 0.5, (seed.cy - y0 + 0.5) / factor - 0.5)
-    first = first_ellipse(clean, local_seed, pupil_level + params.blob_level * (iris_level - pupil_level), params)
-    if first is None:
+    firsts = first_ellipses(clean, local_seed, pupil_level + params.blob_level * (iris_level - pupil_level), params)
+    if not firsts:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
+    # a spurred blob and its cut are both fitted: the outline that looks more like a pupil wins (the uncut on a tie)
+    ellipse, confidence = max(
+        (_fitted_outline(clean, glint_mask, first, pupil_level, iris_level, params) for first in firsts),
+        key=lambda fitted: fitted[1],
+    )
+    found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
+    return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
+
+
+def _fitted_outline(
+    clean: np.ndarray, glint_mask: np.ndarray, first: Ellipse, pupil_level: float, iris_level: float, params: PupilParams
+) -> tuple[Ellipse, float]:
+    """Steps 5–8 from the first ellipse: the edges, the fit, its confidence and the placement."""
     points, precise = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
     every = precise.sum() < 5 or precise.all()  # glints all round: the imprecise rather than none
     fitting = points if every else points[precise]
     fitted = ransac_ellipse(fitting, first, params) if len(fitting) >= 5 else None
     if fitted is None:
-        ellipse = first
-        confidence = outline_confidence(clean, ellipse, points[:0], pupil_level, iris_level, params)
-    else:
-        ellipse, fit_distance = fitted
-        distance = fit_distance if every else ellipse.radial_distance(points)
-        inliers = points[distance < inlier_threshold(first, params)]
-        confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
-        # the outline is judged as found; the larger consensus and the tightened fit only place it
-        ellipse, fit_distance = larger_consensus(ellipse, fit_distance, fitting, first, params)
-        ellipse = tightened_fit(ellipse, fitting, first, params, fit_distance)
-    found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
-    return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
+        return first, outline_confidence(clean, first, points[:0], pupil_level, iris_level, params)
+    ellipse, fit_distance = fitted
+    distance = fit_distance if every else ellipse.radial_distance(points)
+    inliers = points[distance < inlier_threshold(first, params)]
+    confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
+    # the outline is judged as found; the larger consensus and the tightened fit only place it
+    ellipse, fit_distance = larger_consensus(ellipse, fit_distance, fitting, first, params)
+    return tightened_fit(ellipse, fitting, first, params, fit_distance), confidence
 
 
 def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
@@ -606,8 +615,9 @@ def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float,
     return contour.reshape(-1, 2) if len(contour) >= 5 else None
 
 
-def first_ellipse(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float, params: PupilParams) -> Ellipse | None:
-    """The ellipse of the dark blob at the seed (:func:`dark_blob`), its dark spurs cut.
+def first_ellipses(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float, params: PupilParams) -> tuple[Ellipse, ...]:
+    """The ellipse of the dark blob at the seed (:func:`dark_blob`) and, when the blob has a dark
+    spur, the ellipse of the blob with the spur cut: none, one or two first estimates.
 
     A lid's shadow or a row of lashes joined to the pupil survives the ``blob_opening`` and
     pulls the blob's hull, hence the first ellipse, out by a third of the pupil (DeepVOG's
@@ -615,22 +625,24 @@ def first_ellipse(clean: np.ndarray, seed_xy: tuple[float, float], threshold: fl
     ``edge_band`` and the fit follows the shadow). Such a blob fills less than
     ``min_solidity`` of its hull; it is opened again with a disc ``spur_opening`` × its
     ellipse's minor axis wide, which cuts the spur and leaves the pupil whole. The cut is
-    kept only when what is left is solid and most of the blob (``spur_max_area``): a closed
+    offered only when what is left is solid and most of the blob (``spur_max_area``): a closed
     eye's dark crease or lash line, cut so, falls apart into pieces or a fragment (rendered
-    blinks: a fifth to two thirds of the area left, or a still ragged outline).
+    blinks: a fifth to two thirds of the area left, or a still ragged outline). Both are
+    fitted (:func:`detect_in_region`): where glints cover much of the pupil, the "spur" can be
+    pupil between them, and the uncut blob's outline is the better one.
     """
     blob = dark_blob(clean, seed_xy, threshold, params.blob_opening)
     first = None if blob is None else _ellipse_from_contour(blob, params)
-    if first is None or _solidity(blob) >= params.min_solidity:
-        return first
+    if first is None:
+        return ()
+    if _solidity(blob) >= params.min_solidity:
+        return (first,)
     opening = max(params.blob_opening, 2 * round(0.5 * params.spur_opening * first.minor) + 1)
     cut = dark_blob(clean, seed_xy, threshold, opening)
-    if cut is None or _solidity(cut) < params.min_solidity:
-        return first
-    if _area(cut) < (1.0 - params.spur_max_area) * _area(blob):
-        return first
+    if cut is None or _solidity(cut) < params.min_solidity or _area(cut) < (1.0 - params.spur_max_area) * _area(blob):
+        return (first,)
     cut_first = _ellipse_from_contour(cut, params)
-    return first if cut_first is None else cut_first
+    return (first,) if cut_first is None else (first, cut_first)
 
 
 def _area(contour: np.ndarray) -> float:

@@ -278,3 +278,30 @@ def test_a_poor_ransac_sample_loses_to_the_first_estimate_refitted_on_its_inlier
     clean = true.points(300) + rng.normal(0.0, 0.1, (300, 2))
     fitted, fitted_distance = ransac_ellipse(clean, first, params)  # the direct fit holds the consensus
     assert larger_consensus(fitted, fitted_distance, clean, Ellipse(80.0, 40.0, 30.0, 30.0, 0.0), params)[0] is fitted
+
+
+def test_a_dark_spur_joined_to_the_pupil_is_cut_from_the_first_ellipse():
+    """A lid's shadow joined to the pupil (DeepVOG's demo video, frames 445–470) pulled the dark
+    blob's hull, hence the first ellipse, out so far that the real border fell outside the edge
+    band: the frame read as a blink. The blob is opened wider when it fills little of its hull."""
+    centre, axes = (300.3, 250.6), (100.0, 90.0)
+    frame = _eye(centre, axes, 10.0)
+    cv2.line(frame, (330, 210), (420, 165), 24, 14)  # a dark band from the pupil's upper right
+    pupil = PupilDetector().detect(frame)
+    assert not pupil.blink
+    assert math.dist(pupil.centre, centre) < 0.5
+    assert sorted(pupil.ellipse.axes) == pytest.approx(sorted(axes), rel=0.03)
+
+
+def test_an_overexposed_surround_is_not_filled_as_a_glint():
+    """With the iris and skin saturated (DeepVOG's demo video, frame 20) everything but the pupil
+    passes the glint threshold; filled from the pupil's border it became a dark ring joined to the
+    pupil. A bright region larger than half the pupil is left bright; the real glint is still filled."""
+    centre, axes = (320.4, 240.2), (90.0, 86.0)
+    frame = _eye(centre, axes, 0.0, glints=[(300, 250)])
+    frame = np.where(frame > 60, 255, frame).astype(np.uint8)  # all but the pupil saturated
+    frame[(frame == 255) & (np.random.default_rng(1).random(frame.shape) < 0.3)] = 232  # a little texture
+    pupil = PupilDetector().detect(frame)
+    assert not pupil.blink
+    assert math.dist(pupil.centre, centre) < 0.5
+    assert sorted(pupil.ellipse.axes) == pytest.approx(sorted(axes), rel=0.03)

@@ -96,3 +96,13 @@ def test_the_4k_centre_does_not_depend_on_where_the_working_grid_falls():
             errors.append(math.dist(found.centre, truth.pupil.ellipse.centre))
     print(f"centre error over {len(errors)} grid phases: {min(errors):.3f}–{max(errors):.3f} px")
     assert max(errors) < 0.3
+
+
+def test_a_closed_eyes_lashes_cut_wider_are_still_a_blink():
+    """A closed eye's lash tangle is a dark blob that fills little of its hull, like a pupil with a
+    lid's shadow joined to it; opened wider it falls apart into a ragged fragment. Taken as cut, it
+    read as a pupil (confidence 0.625, participant 4's frame 21 at 640×480): the cut is kept only
+    when what is left is solid and most of the blob."""
+    image, truth = _rendered(4, 21, "realistic", (640, 480))
+    assert truth.blinking and truth.pupil.visible_fraction == 0.0
+    assert PupilDetector().detect(image).blink
