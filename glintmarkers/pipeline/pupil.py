@@ -1,7 +1,7 @@
 """Pupil detection: our own classical coarse-to-fine detector (no PuRe/ElSe/ExCuSe code).
 
 1. **Coarse**: on a frame downscaled to ~320 px wide (clipped at its median so glints and
-   bright skin weigh nothing), a centre–surround box filter at a few radii finds the darkest
+   bright skin weigh nothing; a flat letterbox along its edges left out), a centre–surround box filter at a few radii finds the darkest
    disc with a brighter surround. Its inner and ring means estimate the pupil and iris levels,
    and the dark blob's outline on the coarse image its size.
    When the previous frame found a pupil, its region (moved by the pupil's last displacement)
@@ -12,9 +12,12 @@
    that is in *working pixels* means the same thing at any resolution.
 3. **Glint removal**: pixels brighter than ``glint_level`` of the way from the iris level to
    white (found at full resolution, so a small glint is not averaged away) are dilated and
-   filled from their surroundings before thresholding.
+   filled from their surroundings before thresholding; a bright region larger than half the
+   pupil is overexposed skin, not a glint, and stays as it is.
 4. **Blob**: threshold between the pupil and iris levels, keep the dark component at the seed;
-   its outer contour gives a first ellipse.
+   its outer contour gives a first ellipse. A blob that fills little of its hull (a lid's
+   shadow joined to it) is also opened wider; steps 5–8 then run from both first ellipses and
+   the more confident outline wins.
 5. **Edges**: Canny on the inpainted, smoothed region; keep edge pixels near the first ellipse
    whose gradient points outward, drop those next to a glint and those whose outside is much
    brighter than the iris (eyelid skin); move each to the gradient peak along its gradient.
@@ -87,6 +90,12 @@ class PupilParams(Params):
         0.15, "frame widths", "Largest pupil radius the coarse search tries (a dilated pupil close to the camera)."
     )
     radius_steps: int = setting(7, "", "Radii tried between the two, geometrically spaced.")
+    flat_span: float = setting(
+        8.0,
+        "DN",
+        "A row or column at the frame's edge whose coarse values (5th to 95th percentile) span no more than this is padding "
+        "(the letterbox of an analog capture), not image: the coarse search leaves it out, with the two lines next to it.",
+    )
     min_contrast: float = setting(
         12.0,
         "DN",
@@ -369,6 +378,8 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     # Nearest-neighbour sampling is enough when shrinking a lot: the box filters below average
     # hundreds of samples; a mild reduction averages (INTER_AREA) so no pixel is skipped.
     small = cv2.resize(grey, size, interpolation=cv2.INTER_NEAREST if scale * 2 < 1 else cv2.INTER_AREA)
+    row0, row1, col0, col1 = _content_box(small, params.flat_span)
+    small = small[row0:row1, col0:col1]
     small = np.minimum(small, np.uint8(_median(small)))  # glints and bright skin weigh nothing
     sw = small.shape[1]
     radii = np.maximum(np.geomspace(params.min_radius * sw, params.max_radius * sw, params.radius_steps), 1.0)
@@ -394,7 +405,44 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
         return None
     level = pupil_level + params.blob_level * (iris_level - pupil_level)
     cx, cy, r = _coarse_blob(small, (round(x), round(y)), r, level, params)
+    cx, cy = cx + col0, cy + row0
     return _Seed((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, r / scale, pupil_level, iris_level)
+
+
+def _content_box(small: np.ndarray, span: float) -> tuple[int, int, int, int]:
+    """``top, bottom, left, right`` of ``small`` inside the flat bands along its edges.
+
+    A capture card's letterbox (mrgaze's BiasedPupil.png and BadFrame_2.png: 16 rows at 6 DN
+    below, columns at 0–10 DN at the sides) is darker than the pupil and bordered by brighter
+    image, so the box search took its corner for the pupil. A line of it spans a few DN
+    (5th to 95th percentile, so a speck of analog bleed does not count); no line of an eye image
+    is that flat. The two lines inside a band, its blurred edge, are left out too. Lines are
+    tested from each edge inward until one is not flat: an image with no band costs four lines.
+    """
+    h, w = small.shape
+
+    def flat(line: np.ndarray) -> bool:
+        n = len(line)
+        low, high = np.partition(line, (n // 20, n - 1 - n // 20))[[n // 20, n - 1 - n // 20]]
+        return int(high) - int(low) <= span
+
+    def inward(lines) -> int:
+        count = 0
+        for line in lines:
+            if not flat(line):
+                break
+            count += 1
+        return count + _BAND_EDGE if count else 0
+
+    top = inward(small[i] for i in range(h // 4))
+    bottom = h - inward(small[h - 1 - i] for i in range(h // 4))
+    left = inward(small[:, i] for i in range(w // 4))
+    right = w - inward(small[:, w - 1 - i] for i in range(w // 4))
+    return top, bottom, left, right
+
+
+#: Lines inside a flat edge band also left out of the coarse search (the band's blurred edge).
+_BAND_EDGE = 2
 
 
 def _median(image: np.ndarray) -> int:

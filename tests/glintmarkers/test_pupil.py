@@ -305,3 +305,18 @@ def test_an_overexposed_surround_is_not_filled_as_a_glint():
     assert not pupil.blink
     assert math.dist(pupil.centre, centre) < 0.5
     assert sorted(pupil.ellipse.axes) == pytest.approx(sorted(axes), rel=0.03)
+
+
+def test_a_letterbox_darker_than_the_pupil_is_left_out_of_the_coarse_search():
+    """An analog capture's letterbox (mrgaze's BiasedPupil.png: rows at 6 DN below, columns at 0
+    and 6 DN at the sides) is darker than the pupil and bordered by brighter image: the coarse
+    search took its corner for the pupil and the frame read as a blink."""
+    centre, axes = (400.6, 180.3), (90.0, 80.0)
+    frame = _eye(centre, axes, 20.0)
+    frame[464:] = 6
+    frame[:, :9] = 6
+    frame[:, 648:] = 0
+    frame[:, 9:11] = (20, 40)  # the band's blurred edge
+    pupil = PupilDetector().detect(frame)
+    assert not pupil.blink
+    assert math.dist(pupil.centre, centre) < 0.5
