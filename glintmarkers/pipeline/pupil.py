@@ -1,8 +1,8 @@
 """Pupil detection: our own classical coarse-to-fine detector (no PuRe/ElSe/ExCuSe code).
 
 1. **Coarse**: on a frame downscaled to ~320 px wide (clipped at its median so glints and
-   bright skin weigh nothing; a flat letterbox along its edges left out), a centre–surround box filter at a few radii finds the darkest
-   disc with a brighter surround. Its inner and ring means estimate the pupil and iris levels,
+   bright skin weigh nothing; a flat letterbox along its edges left out), a centre–surround
+   box filter at a few radii finds the darkest disc with a brighter surround. Its inner and ring means estimate the pupil and iris levels,
    and the dark blob's outline on the coarse image its size.
    When the previous frame found a pupil, its region (moved by the pupil's last displacement)
    seeds the search and the coarse step is skipped: the pupil is *tracked*.
