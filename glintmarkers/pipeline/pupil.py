@@ -566,7 +566,7 @@ def _without_large(mask: np.ndarray, max_area: float) -> np.ndarray:
     border, that region turns a dark grey joined to the pupil. Glints are a small fraction of
     the pupil; a larger bright region is left bright, which is what it is.
     """
-    if not mask.any():
+    if cv2.countNonZero(mask.view(np.uint8)) <= max_area:  # the usual frame: no component can be that large
         return mask
     _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
     large = stats[1:, cv2.CC_STAT_AREA] > max_area
