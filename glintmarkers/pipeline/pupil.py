@@ -368,7 +368,8 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     at every pixel (the ring's mean minus the inner mean, without forming the ring); 8-bit box
     means are exact enough for a 12 DN threshold and several times faster than float ones, and
     a radius twice the smallest or more is searched on a copy halved as often (its boxes stay
-    as many pixels wide as the smallest disc's).
+    as many pixels wide as the smallest disc's). When the best disc reaches past the frame's
+    edge, a flat letterbox there (:func:`_content_box`) is left out and the search repeated.
     Returns ``None`` when no candidate has a surround at least ``min_contrast`` DN brighter
     (a closed eye).
     """
@@ -378,8 +379,23 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     # Nearest-neighbour sampling is enough when shrinking a lot: the box filters below average
     # hundreds of samples; a mild reduction averages (INTER_AREA) so no pixel is skipped.
     small = cv2.resize(grey, size, interpolation=cv2.INTER_NEAREST if scale * 2 < 1 else cv2.INTER_AREA)
-    row0, row1, col0, col1 = _content_box(small, params.flat_span)
-    small = small[row0:row1, col0:col1]
+    clipped, best = _darkest_disc(small, params)
+    row0 = col0 = 0
+    if _past_the_edge(best, clipped.shape):  # a letterbox is a rival only along the frame's edge
+        row0, row1, col0, col1 = _content_box(small, params.flat_span)
+        if (row0, row1, col0, col1) != (0, small.shape[0], 0, small.shape[1]):
+            clipped, best = _darkest_disc(small[row0:row1, col0:col1], params)
+    score, x, y, r, pupil_level, iris_level = best
+    if score < params.min_contrast:
+        return None
+    level = pupil_level + params.blob_level * (iris_level - pupil_level)
+    cx, cy, r = _coarse_blob(clipped, (round(x), round(y)), r, level, params)
+    cx, cy = cx + col0, cy + row0
+    return _Seed((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, r / scale, pupil_level, iris_level)
+
+
+def _darkest_disc(small: np.ndarray, params: PupilParams) -> tuple[np.ndarray, tuple[float, ...]]:
+    """``small`` clipped at its median, and its best box-filter disc: ``(score, x, y, r, pupil_level, iris_level)``."""
     small = np.minimum(small, np.uint8(_median(small)))  # glints and bright skin weigh nothing
     sw = small.shape[1]
     radii = np.maximum(np.geomspace(params.min_radius * sw, params.max_radius * sw, params.radius_steps), 1.0)
@@ -400,13 +416,14 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
         if best is None or score > best[0]:
             pupil_level = float(inner[y, x])
             best = (score, (x + 0.5) * step - 0.5, (y + 0.5) * step - 0.5, float(r), pupil_level, pupil_level + score)
-    score, x, y, r, pupil_level, iris_level = best
-    if score < params.min_contrast:
-        return None
-    level = pupil_level + params.blob_level * (iris_level - pupil_level)
-    cx, cy, r = _coarse_blob(small, (round(x), round(y)), r, level, params)
-    cx, cy = cx + col0, cy + row0
-    return _Seed((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, r / scale, pupil_level, iris_level)
+    return small, best
+
+
+def _past_the_edge(best: tuple[float, ...], shape: tuple[int, int]) -> bool:
+    """Whether the disc ``best`` (:func:`_darkest_disc`) reaches past an edge of an image of ``shape``."""
+    _, x, y, r, _, _ = best
+    h, w = shape
+    return min(x, y) < r or x + r > w - 1 or y + r > h - 1
 
 
 def _content_box(small: np.ndarray, span: float) -> tuple[int, int, int, int]:
@@ -417,7 +434,8 @@ def _content_box(small: np.ndarray, span: float) -> tuple[int, int, int, int]:
     image, so the box search took its corner for the pupil. A line of it spans a few DN
     (5th to 95th percentile, so a speck of analog bleed does not count); no line of an eye image
     is that flat. The two lines inside a band, its blurred edge, are left out too. Lines are
-    tested from each edge inward until one is not flat: an image with no band costs four lines.
+    tested from each edge inward until one is not flat. :func:`coarse_search` asks only when
+    its best disc reaches past the frame's edge.
     """
     h, w = small.shape
 
