@@ -1,8 +1,8 @@
 """Pupil detection: our own classical coarse-to-fine detector (no PuRe/ElSe/ExCuSe code).
 
 1. **Coarse**: on a frame downscaled to ~320 px wide (clipped at its median so glints and
-   bright skin weigh nothing), a centre–surround box filter at a few radii finds the darkest
-   disc with a brighter surround. Its inner and ring means estimate the pupil and iris levels,
+   bright skin weigh nothing; a flat letterbox along its edges left out), a centre–surround
+   box filter at a few radii finds the darkest disc with a brighter surround. Its inner and ring means estimate the pupil and iris levels,
    and the dark blob's outline on the coarse image its size.
    When the previous frame found a pupil, its region (moved by the pupil's last displacement)
    seeds the search and the coarse step is skipped: the pupil is *tracked*.
@@ -12,9 +12,12 @@
    that is in *working pixels* means the same thing at any resolution.
 3. **Glint removal**: pixels brighter than ``glint_level`` of the way from the iris level to
    white (found at full resolution, so a small glint is not averaged away) are dilated and
-   filled from their surroundings before thresholding.
+   filled from their surroundings before thresholding; a bright region larger than half the
+   pupil is overexposed skin, not a glint, and stays as it is.
 4. **Blob**: threshold between the pupil and iris levels, keep the dark component at the seed;
-   its outer contour gives a first ellipse.
+   its outer contour gives a first ellipse. A blob that fills little of its hull (a lid's
+   shadow joined to it) is also opened wider; steps 5–8 then run from both first ellipses and
+   the more confident outline wins.
 5. **Edges**: Canny on the inpainted, smoothed region; keep edge pixels near the first ellipse
    whose gradient points outward, drop those next to a glint and those whose outside is much
    brighter than the iris (eyelid skin); move each to the gradient peak along its gradient.
@@ -87,6 +90,12 @@ class PupilParams(Params):
         0.15, "frame widths", "Largest pupil radius the coarse search tries (a dilated pupil close to the camera)."
     )
     radius_steps: int = setting(7, "", "Radii tried between the two, geometrically spaced.")
+    flat_span: float = setting(
+        8.0,
+        "DN",
+        "A row or column at the frame's edge whose coarse values (5th to 95th percentile) span no more than this is padding "
+        "(the letterbox of an analog capture), not image: the coarse search leaves it out, with the two lines next to it.",
+    )
     min_contrast: float = setting(
         12.0,
         "DN",
@@ -140,6 +149,30 @@ class PupilParams(Params):
     )
     blob_opening: int = setting(
         3, "working px", "Size of the morphological opening that cuts thin dark links (lashes) from the blob."
+    )
+    min_solidity: float = setting(
+        0.9,
+        "",
+        "A dark blob filling less of its convex hull than this has a dark spur (a lid's shadow, lashes) joined to the pupil: "
+        "it is opened again, wider (below). Pupils, whole or cut by a lid, fill 0.95 or more.",
+    )
+    spur_opening: float = setting(
+        0.2,
+        "minor axes",
+        "Size of that wider opening, relative to the minor axis of the spurred blob's ellipse: it cuts spurs narrower than "
+        "this and leaves a pupil, whose curvature radius is larger, whole.",
+    )
+    spur_max_area: float = setting(
+        0.25,
+        "",
+        "Most of the blob's area that cut may remove, and the cut blob must then fill ``min_solidity`` of its hull: "
+        "otherwise the blob was no pupil with a spur but a closed eye's lash line or crease, and it stays as it was.",
+    )
+    max_glint_area: float = setting(
+        0.5,
+        "pupil discs",
+        "A bright region larger than this fraction of the pupil's disc (the seed's radius) is overexposed skin or sclera, "
+        "not a glint: it is left as it is, not filled (filled from the pupil's border it would darken into a false blob).",
     )
     min_axis: float = setting(2.0, "working px", "Smallest minor axis of an ellipse that can be a pupil.")
     edge_smoothing: float = setting(
@@ -335,7 +368,8 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     at every pixel (the ring's mean minus the inner mean, without forming the ring); 8-bit box
     means are exact enough for a 12 DN threshold and several times faster than float ones, and
     a radius twice the smallest or more is searched on a copy halved as often (its boxes stay
-    as many pixels wide as the smallest disc's).
+    as many pixels wide as the smallest disc's). When the best disc reaches past the frame's
+    edge, a flat letterbox there (:func:`_content_box`) is left out and the search repeated.
     Returns ``None`` when no candidate has a surround at least ``min_contrast`` DN brighter
     (a closed eye).
     """
@@ -345,6 +379,23 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     # Nearest-neighbour sampling is enough when shrinking a lot: the box filters below average
     # hundreds of samples; a mild reduction averages (INTER_AREA) so no pixel is skipped.
     small = cv2.resize(grey, size, interpolation=cv2.INTER_NEAREST if scale * 2 < 1 else cv2.INTER_AREA)
+    clipped, best = _darkest_disc(small, params)
+    row0 = col0 = 0
+    if _past_the_edge(best, clipped.shape):  # a letterbox is a rival only along the frame's edge
+        row0, row1, col0, col1 = _content_box(small, params.flat_span)
+        if (row0, row1, col0, col1) != (0, small.shape[0], 0, small.shape[1]):
+            clipped, best = _darkest_disc(small[row0:row1, col0:col1], params)
+    score, x, y, r, pupil_level, iris_level = best
+    if score < params.min_contrast:
+        return None
+    level = pupil_level + params.blob_level * (iris_level - pupil_level)
+    cx, cy, r = _coarse_blob(clipped, (round(x), round(y)), r, level, params)
+    cx, cy = cx + col0, cy + row0
+    return _Seed((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, r / scale, pupil_level, iris_level)
+
+
+def _darkest_disc(small: np.ndarray, params: PupilParams) -> tuple[np.ndarray, tuple[float, ...]]:
+    """``small`` clipped at its median, and its best box-filter disc: ``(score, x, y, r, pupil_level, iris_level)``."""
     small = np.minimum(small, np.uint8(_median(small)))  # glints and bright skin weigh nothing
     sw = small.shape[1]
     radii = np.maximum(np.geomspace(params.min_radius * sw, params.max_radius * sw, params.radius_steps), 1.0)
@@ -365,12 +416,51 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
         if best is None or score > best[0]:
             pupil_level = float(inner[y, x])
             best = (score, (x + 0.5) * step - 0.5, (y + 0.5) * step - 0.5, float(r), pupil_level, pupil_level + score)
-    score, x, y, r, pupil_level, iris_level = best
-    if score < params.min_contrast:
-        return None
-    level = pupil_level + params.blob_level * (iris_level - pupil_level)
-    cx, cy, r = _coarse_blob(small, (round(x), round(y)), r, level, params)
-    return _Seed((cx + 0.5) / scale - 0.5, (cy + 0.5) / scale - 0.5, r / scale, pupil_level, iris_level)
+    return small, best
+
+
+def _past_the_edge(best: tuple[float, ...], shape: tuple[int, int]) -> bool:
+    """Whether the disc ``best`` (:func:`_darkest_disc`) reaches past an edge of an image of ``shape``."""
+    _, x, y, r, _, _ = best
+    h, w = shape
+    return min(x, y) < r or x + r > w - 1 or y + r > h - 1
+
+
+def _content_box(small: np.ndarray, span: float) -> tuple[int, int, int, int]:
+    """``top, bottom, left, right`` of ``small`` inside the flat bands along its edges.
+
+    A capture card's letterbox (mrgaze's BiasedPupil.png and BadFrame_2.png: 16 rows at 6 DN
+    below, columns at 0–10 DN at the sides) is darker than the pupil and bordered by brighter
+    image, so the box search took its corner for the pupil. A line of it spans a few DN
+    (5th to 95th percentile, so a speck of analog bleed does not count); no line of an eye image
+    is that flat. The two lines inside a band, its blurred edge, are left out too. Lines are
+    tested from each edge inward until one is not flat. :func:`coarse_search` asks only when
+    its best disc reaches past the frame's edge.
+    """
+    h, w = small.shape
+
+    def flat(line: np.ndarray) -> bool:
+        n = len(line)
+        low, high = np.partition(line, (n // 20, n - 1 - n // 20))[[n // 20, n - 1 - n // 20]]
+        return int(high) - int(low) <= span
+
+    def inward(lines) -> int:
+        count = 0
+        for line in lines:
+            if not flat(line):
+                break
+            count += 1
+        return count + _BAND_EDGE if count else 0
+
+    top = inward(small[i] for i in range(h // 4))
+    bottom = h - inward(small[h - 1 - i] for i in range(h // 4))
+    left = inward(small[:, i] for i in range(w // 4))
+    right = w - inward(small[:, w - 1 - i] for i in range(w // 4))
+    return top, bottom, left, right
+
+
+#: Lines inside a flat edge band also left out of the coarse search (the band's blurred edge).
+_BAND_EDGE = 2
 
 
 def _median(image: np.ndarray) -> int:
@@ -425,33 +515,42 @@ def detect_in_region(grey: np.ndarray, seed: _Seed, params: PupilParams, margin:
     full = grey[y0:y1, x0:x1]
     patch = full if factor == 1 else cv2.resize(full, None, fx=1 / factor, fy=1 / factor, interpolation=cv2.INTER_AREA)
     glints = _glint_mask(full, seed.iris_level + params.glint_level * (255.0 - seed.iris_level), factor)
+    glints = _without_large(glints, params.max_glint_area * math.pi * (seed.radius / factor) ** 2)
     levels = _refine_levels(patch, seed, params)
     if levels is None:
         return Pupil(None, 0.0, True, roi)
     pupil_level, iris_level = levels
     clean, glint_mask = remove_glints(patch, glints, params)
     local_seed = ((seed.cx - x0 + 0.5) / factor - 0.5, (seed.cy - y0 + 0.5) / factor - 0.5)
-    blob = dark_blob(clean, local_seed, pupil_level + params.blob_level * (iris_level - pupil_level), params.blob_opening)
-    first = None if blob is None else _ellipse_from_contour(blob, params)
-    if first is None:
+    firsts = first_ellipses(clean, local_seed, pupil_level + params.blob_level * (iris_level - pupil_level), params)
+    if not firsts:
         return Pupil(None, 0.0, True, roi, pupil_level, iris_level)
+    # a spurred blob and its cut are both fitted: the outline that looks more like a pupil wins (the uncut on a tie)
+    ellipse, confidence = max(
+        (_fitted_outline(clean, glint_mask, first, pupil_level, iris_level, params) for first in firsts),
+        key=lambda fitted: fitted[1],
+    )
+    found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
+    return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
+
+
+def _fitted_outline(
+    clean: np.ndarray, glint_mask: np.ndarray, first: Ellipse, pupil_level: float, iris_level: float, params: PupilParams
+) -> tuple[Ellipse, float]:
+    """Steps 5–8 from the first ellipse: the edges, the fit, its confidence and the placement."""
     points, precise = outline_points(clean, glint_mask, first, iris_level, pupil_level, params)
     every = precise.sum() < 5 or precise.all()  # glints all round: the imprecise rather than none
     fitting = points if every else points[precise]
     fitted = ransac_ellipse(fitting, first, params) if len(fitting) >= 5 else None
     if fitted is None:
-        ellipse = first
-        confidence = outline_confidence(clean, ellipse, points[:0], pupil_level, iris_level, params)
-    else:
-        ellipse, fit_distance = fitted
-        distance = fit_distance if every else ellipse.radial_distance(points)
-        inliers = points[distance < inlier_threshold(first, params)]
-        confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
-        # the outline is judged as found; the larger consensus and the tightened fit only place it
-        ellipse, fit_distance = larger_consensus(ellipse, fit_distance, fitting, first, params)
-        ellipse = tightened_fit(ellipse, fitting, first, params, fit_distance)
-    found = ellipse.scaled(1.0 / factor).shifted(x0, y0)
-    return Pupil(found, confidence, confidence < params.blink_threshold, roi, pupil_level, iris_level)
+        return first, outline_confidence(clean, first, points[:0], pupil_level, iris_level, params)
+    ellipse, fit_distance = fitted
+    distance = fit_distance if every else ellipse.radial_distance(points)
+    inliers = points[distance < inlier_threshold(first, params)]
+    confidence = outline_confidence(clean, ellipse, inliers, pupil_level, iris_level, params)
+    # the outline is judged as found; the larger consensus and the tightened fit only place it
+    ellipse, fit_distance = larger_consensus(ellipse, fit_distance, fitting, first, params)
+    return tightened_fit(ellipse, fitting, first, params, fit_distance), confidence
 
 
 def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
@@ -475,6 +574,23 @@ def _glint_mask(full: np.ndarray, threshold: float, factor: int) -> np.ndarray:
         blocks = found.reshape(-1, 2) // factor
         mask[blocks[:, 1], blocks[:, 0]] = True
     return mask
+
+
+def _without_large(mask: np.ndarray, max_area: float) -> np.ndarray:
+    """``mask`` without its connected components larger than ``max_area`` pixels.
+
+    In an overexposed frame (DeepVOG's demo video, frame 20: the iris level 232 DN, the skin
+    saturated) everything but the pupil passes the glint threshold; filled from the pupil's
+    border, that region turns a dark grey joined to the pupil. Glints are a small fraction of
+    the pupil; a larger bright region is left bright, which is what it is.
+    """
+    if cv2.countNonZero(mask.view(np.uint8)) <= max_area:  # the usual frame: no component can be that large
+        return mask
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8)
+    large = stats[1:, cv2.CC_STAT_AREA] > max_area
+    if not large.any():
+        return mask
+    return mask & ~np.isin(labels, 1 + np.flatnonzero(large))
 
 
 def _refine_levels(patch: np.ndarray, seed: _Seed, params: PupilParams) -> tuple[float, float] | None:
@@ -563,6 +679,46 @@ def dark_blob(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float,
 
     contour = max(contours, key=rank)
     return contour.reshape(-1, 2) if len(contour) >= 5 else None
+
+
+def first_ellipses(clean: np.ndarray, seed_xy: tuple[float, float], threshold: float, params: PupilParams) -> tuple[Ellipse, ...]:
+    """The ellipse of the dark blob at the seed (:func:`dark_blob`) and, when the blob has a dark
+    spur, the ellipse of the blob with the spur cut: none, one or two first estimates.
+
+    A lid's shadow or a row of lashes joined to the pupil survives the ``blob_opening`` and
+    pulls the blob's hull, hence the first ellipse, out by a third of the pupil (DeepVOG's
+    demo video, frames 445–470: edges on the pupil's real border then fall outside
+    ``edge_band`` and the fit follows the shadow). Such a blob fills less than
+    ``min_solidity`` of its hull; it is opened again with a disc ``spur_opening`` × its
+    ellipse's minor axis wide, which cuts the spur and leaves the pupil whole. The cut is
+    offered only when what is left is solid and most of the blob (``spur_max_area``): a closed
+    eye's dark crease or lash line, cut so, falls apart into pieces or a fragment (rendered
+    blinks: a fifth to two thirds of the area left, or a still ragged outline). Both are
+    fitted (:func:`detect_in_region`): where glints cover much of the pupil, the "spur" can be
+    pupil between them, and the uncut blob's outline is the better one.
+    """
+    blob = dark_blob(clean, seed_xy, threshold, params.blob_opening)
+    first = None if blob is None else _ellipse_from_contour(blob, params)
+    if first is None:
+        return ()
+    if _solidity(blob) >= params.min_solidity:
+        return (first,)
+    opening = max(params.blob_opening, 2 * round(0.5 * params.spur_opening * first.minor) + 1)
+    cut = dark_blob(clean, seed_xy, threshold, opening)
+    if cut is None or _solidity(cut) < params.min_solidity or _area(cut) < (1.0 - params.spur_max_area) * _area(blob):
+        return (first,)
+    cut_first = _ellipse_from_contour(cut, params)
+    return (first,) if cut_first is None else (first, cut_first)
+
+
+def _area(contour: np.ndarray) -> float:
+    return cv2.contourArea(contour.astype(np.float32))
+
+
+def _solidity(contour: np.ndarray) -> float:
+    """The area of a contour over that of its convex hull."""
+    hull = cv2.contourArea(cv2.convexHull(contour.astype(np.float32)))
+    return 1.0 if hull <= 0 else _area(contour) / hull
 
 
 def _ellipse_from_contour(points: np.ndarray, params: PupilParams) -> Ellipse | None:
