@@ -382,8 +382,9 @@ def coarse_search(grey: np.ndarray, params: PupilParams) -> _Seed | None:
     clipped, best = _darkest_disc(small, params)
     row0 = col0 = 0
     if _past_the_edge(best, clipped.shape):  # a letterbox is a rival only along the frame's edge
-        row0, row1, col0, col1 = _content_box(small, params.flat_span)
-        if (row0, row1, col0, col1) != (0, small.shape[0], 0, small.shape[1]):
+        box = _content_box(small, params.flat_span)
+        if _letterboxed(box, small.shape):
+            row0, row1, col0, col1 = box
             clipped, best = _darkest_disc(small[row0:row1, col0:col1], params)
     score, x, y, r, pupil_level, iris_level = best
     if score < params.min_contrast:
@@ -457,6 +458,15 @@ def _content_box(small: np.ndarray, span: float) -> tuple[int, int, int, int]:
     left = inward(small[:, i] for i in range(w // 4))
     right = w - inward(small[:, w - 1 - i] for i in range(w // 4))
     return top, bottom, left, right
+
+
+def _letterboxed(box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
+    """Whether :func:`_content_box`'s ``box`` leaves flat bands out of an image of ``shape`` yet keeps
+    at least half of it each way: a frame flat all over (a covered lens, a test card) is no letterbox,
+    and searching what little it leaves would find nothing or nothing to search."""
+    top, bottom, left, right = box
+    h, w = shape
+    return box != (0, h, 0, w) and 2 * (bottom - top) >= h and 2 * (right - left) >= w
 
 
 #: Lines inside a flat edge band also left out of the coarse search (the band's blurred edge).

@@ -320,3 +320,11 @@ def test_a_letterbox_darker_than_the_pupil_is_left_out_of_the_coarse_search():
     pupil = PupilDetector().detect(frame)
     assert not pupil.blink
     assert math.dist(pupil.centre, centre) < 0.5
+
+
+@pytest.mark.parametrize("shape", [(4, 4), (4, 30), (30, 3), (39, 2)])
+def test_a_frame_flat_all_over_is_no_letterbox(shape):
+    """Flat lines along every edge of a uniform frame are not a letterbox around content: the
+    coarse search keeps the whole frame rather than search what little the bands leave."""
+    pupil = PupilDetector().detect(np.full(shape, 120, np.uint8))
+    assert pupil.ellipse is None or pupil.blink
